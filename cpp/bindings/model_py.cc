@@ -1,0 +1,89 @@
+// Bindings for cpp/include/hapticrig/model/device_model.h
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "hapticrig/model/device_model.h"
+#include "json_cast.h"
+#include "registry.h"
+
+namespace py = pybind11;
+
+namespace hapticrig::bindings {
+namespace {
+
+void InitModel(py::module_& m) {
+  py::class_<DeviceModel>(m, "DeviceModel", R"doc(
+The identified device (paper Fig. 2(a)): m x'' + b x' + c sgn(x') = F_a(t - td) + F_h,
+position quantized with resolution delta and sampled with period T.
+
+All quantities are SI: m [kg], b [Ns/m], c [N], delta [m], T [s], td [s],
+max_force [N] (0 = unlimited). Standard deviations are optional (None).
+Construction validates; a bad field raises ValueError naming it.)doc")
+      .def(py::init([](double m_, double b, double c, double delta, double T, double td,
+                       double max_force, std::optional<double> m_std,
+                       std::optional<double> b_std, std::optional<double> c_std,
+                       std::string name, std::string description, py::object provenance) {
+             DeviceModel d;
+             d.m_kg = m_;
+             d.b_Ns_per_m = b;
+             d.c_N = c;
+             d.delta_m = delta;
+             d.T_s = T;
+             d.td_s = td;
+             d.max_force_N = max_force;
+             d.m_std_kg = m_std;
+             d.b_std_Ns_per_m = b_std;
+             d.c_std_N = c_std;
+             d.name = std::move(name);
+             d.description = std::move(description);
+             if (!provenance.is_none()) d.provenance = PyToJson(provenance);
+             d.Validate();
+             return d;
+           }),
+           py::kw_only(), py::arg("m"), py::arg("b"), py::arg("c"), py::arg("delta"),
+           py::arg("T"), py::arg("td") = 0.0, py::arg("max_force") = 0.0,
+           py::arg("m_std") = py::none(), py::arg("b_std") = py::none(),
+           py::arg("c_std") = py::none(), py::arg("name") = "", py::arg("description") = "",
+           py::arg("provenance") = py::none())
+      .def_readwrite("m", &DeviceModel::m_kg, "mass m [kg]")
+      .def_readwrite("b", &DeviceModel::b_Ns_per_m, "viscous damping b [Ns/m]")
+      .def_readwrite("c", &DeviceModel::c_N, "Coulomb friction c [N]")
+      .def_readwrite("delta", &DeviceModel::delta_m, "encoder quantization [m]")
+      .def_readwrite("T", &DeviceModel::T_s, "sample period [s]")
+      .def_readwrite("td", &DeviceModel::td_s, "delay [s]")
+      .def_readwrite("max_force", &DeviceModel::max_force_N, "actuator limit [N], 0 = none")
+      .def_readwrite("m_std", &DeviceModel::m_std_kg, "1 sigma of m [kg] or None")
+      .def_readwrite("b_std", &DeviceModel::b_std_Ns_per_m, "1 sigma of b [Ns/m] or None")
+      .def_readwrite("c_std", &DeviceModel::c_std_N, "1 sigma of c [N] or None")
+      .def_readwrite("name", &DeviceModel::name)
+      .def_readwrite("description", &DeviceModel::description)
+      .def_property(
+          "provenance", [](const DeviceModel& d) { return JsonToPy(d.provenance); },
+          [](DeviceModel& d, py::object o) { d.provenance = PyToJson(o); })
+      .def("validate", &DeviceModel::Validate, "Raise ValueError naming the first bad field.")
+      .def("delay_samples", &DeviceModel::DelaySamples,
+           "td/T as an int; ValueError if td is not a whole number of samples.")
+      .def("to_dict", [](const DeviceModel& d) { return JsonToPy(d.ToJson()); })
+      .def_static(
+          "from_dict",
+          [](py::object o, const std::string& source) {
+            return DeviceModel::FromJson(PyToJson(o), source);
+          },
+          py::arg("data"), py::arg("source") = "<dict>")
+      .def_static("load", &DeviceModel::Load, py::arg("path"),
+                  py::call_guard<py::gil_scoped_release>(), "Read and validate a model.json file.")
+      .def("save", &DeviceModel::Save, py::arg("path"), "Write a model.json file atomically.")
+      .def(py::pickle([](const DeviceModel& d) { return py::str(d.ToJson().dump()); },
+                      [](py::str s) {
+                        return DeviceModel::FromJson(nlohmann::json::parse(std::string(s)));
+                      }))
+      .def("__repr__", [](const DeviceModel& d) {
+        return py::str("DeviceModel(name={!r}, m={}, b={}, c={}, delta={}, T={}, td={})")
+            .format(d.name, d.m_kg, d.b_Ns_per_m, d.c_N, d.delta_m, d.T_s, d.td_s);
+      });
+}
+
+const Registrar kReg(0, "model", &InitModel);
+
+}  // namespace
+}  // namespace hapticrig::bindings

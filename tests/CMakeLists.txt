@@ -1,0 +1,21 @@
+# One GoogleTest executable per *_test.cc under tests/cpp, mirroring cpp/src.
+include(GoogleTest)
+file(GLOB_RECURSE HR_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*_test.cc)
+foreach(src ${HR_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  file(RELATIVE_PATH rel ${CMAKE_CURRENT_SOURCE_DIR}/cpp ${src})
+  get_filename_component(reldir ${rel} DIRECTORY)
+  string(REPLACE "/" "_" prefix "${reldir}")
+  set(target "${prefix}_${name}")
+  add_executable(${target} ${src})
+  target_link_libraries(${target} PRIVATE hapticrig_core GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${target} PRIVATE
+    HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${prefix}")
+endforeach()
+# Extra test wiring (fuzzers, emulated devices) lives beside its tests.
+file(GLOB HR_TEST_CMAKE CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*/CMakeLists.txt)
+foreach(f ${HR_TEST_CMAKE})
+  get_filename_component(d ${f} DIRECTORY)
+  add_subdirectory(${d})
+endforeach()
