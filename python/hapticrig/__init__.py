@@ -4,7 +4,11 @@ virtual stiffness and damping, and validate the prediction on the device.
 Typical use::
 
     import hapticrig as hr
-    model = hr.load_model("phantom")
+
+    model = hr.load_model("example")                 # Section III-E display
+    hr.stiffest(model, grid="paper").regions["B1"]   # Table I: ~1063 N/m
+    law = hr.SpringDamperLaw(K=500.0, B=2.0, f0=50.0, n=2, k=3, T=model.T)
+    run = hr.simulate("sim://example", law, duration_s=1.0, impulse_Ns=0.01)
 """
 
 from __future__ import annotations
@@ -15,8 +19,67 @@ from pkgutil import extend_path
 # PYTHONPATH=python:BUILD/python find it. A wheel has one directory: no-op.
 __path__ = extend_path(__path__, __name__)
 
-from ._core import DeviceModel
-from .model import calibration_dir, load_model, model_names
+from . import analysis, experiments  # noqa: E402
+from ._core import DeviceModel  # noqa: E402
+from .analysis import (  # noqa: E402
+    classify,
+    describing_function,
+    lti_q,
+    spring_damper_q,
+    stiffest,
+    uncoupled_k_max,
+)
+from .control import ControlLaw, LtiLaw, SpringDamperLaw, VirtualWall  # noqa: E402
+from .device import SimDevice, open_device  # noqa: E402
+from .envelope import (  # noqa: E402
+    GainsOutsideEnvelope,
+    build_envelope,
+    check_gains,
+    load_envelope,
+)
+from .identify import IdentificationReport, identify  # noqa: E402
+from .logfile import info as log_info  # noqa: E402
+from .logfile import load as load_log  # noqa: E402
+from .model import calibration_dir, load_model, model_names  # noqa: E402
+from .runner import LoopSettings, RunResult, run_spring_damper  # noqa: E402
+from .scene import Scene, load_scene  # noqa: E402
+from .sim import HumanCoupling, SimulationError, SimulationResult, simulate  # noqa: E402
 
-__all__ = ["DeviceModel", "calibration_dir", "load_model", "model_names"]
+__all__ = [
+    "ControlLaw",
+    "DeviceModel",
+    "GainsOutsideEnvelope",
+    "HumanCoupling",
+    "IdentificationReport",
+    "LoopSettings",
+    "LtiLaw",
+    "RunResult",
+    "Scene",
+    "SimDevice",
+    "SimulationError",
+    "SimulationResult",
+    "SpringDamperLaw",
+    "VirtualWall",
+    "analysis",
+    "build_envelope",
+    "calibration_dir",
+    "check_gains",
+    "classify",
+    "describing_function",
+    "experiments",
+    "identify",
+    "load_envelope",
+    "load_log",
+    "load_model",
+    "load_scene",
+    "log_info",
+    "lti_q",
+    "model_names",
+    "open_device",
+    "run_spring_damper",
+    "simulate",
+    "spring_damper_q",
+    "stiffest",
+    "uncoupled_k_max",
+]
 __version__ = "0.1.0"

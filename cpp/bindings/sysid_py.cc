@@ -1,0 +1,306 @@
+// Bindings for cpp/include/hapticrig/sysid/{fit,excitation}.h
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hapticrig/device/device_factory.h"
+#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/sysid/fit.h"
+#include "registry.h"
+
+namespace py = pybind11;
+
+namespace hapticrig::bindings {
+namespace {
+
+using sysid::ExcitationKind;
+using sysid::ExcitationOptions;
+using sysid::ExcitationRun;
+using sysid::ExcitationSummary;
+using sysid::FitOptions;
+using sysid::FitResult;
+using sysid::FitSummary;
+using sysid::IdentificationRecord;
+using sysid::Objective;
+using sysid::PhysicalParameters;
+using sysid::PredictionResult;
+
+py::array_t<double> ToArray(const std::vector<double>& v) {
+  py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
+  std::copy(v.begin(), v.end(), a.mutable_data());
+  return a;
+}
+
+std::vector<double> FromArray(const py::array_t<double, py::array::c_style | py::array::forcecast>& a,
+                              const char* name) {
+  if (a.ndim() != 1) {
+    throw std::invalid_argument(std::string(name) + " must be a 1-D array, got " +
+                                std::to_string(a.ndim()) + " dimensions");
+  }
+  return std::vector<double>(a.data(), a.data() + a.size());
+}
+
+void InitSysid(py::module_& m) {
+  py::class_<PhysicalParameters>(m, "PhysicalParameters",
+                                 "m [kg], b [Ns/m], c [N], td [s] of an identified device.")
+      .def(py::init([](double m_, double b, double c, double td) {
+             return PhysicalParameters{m_, b, c, td};
+           }),
+           py::kw_only(), py::arg("m"), py::arg("b"), py::arg("c"), py::arg("td") = 0.0)
+      .def_readwrite("m", &PhysicalParameters::m_kg, "mass m [kg]")
+      .def_readwrite("b", &PhysicalParameters::b_Ns_per_m, "viscous damping b [Ns/m]")
+      .def_readwrite("c", &PhysicalParameters::c_N, "Coulomb friction c [N]")
+      .def_readwrite("td", &PhysicalParameters::td_s, "delay t_d [s]")
+      .def("__repr__", [](const PhysicalParameters& p) {
+        return py::str("PhysicalParameters(m={}, b={}, c={}, td={})")
+            .format(p.m_kg, p.b_Ns_per_m, p.c_N, p.td_s);
+      });
+
+  py::class_<IdentificationRecord>(m, "IdentificationRecord", R"doc(
+One excitation trial: per sample k, time t_k [s], quantized position y_k [m]
+and the commanded force F_k [N] written after reading y_k (held to t_{k+1});
+delta [m] is the encoder step (0: unquantized), period [s] the sample period
+(0: from time), max_force [N] the actuator limit (0: unknown).)doc")
+      .def(py::init([](py::array_t<double, py::array::c_style | py::array::forcecast> time,
+                       py::array_t<double, py::array::c_style | py::array::forcecast> position,
+                       py::array_t<double, py::array::c_style | py::array::forcecast> force,
+                       double delta, double period, double max_force, std::string description) {
+             IdentificationRecord r;
+             r.time_s = FromArray(time, "time");
+             r.position_m = FromArray(position, "position");
+             r.force_N = FromArray(force, "force");
+             r.delta_m = delta;
+             r.period_s = period;
+             r.max_force_N = max_force;
+             r.description = std::move(description);
+             return r;
+           }),
+           py::arg("time"), py::arg("position"), py::arg("force"), py::kw_only(),
+           py::arg("delta"), py::arg("period") = 0.0, py::arg("max_force") = 0.0,
+           py::arg("description") = "")
+      .def_property_readonly("time", [](const IdentificationRecord& r) { return ToArray(r.time_s); },
+                             "sample times [s] (copy)")
+      .def_property_readonly("position",
+                             [](const IdentificationRecord& r) { return ToArray(r.position_m); },
+                             "quantized position [m] (copy)")
+      .def_property_readonly("force", [](const IdentificationRecord& r) { return ToArray(r.force_N); },
+                             "commanded force [N] (copy)")
+      .def_readwrite("delta", &IdentificationRecord::delta_m, "encoder step [m]")
+      .def_readwrite("period", &IdentificationRecord::period_s, "sample period [s]")
+      .def_readwrite("max_force", &IdentificationRecord::max_force_N, "force limit [N], 0 = unknown")
+      .def_readwrite("description", &IdentificationRecord::description)
+      .def("__len__", [](const IdentificationRecord& r) { return r.time_s.size(); })
+      .def(py::pickle(
+          [](const IdentificationRecord& r) {
+            return py::make_tuple(ToArray(r.time_s), ToArray(r.position_m), ToArray(r.force_N),
+                                  r.delta_m, r.period_s, r.max_force_N, r.description);
+          },
+          [](py::tuple t) {
+            IdentificationRecord r;
+            r.time_s = FromArray(t[0].cast<py::array_t<double>>(), "time");
+            r.position_m = FromArray(t[1].cast<py::array_t<double>>(), "position");
+            r.force_N = FromArray(t[2].cast<py::array_t<double>>(), "force");
+            r.delta_m = t[3].cast<double>();
+            r.period_s = t[4].cast<double>();
+            r.max_force_N = t[5].cast<double>();
+            r.description = t[6].cast<std::string>();
+            return r;
+          }));
+
+  py::class_<FitOptions>(m, "FitOptions", R"doc(
+Options of fit_record (see hapticrig/sysid/fit.h). Units are in the names:
+segment_length_s (0 = auto), friction_epsilon_m_s (0 = auto, a margin
+epsilon_margin above c h/(2m)), l1_scale_counts / l1_refine_scale_counts
+(SoftLOne scale of the l1 objective and its continuation, in counts), ...)doc")
+      .def(py::init<>())
+      .def_property(
+          "objective", [](const FitOptions& o) { return std::string(sysid::ToString(o.objective)); },
+          [](FitOptions& o, const std::string& s) { o.objective = sysid::ObjectiveFromString(s); },
+          "\"l2\" or \"l1\"")
+      .def_readwrite("segment_length_s", &FitOptions::segment_length_s)
+      .def_readwrite("segment_travel_counts", &FitOptions::segment_travel_counts)
+      .def_readwrite("substeps", &FitOptions::substeps)
+      .def_readwrite("friction_epsilon_m_s", &FitOptions::friction_epsilon_m_s)
+      .def_readwrite("epsilon_margin", &FitOptions::epsilon_margin)
+      .def_readwrite("l1_scale_counts", &FitOptions::l1_scale_counts)
+      .def_readwrite("l1_refine_scale_counts", &FitOptions::l1_refine_scale_counts)
+      .def_readwrite("unquantized_scale_m", &FitOptions::unquantized_scale_m)
+      .def_readwrite("warm_start_min_speed_m_s", &FitOptions::warm_start_min_speed_m_s)
+      .def_readwrite("delay_s", &FitOptions::delay_s)
+      .def_readwrite("estimate_delay", &FitOptions::estimate_delay)
+      .def_readwrite("max_delay_s", &FitOptions::max_delay_s)
+      .def_readwrite("max_num_iterations", &FitOptions::max_num_iterations)
+      .def_readwrite("function_tolerance", &FitOptions::function_tolerance)
+      .def_readwrite("parameter_tolerance", &FitOptions::parameter_tolerance)
+      .def_readwrite("compute_covariance", &FitOptions::compute_covariance)
+      .def_readwrite("bootstrap_resamples", &FitOptions::bootstrap_resamples)
+      .def_readwrite("bootstrap_seed", &FitOptions::bootstrap_seed)
+      .def_readwrite("bootstrap_max_iterations", &FitOptions::bootstrap_max_iterations)
+      .def_readwrite("num_threads", &FitOptions::num_threads)
+      .def_readwrite("autocorrelation_lags", &FitOptions::autocorrelation_lags)
+      .def_readwrite("saturation_error_fraction", &FitOptions::saturation_error_fraction)
+      .def_readwrite("saturation_warn_fraction", &FitOptions::saturation_warn_fraction)
+      .def("validate", &FitOptions::Validate, "Raise ValueError naming a bad field.");
+
+  py::class_<FitSummary>(m, "FitSummary", "Ceres-style summary: message, usable flag, one line.")
+      .def_readonly("usable", &FitSummary::usable)
+      .def_readonly("message", &FitSummary::message)
+      .def_readonly("warnings", &FitSummary::warnings)
+      .def_readonly("termination_type", &FitSummary::termination_type)
+      .def_readonly("iterations", &FitSummary::iterations)
+      .def_readonly("initial_cost", &FitSummary::initial_cost)
+      .def_readonly("final_cost", &FitSummary::final_cost)
+      .def_readonly("fit_seconds", &FitSummary::fit_seconds, "wall time of the fit [s]")
+      .def("brief_report", &FitSummary::BriefReport)
+      .def("__repr__", [](const FitSummary& s) { return "FitSummary(" + s.BriefReport() + ")"; });
+
+  py::class_<FitResult>(m, "FitResult", R"doc(
+Result of fit_record: estimate (PhysicalParameters), warm_start, 1-sigma from
+the scaled Ceres covariance (std_covariance, covariance_note says it assumes
+white residuals) and from the segment bootstrap (std_bootstrap; NaN if off),
+correlation matrix and its condition number, residual RMS [counts], fit
+percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
+      .def_property_readonly("objective",
+                             [](const FitResult& r) { return std::string(sysid::ToString(r.objective)); })
+      .def_readonly("estimate", &FitResult::estimate)
+      .def_readonly("warm_start", &FitResult::warm_start)
+      .def_readonly("std_covariance", &FitResult::std_covariance)
+      .def_readonly("covariance_note", &FitResult::covariance_note)
+      .def_property_readonly("correlation",
+                             [](const FitResult& r) {
+                               py::array_t<double> a({r.correlation_size, r.correlation_size});
+                               std::copy(r.correlation.begin(), r.correlation.end(),
+                                         a.mutable_data());
+                               return a;
+                             })
+      .def_readonly("correlation_condition_number", &FitResult::correlation_condition_number)
+      .def_readonly("std_bootstrap", &FitResult::std_bootstrap)
+      .def_readonly("bootstrap_resamples", &FitResult::bootstrap_resamples)
+      .def_readonly("epsilon_m_s", &FitResult::epsilon_m_s)
+      .def_readonly("epsilon_limit_m_s", &FitResult::epsilon_limit_m_s)
+      .def_readonly("substeps", &FitResult::substeps)
+      .def_readonly("segment_length_samples", &FitResult::segment_length_samples)
+      .def_readonly("num_segments", &FitResult::num_segments)
+      .def_readonly("first_sample", &FitResult::first_sample)
+      .def_readonly("num_samples_fitted", &FitResult::num_samples_fitted)
+      .def_readonly("residual_rms_counts", &FitResult::residual_rms_counts)
+      .def_readonly("residual_mean_abs_counts", &FitResult::residual_mean_abs_counts)
+      .def_readonly("residual_unit_m", &FitResult::residual_unit_m)
+      .def_readonly("fit_percent", &FitResult::fit_percent)
+      .def_property_readonly("residual_autocorrelation",
+                             [](const FitResult& r) { return ToArray(r.residual_autocorrelation); })
+      .def_readonly("stuck_fraction", &FitResult::stuck_fraction)
+      .def_readonly("outlier_count", &FitResult::outlier_count)
+      .def_readonly("saturation_fraction", &FitResult::saturation_fraction)
+      .def_readonly("l1_last_step_change", &FitResult::l1_last_step_change)
+      .def_readonly("l1_mean_abs_residual_counts", &FitResult::l1_mean_abs_residual_counts)
+      .def_property_readonly("predicted_position",
+                             [](const FitResult& r) { return ToArray(r.predicted_position_m); },
+                             "model position over the record [m], NaN where not fitted")
+      .def_readonly("summary", &FitResult::summary)
+      .def("__repr__", [](const FitResult& r) {
+        return py::str("FitResult({}: m={} kg, b={} Ns/m, c={} N, td={} s; {})")
+            .format(sysid::ToString(r.objective), r.estimate.m_kg, r.estimate.b_Ns_per_m,
+                    r.estimate.c_N, r.estimate.td_s, r.summary.BriefReport());
+      });
+
+  py::class_<PredictionResult>(m, "PredictionResult",
+                               "Held-out error: residual RMS [counts], fit percent, samples.")
+      .def_readonly("residual_rms_counts", &PredictionResult::residual_rms_counts)
+      .def_readonly("fit_percent", &PredictionResult::fit_percent)
+      .def_readonly("num_samples", &PredictionResult::num_samples);
+
+  m.def("fit_record", &sysid::FitRecord, py::arg("record"), py::arg("options") = FitOptions{},
+        py::call_guard<py::gil_scoped_release>(),
+        "Fit m, b, c (and td) to one record by multiple-shooting output error (Ceres).\n"
+        "Raises ValueError for records that cannot give a model (NaN, never moves,\n"
+        "saturated, too short, non-uniform).");
+  m.def("evaluate_on_record", &sysid::EvaluateOnRecord, py::arg("record"), py::arg("parameters"),
+        py::arg("options") = FitOptions{}, py::call_guard<py::gil_scoped_release>(),
+        "Error of fixed parameters on a record (segment states refitted): held-out check.");
+  m.def("check_record", &sysid::CheckRecord, py::arg("record"), py::arg("options") = FitOptions{},
+        "Warnings for a record; raises ValueError if it cannot be fitted.");
+
+  py::class_<ExcitationOptions>(m, "ExcitationOptions", R"doc(
+Options of run_excitation (see hapticrig/sysid/excitation.h): kind
+("chirp", "multisine", "prbs"), duration_s, amplitude_N, band f_start_Hz ..
+f_stop_Hz, taper_s, rest_s between trials, centring_stiffness_N_per_m,
+position_range_m, max_force_N, force_noise_N (unrecorded actuator noise),
+trials, seed.)doc")
+      .def(py::init<>())
+      .def_property(
+          "kind", [](const ExcitationOptions& o) { return std::string(sysid::ToString(o.kind)); },
+          [](ExcitationOptions& o, const std::string& s) { o.kind = sysid::ExcitationKindFromString(s); })
+      .def_readwrite("duration_s", &ExcitationOptions::duration_s)
+      .def_readwrite("amplitude_N", &ExcitationOptions::amplitude_N)
+      .def_readwrite("f_start_Hz", &ExcitationOptions::f_start_Hz)
+      .def_readwrite("f_stop_Hz", &ExcitationOptions::f_stop_Hz)
+      .def_readwrite("logarithmic_sweep", &ExcitationOptions::logarithmic_sweep)
+      .def_readwrite("taper_s", &ExcitationOptions::taper_s)
+      .def_readwrite("num_tones", &ExcitationOptions::num_tones)
+      .def_readwrite("seed", &ExcitationOptions::seed)
+      .def_readwrite("rest_s", &ExcitationOptions::rest_s)
+      .def_readwrite("centring_stiffness_N_per_m", &ExcitationOptions::centring_stiffness_N_per_m)
+      .def_readwrite("position_range_m", &ExcitationOptions::position_range_m)
+      .def_readwrite("max_force_N", &ExcitationOptions::max_force_N)
+      .def_readwrite("force_noise_N", &ExcitationOptions::force_noise_N)
+      .def_readwrite("trials", &ExcitationOptions::trials)
+      .def("validate", &ExcitationOptions::Validate);
+
+  py::class_<ExcitationSummary>(m, "ExcitationSummary")
+      .def_readonly("usable", &ExcitationSummary::usable)
+      .def_readonly("message", &ExcitationSummary::message)
+      .def_readonly("warnings", &ExcitationSummary::warnings)
+      .def_readonly("trials_recorded", &ExcitationSummary::trials_recorded)
+      .def_readonly("peak_force_N", &ExcitationSummary::peak_force_N)
+      .def_readonly("peak_excursion_m", &ExcitationSummary::peak_excursion_m)
+      .def_readonly("saturated_fraction", &ExcitationSummary::saturated_fraction)
+      .def("brief_report", &ExcitationSummary::BriefReport);
+
+  py::class_<ExcitationRun>(m, "ExcitationRun", "records (one per trial), summary, device info.")
+      .def_readonly("records", &ExcitationRun::records)
+      .def_readonly("summary", &ExcitationRun::summary);
+
+  m.def(
+      "excitation_signal",
+      [](const ExcitationOptions& o, double period) {
+        return ToArray(sysid::ExcitationSignal(o, period));
+      },
+      py::arg("options"), py::arg("period"), "The excitation u_k [N] for sample period [s].");
+
+  m.def(
+      "run_excitation",
+      [](const std::string& uri, const ExcitationOptions& o, const std::string& calibration_dir) {
+        py::gil_scoped_release release;
+        DeviceOpenOptions open;
+        open.calibration_dir = calibration_dir;
+        std::unique_ptr<Device> device = OpenDevice(uri, open);
+        ExcitationRun run = sysid::RunExcitation(*device, o);
+        const DeviceInfo info = device->Info();
+        device->Shutdown();
+        py::gil_scoped_acquire acquire;
+        py::dict d;
+        d["uri"] = info.uri;
+        d["kind"] = info.kind;
+        d["name"] = info.name;
+        d["serial"] = info.serial;
+        d["firmware_version"] = info.firmware_version;
+        d["counts_per_m"] = info.counts_per_m;
+        d["max_force_N"] = info.max_force_N;
+        d["period_s"] = info.period_s;
+        return py::make_tuple(std::move(run), d);
+      },
+      py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
+      "Open the device at uri, play options.trials excitation trials in lockstep and\n"
+      "return (ExcitationRun, device_info dict).");
+}
+
+const Registrar kReg(40, "sysid", &InitSysid);
+
+}  // namespace
+}  // namespace hapticrig::bindings

@@ -1,0 +1,139 @@
+#pragma once
+/// @file
+/// The paced loop around LoopCore::Tick (read -> law -> safety -> write).
+///
+/// Clocks (ClockSource):
+///  - kHost: deadlines t_k = t_0 + k T on CLOCK_MONOTONIC, slept to with
+///    clock_nanosleep(TIMER_ABSTIME) (next += T, never a relative sleep). A tick
+///    that ends after the next deadline has overrun: the deadlines it covered
+///    get no tick and are counted in `overruns`, so ticks + overruns = N.
+///  - kDevice: the tick is the arrival of a fresh device report (Read blocks
+///    or polls until one arrives). Reports skipped by the device sequence are
+///    counted as overruns, so samples + overruns = reports elapsed: N, or more
+///    when the reports just before the N-th were lost and the first report
+///    to arrive is already past it (it is still a real tick, and logged).
+///    A Read that ends without a report (timeout, rejected report) is a tick
+///    too (logged, flagged, tick index = the next expected report), so
+///    ticks = samples + read_timeouts + protocol_errors.
+///  - kLockstep: no pacing, N ticks as fast as possible (the simulator).
+/// with N = round(duration_s · rate_hz).
+///
+/// The tick does no allocation, takes no lock, throws nothing and does no I/O:
+/// records go to the LogWriter's lock-free ring, statistics to preallocated
+/// histograms. On every way out (completion, instability, device error or
+/// disconnection, watchdog, SIGINT/SIGTERM, RequestStop) the device is sent
+/// zero force before Run returns; the caller then closes the log.
+///
+/// Optional real-time setup (SCHED_FIFO, mlockall, CPU affinity): a request
+/// that is not permitted prints one warning line saying what to change, and
+/// the loop carries on without it. The thread's timer slack is set to 1 ns for
+/// the run (restored after), so clock_nanosleep wakes at the deadline.
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "hapticrig/control/control_law.h"
+#include "hapticrig/device/device.h"
+#include "hapticrig/logging/log_writer.h"
+#include "hapticrig/loop/loop_core.h"
+#include "hapticrig/loop/loop_statistics.h"
+#include "hapticrig/safety/safety_monitor.h"
+
+namespace hapticrig {
+
+enum class ClockSource : std::uint8_t { kHost, kDevice, kLockstep };
+const char* ToString(ClockSource clock) noexcept;
+/// "host", "device" or "lockstep"; throws std::invalid_argument otherwise.
+ClockSource ParseClockSource(const std::string& name);
+
+enum class StopReason : std::uint8_t {
+  kCompleted,     ///< all N deadlines/reports done
+  kInterrupted,   ///< SIGINT / SIGTERM
+  kStopRequested, ///< RequestStop() from another thread
+  kInstability,   ///< the instability detector tripped
+  kDisconnected,  ///< the device went away
+  kDeviceError,   ///< protocol error, fault, refused or invalid command
+  kWatchdog,      ///< no fresh sample for watchdog_s
+};
+const char* ToString(StopReason reason) noexcept;
+
+struct RealtimeOptions {
+  int fifo_priority = 0;     ///< SCHED_FIFO priority 1..99; 0 = normal scheduling
+  bool lock_memory = false;  ///< mlockall(MCL_CURRENT | MCL_FUTURE)
+  int cpu = -1;              ///< pin the loop thread to this CPU; -1 = no pinning
+  bool print_warnings = true;///< print refused requests to stderr (one line each)
+};
+
+struct LoopOptions {
+  double rate_hz = 1000.0;             ///< loop rate [Hz], 250..10000 (lockstep: any > 0)
+  double duration_s = 10.0;            ///< run length [s]; N = round(duration_s · rate_hz)
+  ClockSource clock = ClockSource::kHost;
+  double watchdog_s = 0.1;             ///< stop if no fresh sample for this long [s]
+  /// A rejected (malformed) report is a tick without a fresh sample, with
+  /// zero force commanded for that tick (LoopCore); the run stops when more
+  /// than this many arrive in a row (0: stop on the first).
+  int max_consecutive_protocol_errors = 3;
+  bool handle_signals = true;          ///< SIGINT/SIGTERM stop the loop cleanly
+  /// CLOCK_MONOTONIC [ns] that logged host times count from; 0 = the loop start.
+  /// Put the same value in the log header so host times can be related to it.
+  std::int64_t time_origin_ns = 0;
+  bool enable_safety = true;           ///< run the SafetyMonitor between law and device
+  SafetyOptions safety;                ///< period_s is set from rate_hz
+  RealtimeOptions realtime;
+  /// Throws std::invalid_argument naming the bad field.
+  void Validate() const;
+};
+
+struct LoopSummary {
+  StopReason reason = StopReason::kCompleted;
+  std::string message;                 ///< one sentence on why the run ended
+  bool usable = false;                 ///< completed, or stopped on request, with force zeroed
+  std::uint64_t deadlines_planned = 0; ///< N
+  std::uint64_t deadlines_elapsed = 0; ///< deadlines (reports) that passed before the stop
+  std::uint64_t ticks = 0;             ///< ticks that ran (= records pushed)
+  std::uint64_t samples = 0;           ///< ticks that read a fresh sample
+  std::uint64_t overruns = 0;          ///< deadlines with no tick (device: skipped reports)
+  std::uint64_t late_ticks = 0;        ///< ticks that ended past the next deadline
+  std::uint64_t read_timeouts = 0;
+  std::uint64_t protocol_errors = 0;   ///< rejected reports (each zeroed the force once)
+  std::uint64_t saturated_ticks = 0;
+  std::uint64_t brake_ticks = 0;
+  std::uint64_t log_ring_dropped = 0;  ///< records the ring could not take
+  double elapsed_s = 0.0;              ///< wall time of the run [s]
+  double last_force_command_N = 0.0;   ///< force of the last tick before the final zero [N]
+  bool force_zeroed = false;           ///< SafeStop was sent at the end
+  std::vector<std::string> warnings;   ///< real-time requests that were refused
+  LoopStatistics statistics{1000000};
+  nlohmann::json ToJson() const;
+  std::string Report() const;          ///< multi-line end-of-run printout
+};
+
+class RealtimeLoop {
+ public:
+  /// `device` and `law` (and `log`, which may be null) must outlive the loop.
+  /// Throws std::invalid_argument for bad options.
+  RealtimeLoop(Device& device, ControlLaw& law, const LoopOptions& options,
+               LogWriter* log = nullptr);
+
+  /// Runs to the end (see the file comment). The device is configured and
+  /// activated if it is not yet; it is left active with zero force. Throws
+  /// only before the first tick (lifecycle errors).
+  LoopSummary Run();
+
+  /// Thread-safe, async-signal-safe: ends the run at the next tick.
+  void RequestStop() noexcept { stop_.store(true, std::memory_order_relaxed); }
+
+  const LoopOptions& options() const noexcept { return options_; }
+
+ private:
+  Device& device_;
+  ControlLaw& law_;
+  LoopOptions options_;
+  LogWriter* log_;
+  std::atomic<bool> stop_{false};
+};
+
+}  // namespace hapticrig

@@ -1,0 +1,208 @@
+#pragma once
+/// @file
+/// The nonlinear hybrid plant of the paper's Fig. 2(a), sampled.
+///
+/// Continuous part (device rigidly coupled to an optional human, Eq. 1 and 9):
+///
+///   (m + m_h) x'' + (b + b_h) x' + k_h (x - x_hand) + f_c = F_a(t - t_d) + F_ext(t)
+///
+/// with Coulomb friction f_c = c sgn(x') while sliding; at x' = 0 the mass
+/// sticks (f_c balances the net applied force) while |net applied force| <= c.
+/// The force the human exerts on the device is
+///   F_h = F_ext - m_h x'' - b_h x' - k_h (x - x_hand).
+///
+/// Discrete part: the actuator command is saturated to ±max_force, held (ZOH)
+/// from the instant it is set and delayed by t_d (an integer number of samples
+/// exactly; a fractional remainder splits the sample). The position is
+/// quantized by the encoder of Fig. 3 (see QuantizePosition).
+///
+/// Integration is exact: between friction events the dynamics are linear with
+/// constant input and are propagated with the closed form / matrix exponential,
+/// so with c = 0 the sampled states equal the ZOH-equivalent discrete model of
+/// Eq. 10 to rounding. Friction events (the instant the velocity reaches zero)
+/// are solved in closed form: without a hand spring t* = (M/β) log(1 - β v/f);
+/// with one (k_h > 0) the first zero of the damped-oscillator velocity
+/// e^{-σt}[v cos(rt) + (a - σv) sin(rt)/r] (cosh/sinh when overdamped) by
+/// atan/atanh. Optionally (PlantOptions::event_tolerance_s > 0) coupled events
+/// are instead bracketed on event_substeps sub-intervals and refined by the
+/// Illinois method to that width: an independent check of the closed form and
+/// the speed/accuracy knob measured in cpp/bench/plant_bench.cc.
+///
+/// A scene computes only what it needs: the code path (spring or not,
+/// friction or not, delay integer / fractional / none) is chosen once at
+/// construction; no human means F_h is not computed; Δ = 0 means no
+/// quantization.
+#include <cstdint>
+#include <vector>
+
+#include "hapticrig/model/device_model.h"
+
+namespace hapticrig {
+
+/// The human of Eq. (1), rigidly coupled to the device, plus an exogenous
+/// (volitional) force. All zero (the default) means nobody touches the device.
+struct HumanCoupling {
+  double m_h_kg = 0.0;             ///< hand mass m_h [kg], >= 0
+  double b_h_Ns_per_m = 0.0;       ///< hand damping b_h [N s/m], >= 0
+  double k_h_N_per_m = 0.0;        ///< hand stiffness k_h [N/m], >= 0
+  double hand_position_m = 0.0;    ///< rest position x_hand of the hand spring [m]
+  double force_N = 0.0;            ///< exogenous force F_ext [N], constant
+  /// Per-sample exogenous force [N]: entry i is held over [iT, (i+1)T) and
+  /// replaces force_N; after the last entry the last value is held.
+  std::vector<double> force_schedule_N;
+
+  /// True when any impedance or force is present.
+  bool present() const;
+  /// Throws std::invalid_argument naming the bad field and value.
+  void Validate() const;
+};
+
+/// Everything physical about a simulated scene.
+struct PlantParameters {
+  double m_kg = 0.1;            ///< device mass m [kg], > 0
+  double b_Ns_per_m = 0.0;      ///< device viscous damping b [N s/m], >= 0
+  double c_N = 0.0;             ///< Coulomb friction c [N], >= 0
+  double delta_m = 0.0;         ///< encoder resolution Δ [m], >= 0 (0: ideal sensor)
+  double kappa = 0.5;           ///< encoder initialization κ of Fig. 3, in [0, 1]
+  double T_s = 0.001;           ///< sample period T [s], > 0
+  double td_s = 0.0;            ///< actuator delay t_d [s], >= 0
+  double max_force_N = 0.0;     ///< actuator saturation [N]; 0 means unlimited
+  HumanCoupling human;          ///< who touches the device
+  double x0_m = 0.0;            ///< initial position [m]
+  double v0_m_s = 0.0;          ///< initial velocity [m/s]
+
+  /// m, b, c, Δ, T, t_d and max_force from a device model; κ = 0.5, no human.
+  static PlantParameters FromModel(const DeviceModel& model);
+  /// Throws std::invalid_argument naming the bad value ("kappa must be in
+  /// [0, 1], got 1.5").
+  void Validate() const;
+};
+
+/// Speed/accuracy knobs of the integrator.
+struct PlantOptions {
+  /// With a hand spring (k_h > 0): 0 (default) locates velocity zeros in
+  /// closed form, exactly; > 0 brackets them on event_substeps sub-intervals
+  /// and refines them by the Illinois method to this width [s]. Uncoupled
+  /// events are always exact.
+  double event_tolerance_s = 0.0;
+  /// Sub-intervals per integration interval for bracketing (only with
+  /// event_tolerance_s > 0). Velocity zeros of the coupled oscillator are
+  /// π/ω_d apart, so a pair inside one sub-interval (missed) needs
+  /// T/event_substeps > π/ω_d. >= 1.
+  int event_substeps = 2;
+
+  void Validate() const;
+};
+
+/// Encoder of Fig. 3: counts = floor(x/Δ + κ), x̂ = Δ·counts. The error
+/// x̂ - x lies in [(κ-1)Δ, κΔ): κ = 0 truncates (x̂ <= x), κ = 1 rounds up,
+/// κ = 0.5 rounds to nearest; crossing the count boundary at x = (j - κ)Δ
+/// switches the error between κΔ and (κ-1)Δ as in the paper's Section V-C2.
+std::int64_t QuantizePosition(double x_m, double delta_m, double kappa) noexcept;
+
+/// The sampled plant. Not thread-safe; the tick methods are noexcept and do
+/// not allocate.
+class Plant {
+ public:
+  explicit Plant(const PlantParameters& params, const PlantOptions& options = PlantOptions{});
+
+  /// Back to t = 0 at (x0, v0) of the parameters, zero command, empty delay line.
+  void Reset();
+  /// Back to t = 0 at the given state (the parameters' x0, v0 are unchanged).
+  /// Throws std::invalid_argument for a non-finite state.
+  void ResetTo(double x_m, double v_m_s);
+
+  /// Actuator command [N] held (ZOH) from now until the next call; saturated
+  /// to ±max_force. A non-finite value is replaced by 0.
+  void SetCommand(double force_N) noexcept;
+  /// Exogenous human force [N] from the next interval on (replaces the schedule).
+  void SetHumanForce(double force_N) noexcept;
+  /// Rest position of the hand spring [m] from the next interval on.
+  void SetHandPosition(double x_m) noexcept;
+
+  /// Advances the plant by one sample period T.
+  void Advance() noexcept;
+
+  double time_s() const noexcept { return static_cast<double>(sample_) * T_; }
+  std::uint64_t sample_index() const noexcept { return sample_; }
+  double position_m() const noexcept { return x_; }
+  double velocity_m_s() const noexcept { return v_; }
+  /// True while the mass is stuck by Coulomb friction (velocity exactly 0).
+  bool stuck() const noexcept { return friction_ && v_ == 0.0; }
+  /// Encoder counts (0 when Δ = 0).
+  std::int64_t encoder_counts() const noexcept;
+  /// Quantized position x̂ [m] (x itself when Δ = 0).
+  double measured_position_m() const noexcept;
+  /// Force the human exerts on the device at time_s() [N] (left limit:
+  /// with the forces of the interval that ended there); 0 without a human.
+  double human_force_N() const noexcept { return human_force_; }
+  /// The held actuator command after saturation [N].
+  double command_N() const noexcept { return command_; }
+  /// Number of friction events (stick or reversal) so far.
+  std::uint64_t friction_events() const noexcept { return events_; }
+  /// Energy dissipated by Coulomb friction since Reset [J] (c times the path
+  /// length while sliding; exact).
+  double friction_work_J() const noexcept { return friction_work_; }
+
+  const PlantParameters& parameters() const noexcept { return p_; }
+  const PlantOptions& options() const noexcept { return opt_; }
+
+  /// Linear propagator over a fixed length h: [x; v] <- P [x; v] + g f for a
+  /// constant force f [N] (friction, actuator, human and spring preload summed).
+  struct Propagator {
+    double p11 = 1, p12 = 0, p21 = 0, p22 = 1, g1 = 0, g2 = 0;
+    double h = 0;
+  };
+
+ private:
+  using AdvanceFn = void (Plant::*)() noexcept;
+  template <bool kSpring, bool kFriction, int kDelay>
+  void AdvanceImpl() noexcept;
+  template <bool kSpring, bool kFriction>
+  void Interval(double f, const Propagator& full, const Propagator& sub) noexcept;
+  template <bool kSpring>
+  void SlideAnyLength(double f, double length) noexcept;
+  void ComputeHumanForce(double f_last) noexcept;
+  double ExternalForce() const noexcept;
+  Propagator MakePropagator(double h) const;
+  // Closed form from (x, v) over time t with constant force f (friction included).
+  double VelocityAt(double x, double v, double f, double t) const noexcept;
+  void StateAt(double* x, double* v, double f, double t) const noexcept;
+  // Local time of the first velocity zero in (0, len] for a coupled slide, or -1.
+  double LocateZeroCoupled(double x, double v, double f, double len, double s) const noexcept;
+  // Closed-form first velocity zero t > 0 of a coupled slide (infinity if none).
+  double FirstZeroCoupled(double x, double v, double f) const noexcept;
+  template <bool kBracketed>
+  void CoupledFriction(double f, const Propagator& full, const Propagator& sub) noexcept;
+
+  PlantParameters p_;
+  PlantOptions opt_;
+  AdvanceFn advance_ = nullptr;
+
+  // Derived constants.
+  double T_ = 0, M_ = 0, beta_ = 0, k_ = 0, c_ = 0;
+  double inv_M_ = 0, a_ = 0;  // 1/M, β/M
+  double sigma_ = 0, omega2_ = 0, delta2_ = 0;  // coupled: σ = β/2M, ω² = k/M, δ = σ² - ω²
+  double r_ = 0;                   // sqrt(|δ|)
+  bool bracketed_ = false;         // coupled events by Illinois (event_tolerance_s > 0)
+  bool one_zero_per_interval_ = true;  // T r < π or overdamped: sign test suffices
+  bool friction_ = false, human_ = false;
+  int delay_k_ = 0;
+  double delay_frac_ = 0;  // fractional part of t_d/T, in [0, 1)
+  Propagator full_, sub_, first_, first_sub_, second_, second_sub_;
+
+  // State.
+  double x_ = 0, v_ = 0;
+  std::uint64_t sample_ = 0;
+  double command_ = 0;
+  std::vector<double> history_;  // delay line of held commands, size k + 2
+  std::size_t head_ = 0;         // index of the newest entry
+  double ext_force_ = 0;
+  bool ext_override_ = false;
+  double hand_position_ = 0;
+  double human_force_ = 0;
+  double friction_work_ = 0;
+  std::uint64_t events_ = 0;
+};
+
+}  // namespace hapticrig

@@ -1,0 +1,94 @@
+#pragma once
+/// @file
+/// Open-loop excitation for identification, played through the Device
+/// interface in lockstep (Read -> Write per tick) and recorded.
+///
+/// Commanded force per tick k (after reading x̂_k):
+///   F_k = sat( u_k + F_centre(x̂_k) ),   sat = clip to ±max_force,
+/// where u_k is the excitation signal (chirp, multisine or PRBS, amplitude A,
+/// tapered in and out) and F_centre a gentle centring policy that keeps the
+/// device inside ±position_range_m of where the trial started (x_ref):
+///   d = x̂_k - x_ref,
+///   F_centre = -K_c d - K_w (|d| - 0.7 R)₊ sgn(d)   (K_w = 20 K_c, soft wall).
+/// Both use only the measured position, and the *commanded* F_k (their sum,
+/// after saturation) is what is recorded and what the fit sees, so the
+/// centring is accounted for in the fit exactly like the excitation.
+/// A trial that still leaves ±R is stopped with an error.
+///
+/// Signals (t from the start of the trial, D = duration, taper w(t) a raised
+/// cosine of length taper_s at both ends):
+///   chirp:     u = A w(t) sin(φ(t)), instantaneous frequency f(t) sweeping
+///              f_start -> f_stop, linearly or exponentially in time.
+///   multisine: u = A w(t) Σ_j a sin(2π f_j t + φ_j), f_j = j/D on a log grid
+///              of num_tones tones in [f_start, f_stop], Schroeder phases,
+///              scaled so max |Σ| = 1.
+///   PRBS:      u = ±A w(t), a maximum-length 15-bit LFSR sequence clocked at
+///              f_stop (its power is flat up to about 0.4 f_stop).
+/// A rest of rest_s (zero excitation, centring on) separates the trials and
+/// is not recorded.
+///
+/// Optional force noise: force_noise_N > 0 adds white Gaussian noise of that
+/// standard deviation to the force actually written, *not* to the record: an
+/// actuator disturbance the fit is not told about, for devices whose
+/// simulation has no noise of its own.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "hapticrig/device/device.h"
+#include "hapticrig/sysid/fit.h"
+
+namespace hapticrig::sysid {
+
+enum class ExcitationKind : std::uint8_t { kChirp = 0, kMultisine = 1, kPrbs = 2 };
+const char* ToString(ExcitationKind kind) noexcept;
+/// "chirp", "multisine" or "prbs"; anything else throws std::invalid_argument.
+ExcitationKind ExcitationKindFromString(const std::string& name);
+
+struct ExcitationOptions {
+  ExcitationKind kind = ExcitationKind::kChirp;
+  double duration_s = 10.0;        ///< recorded length of each trial [s]
+  double amplitude_N = 0.5;        ///< excitation amplitude A [N]
+  double f_start_Hz = 2.0;         ///< band start [Hz]
+  double f_stop_Hz = 20.0;         ///< band end [Hz] (PRBS clock)
+  bool logarithmic_sweep = true;   ///< chirp: exponential (true) or linear sweep
+  double taper_s = 0.5;            ///< raised-cosine taper at both ends [s]
+  int num_tones = 24;              ///< multisine tones
+  std::uint64_t seed = 1;          ///< PRBS start state / noise seed
+  double rest_s = 1.0;             ///< rest between trials [s] (not recorded)
+  double centring_stiffness_N_per_m = 2.0;  ///< K_c [N/m], 0 disables centring
+  double position_range_m = 0.1;   ///< R: allowed |x̂ - x_ref| [m]
+  double max_force_N = 0.0;        ///< clip [N]; 0: the device's limit (or none)
+  double force_noise_N = 0.0;      ///< unrecorded actuator noise 1σ [N]
+  int trials = 1;                  ///< repeated trials
+
+  void Validate() const;
+};
+
+/// The excitation signal u_k for k = 0 .. round(duration/period) - 1 [N].
+std::vector<double> ExcitationSignal(const ExcitationOptions& options, double period_s);
+
+/// Summary of a run (Ceres style).
+struct ExcitationSummary {
+  bool usable = false;
+  std::string message;
+  std::vector<std::string> warnings;
+  int trials_recorded = 0;
+  double peak_force_N = 0.0;           ///< max |F| written
+  double peak_excursion_m = 0.0;       ///< max |x̂ - x_ref|
+  double saturated_fraction = 0.0;     ///< samples clipped at max_force
+  std::string BriefReport() const;
+};
+
+struct ExcitationRun {
+  std::vector<IdentificationRecord> records;  ///< one per trial
+  ExcitationSummary summary;
+};
+
+/// Plays options.trials trials through `device` in lockstep and records them.
+/// The device is configured and activated if needed and deactivated at the
+/// end (also on error). Throws std::runtime_error when the device fails
+/// (read/write status other than ok/timeout) or leaves the position range.
+ExcitationRun RunExcitation(Device& device, const ExcitationOptions& options);
+
+}  // namespace hapticrig::sysid

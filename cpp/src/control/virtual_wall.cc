@@ -1,0 +1,60 @@
+#include "hapticrig/control/virtual_wall.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "hapticrig/common/check.h"
+
+namespace hapticrig {
+
+void VirtualWallParameters::Validate() const {
+  contact.Validate();
+  if (!std::isfinite(wall_position_m)) {
+    ThrowInvalid("wall position must be finite, got ", wall_position_m, " m");
+  }
+  if (direction != 1 && direction != -1) {
+    ThrowInvalid("wall direction must be +1 (wall at x > x_w) or -1 (x < x_w), got ", direction);
+  }
+}
+
+namespace {
+const VirtualWallParameters& Checked(const VirtualWallParameters& p) {
+  p.Validate();
+  return p;
+}
+}  // namespace
+
+VirtualWall::VirtualWall(const VirtualWallParameters& params)
+    : p_(Checked(params)),
+      s_(params.direction),
+      damped_(params.contact.B_Ns_per_m != 0.0),
+      filter_(params.contact.T_s, params.contact.f0_Hz, damped_ ? params.contact.n : 0),
+      delay_(params.contact.k) {}
+
+double VirtualWall::Update(double x_hat_m) noexcept {
+  if (damped_) v_hat_ = filter_.Update(x_hat_m);
+  const double p = s_ * (x_hat_m - p_.wall_position_m);
+  double u = 0.0;
+  if (p > 0.0) {
+    u = p_.contact.K_N_per_m * p + (damped_ ? p_.contact.B_Ns_per_m * s_ * v_hat_ : 0.0);
+    u = std::max(u, 0.0);
+  }
+  return -s_ * delay_.Push(u);
+}
+
+void VirtualWall::Reset() noexcept {
+  filter_.Reset();
+  delay_.Reset();
+  v_hat_ = 0.0;
+}
+
+double VirtualWall::velocity_estimate_m_s() const noexcept {
+  return damped_ ? v_hat_ : std::numeric_limits<double>::quiet_NaN();
+}
+
+std::vector<double> VirtualWall::ImpulseResponse(std::size_t n) const {
+  return SpringDamperLaw(p_.contact).ImpulseResponse(n);
+}
+
+}  // namespace hapticrig

@@ -1,0 +1,185 @@
+"""Boundary curves in the K-B plane (Figs. 7, 9, 10, 13, 14, 17, 18) as arrays and PNG plots.
+
+For a filter (f0, n) each curve is K_max(B) of one condition: uncoupled
+stability (21), sampled-data passivity (13), quantization-error passivity (44),
+no malicious-touch (52) and no uncoupled (53) limit cycles, and optionally
+coupled stability with given human impedances (Fig. 10). Regions lie *under*
+the curves. :func:`region_envelope` gives Fig. 7: for each B, the largest K in
+a region over a grid of cut-offs and orders.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .passivity import DEFAULT_N_THETA, passivity_k_interval
+from .plant import HumanImpedance
+from .quantization import malicious_k_max, quantization_passive_k_max, uncoupled_lc_k_max
+from .regions import parse_region
+from .search import PAPER_GRID, SearchGrid, _grid_k_stab, _grid_passive_hi, _grid_quant_hi
+from .stability import DEFAULT_TOLERANCES, coupled_k_max, uncoupled_k_max
+
+__all__ = [
+    "BoundaryCurves",
+    "boundary_curves",
+    "plot_boundaries",
+    "plot_region_envelope",
+    "region_envelope",
+]
+
+
+class BoundaryCurves(NamedTuple):
+    """K_max [N/m] of each condition against B [Ns/m] for one filter.
+
+    Attributes
+    ----------
+    B : numpy.ndarray
+    uncoupled_stability, sampled_data_passivity, quantization_passivity,
+    malicious_touch, uncoupled_limit_cycles : numpy.ndarray
+    coupled : dict of str to numpy.ndarray
+        Coupled-stability K_max per named human impedance.
+    f0 : float or None
+    n : int
+    convention : str
+    """
+
+    B: np.ndarray
+    uncoupled_stability: np.ndarray
+    sampled_data_passivity: np.ndarray
+    quantization_passivity: np.ndarray
+    malicious_touch: np.ndarray
+    uncoupled_limit_cycles: np.ndarray
+    coupled: dict[str, np.ndarray]
+    f0: float | None
+    n: int
+    convention: str
+
+
+def boundary_curves(
+    model,
+    f0: float | None,
+    n: int,
+    B: Sequence[float] | np.ndarray,
+    *,
+    humans: dict[str, HumanImpedance] | None = None,
+    convention: str = "abs",
+    n_theta: int = DEFAULT_N_THETA,
+) -> BoundaryCurves:
+    """K-B boundary curves for one filter (f0 [Hz], n) over damping values ``B`` [Ns/m]."""
+    Bs = np.asarray(B, dtype=float)
+    unc = np.array([uncoupled_k_max(model, b, f0, n) for b in Bs])
+    pas = np.array([passivity_k_interval(model, b, f0, n, n_theta)[1] for b in Bs])
+    qp = np.array([quantization_passive_k_max(model, b, f0, n) for b in Bs])
+    mal = np.array([malicious_k_max(model, b, f0, n, convention) for b in Bs])
+    ulc = np.array([uncoupled_lc_k_max(model, b, f0, n, convention) for b in Bs])
+    cpl = {
+        name: np.array([coupled_k_max(model, b, f0, n, h) for b in Bs])
+        for name, h in (humans or {}).items()
+    }
+    nn = 0 if f0 is None else int(n)
+    return BoundaryCurves(Bs, unc, pas, qp, mal, ulc, cpl, f0, nn, convention)
+
+
+def region_envelope(
+    model,
+    regions: Sequence[str] = ("A1", "B1", "B2"),
+    B: Sequence[float] | None = None,
+    f0: Sequence[float] | None = None,
+    orders: Sequence[int] = (1, 2, 3, 4),
+) -> dict[str, np.ndarray]:
+    """For each B, the largest K in each region over the f0 grid and the orders (Fig. 7).
+
+    Uses the grid bounds of the search (exact for the stability and quantization
+    limits; passivity to the resolution of a 512-point frequency grid).
+    """
+    Bs = np.asarray(PAPER_GRID.B if B is None else B, dtype=float)
+    fs = np.asarray(PAPER_GRID.f0 if f0 is None else f0, dtype=float)
+    grid = SearchGrid(Bs, fs)
+    out = {"B": Bs}
+    kst = {n: _grid_k_stab(model, grid, n, DEFAULT_TOLERANCES) for n in orders}
+    kpas = None
+    for region in regions:
+        stab, quant, conv = parse_region(region)
+        env = np.zeros(Bs.size)
+        for n in orders:
+            s = kst[n]
+            if stab == "A":
+                if kpas is None:
+                    kpas = {nn: _grid_passive_hi(model, grid, nn, 512) for nn in orders}
+                s = np.minimum(s, np.maximum(kpas[n], 0.0))
+            elif stab == "C":
+                raise ValueError("region_envelope plots the stable regions A* and B* only")
+            qh = _grid_quant_hi(model, grid, n, conv)
+            val = np.minimum(s, qh[quant]) if quant < 4 else s
+            env = np.maximum(env, np.max(val, axis=1))
+        out[region] = env
+    return out
+
+
+def _axes():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120)
+    return plt, fig, ax
+
+
+def plot_boundaries(curves: BoundaryCurves, out: str | Path, title: str = "") -> Path:
+    """Write the K-B boundary curves as a PNG (regions under the curves)."""
+    plt, fig, ax = _axes()
+    series = [
+        ("uncoupled stability (21)", curves.uncoupled_stability, "k-"),
+        ("sampled-data passivity (13)", curves.sampled_data_passivity, "b--"),
+        ("quantization-error passivity (44)", curves.quantization_passivity, "g-"),
+        (f"no malicious-touch LC (52, {curves.convention})", curves.malicious_touch, "m-."),
+        (f"no uncoupled LC (53, {curves.convention})", curves.uncoupled_limit_cycles, "r:"),
+    ]
+    series += [(f"coupled: {k}", val, "-") for k, val in curves.coupled.items()]
+    top = 0.0
+    for label, y, style in series:
+        y = np.where(np.isfinite(y), y, np.nan)
+        ax.plot(y, curves.B, style, label=label)
+        if np.any(np.isfinite(y)):
+            top = max(top, float(np.nanmax(y)))
+    ax.set_xlabel("virtual stiffness K [N/m]")
+    ax.set_ylabel("virtual damping B [Ns/m]")
+    filt = "no filter" if curves.f0 is None else f"f0 = {curves.f0:g} Hz, n = {curves.n}"
+    ax.set_title(title or f"K-B boundaries ({filt}); regions lie toward K = 0")
+    ax.set_xlim(0.0, 1.05 * top if top > 0 else 1.0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    out = Path(out)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def plot_region_envelope(env: dict[str, np.ndarray], out: str | Path, title: str = "") -> Path:
+    """Write the Fig. 7-style region envelopes as a PNG."""
+    plt, fig, ax = _axes()
+    top = 0.0
+    for name, y in env.items():
+        if name == "B":
+            continue
+        ax.plot(y, env["B"], "-o", ms=2.5, label=name)
+        top = max(top, float(np.max(y)) if y.size else 0.0)
+        i = int(np.argmax(y))
+        ax.annotate(f"{name}: {y[i]:.0f} N/m", (y[i], env["B"][i]), fontsize=7)
+    ax.set_xlabel("virtual stiffness K [N/m]")
+    ax.set_ylabel("virtual damping B [Ns/m]")
+    ax.set_title(title or "Largest K per region over the filter grid (regions lie toward K = 0)")
+    ax.set_xlim(0.0, 1.15 * top if top > 0 else 1.0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    out = Path(out)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out

@@ -1,0 +1,119 @@
+"""``hapticrig identify``: excite a device, fit m, b, c, print Table IV, write the model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..identify import identify, make_excitation_options
+
+__all__ = ["register"]
+
+EPILOG = """examples:
+  hapticrig identify --trials 10 --objective both
+  hapticrig identify --device "sim://phantom?delta=0.0015" --out calibration/coarse/model.json
+  hapticrig identify --excitation prbs --duration 5 --trials 3 --json
+
+The fit is a multiple-shooting output-error fit (Ceres) of
+m x'' + b x' + c sgn(x') = F(t - td); the table gives the mean and standard
+deviation over trials of each objective (the paper's Table IV). The model file
+takes the means and the standard deviations over trials of --model-objective.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "identify",
+        help="identify m, b, c of a device from excitation trials (Table IV)",
+        description="Excite a device open loop through its interface, fit m, b and c "
+        "to every trial with the l2 and/or l1 objective, print the mean and sigma over "
+        "trials, and write the model file.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--device", default="sim://phantom", help="device URI (default sim://phantom)")
+    p.add_argument("--trials", type=int, default=10, help="number of trials (default 10)")
+    p.add_argument("--objective", choices=("l2", "l1", "both"), default="both")
+    p.add_argument("--duration", type=float, default=10.0, help="trial length [s] (default 10)")
+    p.add_argument("--excitation", choices=("chirp", "multisine", "prbs"), default="chirp")
+    p.add_argument("--amplitude", type=float, default=0.5, help="excitation amplitude [N]")
+    p.add_argument(
+        "--band", type=float, nargs=2, default=(2.0, 20.0), metavar=("F0", "F1"), help="band [Hz]"
+    )
+    p.add_argument("--rest", type=float, default=1.0, help="rest between trials [s]")
+    p.add_argument("--position-range", type=float, default=0.1, help="allowed excursion [m]")
+    p.add_argument("--max-force", type=float, default=0.0, help="force clip [N] (0: device)")
+    p.add_argument(
+        "--force-noise",
+        type=float,
+        default=0.0,
+        help="unrecorded actuator noise 1 sigma [N] added to the written force (simulation)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="excitation / bootstrap seed")
+    g = p.add_argument_group("fit")
+    g.add_argument("--segment-length", type=float, default=0.0, help="segment [s] (0: auto)")
+    g.add_argument("--substeps", type=int, default=2, help="integration substeps per sample")
+    g.add_argument("--epsilon", type=float, default=0.0, help="friction smoothing [m/s] (0: auto)")
+    g.add_argument("--delay", type=float, default=0.0, help="known loop delay td [s]")
+    g.add_argument("--estimate-delay", action="store_true", help="estimate td from the data")
+    g.add_argument("--max-delay", type=float, default=0.01, help="largest td estimated [s]")
+    g.add_argument("--bootstrap", type=int, default=0, help="segment-bootstrap refits per fit")
+    p.add_argument("--out", type=Path, default=None, help="write the model file here")
+    p.add_argument("--name", default=None, help="model name (default: the --out directory)")
+    p.add_argument("--model-objective", choices=("l2", "l1"), default="l2")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    eo = make_excitation_options(
+        kind=args.excitation,
+        duration=args.duration,
+        trials=args.trials,
+        amplitude=args.amplitude,
+        band=tuple(args.band),
+        rest=args.rest,
+        force_noise=args.force_noise,
+        position_range=args.position_range,
+        max_force=args.max_force,
+        seed=args.seed,
+    )
+    fit = {
+        "segment_length": args.segment_length,
+        "substeps": args.substeps,
+        "epsilon": args.epsilon,
+        "delay": args.delay,
+        "estimate_delay": args.estimate_delay,
+        "max_delay": args.max_delay,
+        "bootstrap": args.bootstrap,
+        "seed": args.seed,
+    }
+    report = identify(args.device, objective=args.objective, excitation_options=eo, fit_options=fit)
+    model_objective = args.model_objective
+    if model_objective not in report.results:
+        model_objective = next(iter(report.results))
+    if args.out is not None:
+        name = args.name or args.out.parent.name or "device"
+        model = report.model(model_objective, name=name)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        model.save(str(args.out))
+    if args.json:
+        print(json.dumps(report.to_json(), indent=2))
+    else:
+        print(f"{report.device_info.get('name', args.device)} ({args.device})")
+        print(
+            f"{args.trials} trials of {args.duration:g} s {args.excitation}: "
+            f"{report.excitation['summary']}"
+        )
+        print()
+        print(report.table())
+        print()
+        print(report.details())
+        print(
+            f"\nfit time {report.fit_seconds:.2f} s for {len(report.records)} trials "
+            f"x {len(report.results)} objective(s)"
+        )
+        if args.out is not None:
+            print(f"wrote {args.out} ({model_objective} model)")
+    return 0

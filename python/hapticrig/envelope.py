@@ -1,0 +1,310 @@
+"""The safe-gains envelope file (``gains.json``, schema ``hapticrig.gains_envelope/1``).
+
+The envelope says which spring-damper gains (paper Eq. 15: stiffness K, damping B,
+low-pass cut-off f0 and filter order n) the real-time loop may render on one device
+model. ``hapticrig run`` refuses gains outside it unless ``--unsafe`` is given.
+
+File layout (all SI units, names carry them)::
+
+    {
+      "schema": "hapticrig.gains_envelope/1",
+      "device_model": {...},            # the DeviceModel dict (model.json contents)
+      "model_hash": "sha256:<hex>",     # of the model's physical parameters, see model_hash()
+      "criterion": "uncoupled stability (Eq. 22)",
+      "margin": 0.8,                    # default fraction of the predicted limit allowed
+      "regions": [
+        {
+          "name": "n2-f0_50-200",
+          "n": 2,                       # filter order (exact match)
+          "f0_Hz": [50.0, 200.0],       # closed interval of cut-off frequencies
+          "B_Ns_per_m": [0.0, 1.0],     # closed interval of virtual damping
+          "K_N_per_m": [0.0, 888.5],    # allowed stiffness = margin * min predicted K_max
+          "margin": 0.8,
+          "stability_limit_N_per_m": 1110.6,    # min predicted K_max over the cell
+          "predictions": [{"B_Ns_per_m": .., "f0_Hz": .., "K_max_N_per_m": ..}, ...]
+        }
+      ],
+      "provenance": {"tool": .., "created_utc": .., "method": .., ...}
+    }
+
+Gains are inside the envelope when some region has the same ``n``, contains ``f0``
+and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. A region's K limit must come
+from a prediction evaluated over the whole cell (:func:`build_envelope` takes the
+minimum of ``hapticrig.analysis.uncoupled_k_max`` over a grid including the corners).
+The model hash ties the envelope to the device: it is the SHA-256 of the canonical
+JSON (sorted keys, no spaces) of ``{m_kg, b_Ns_per_m, c_N, delta_m, T_s, td_s,
+max_force_N}``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "SCHEMA",
+    "EnvelopeCheck",
+    "EnvelopeError",
+    "GainsOutsideEnvelope",
+    "build_envelope",
+    "check_gains",
+    "load_envelope",
+    "model_hash",
+    "save_envelope",
+]
+
+SCHEMA = "hapticrig.gains_envelope/1"
+_PHYSICAL = ("m_kg", "b_Ns_per_m", "c_N", "delta_m", "T_s", "td_s", "max_force_N")
+
+
+class EnvelopeError(ValueError):
+    """The envelope file is malformed (the message names the field)."""
+
+
+class GainsOutsideEnvelope(ValueError):
+    """The requested gains are outside the safe-gains envelope."""
+
+
+def _model_dict(model: Any) -> dict[str, Any]:
+    return model if isinstance(model, dict) else model.to_dict()
+
+
+def model_hash(model: Any) -> str:
+    """``"sha256:<hex>"`` of a model's physical parameters (DeviceModel or its dict)."""
+    d = _model_dict(model)
+    physical = {k: float(d.get(k, 0.0)) for k in _PHYSICAL}
+    text = json.dumps(physical, sort_keys=True, separators=(",", ":"))
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
+
+
+def _interval(region: dict[str, Any], key: str, where: str) -> tuple[float, float]:
+    value = region.get(key)
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(x, int | float) for x in value)
+        or not value[0] <= value[1]
+    ):
+        raise EnvelopeError(f"{where}: '{key}' must be [low, high] with low <= high, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate an envelope file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    EnvelopeError
+        If the schema, a region field or the model hash is wrong.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise EnvelopeError(f"{path}: not valid JSON: {exc}") from exc
+    if data.get("schema") != SCHEMA:
+        raise EnvelopeError(f"{path}: schema must be '{SCHEMA}', got {data.get('schema')!r}")
+    if not isinstance(data.get("device_model"), dict):
+        raise EnvelopeError(f"{path}: 'device_model' must be the model dict")
+    if data.get("model_hash") != model_hash(data["device_model"]):
+        raise EnvelopeError(
+            f"{path}: model_hash {data.get('model_hash')!r} does not match its device_model "
+            f"({model_hash(data['device_model'])}); the file was edited or is corrupt"
+        )
+    regions = data.get("regions")
+    if not isinstance(regions, list) or not regions:
+        raise EnvelopeError(f"{path}: 'regions' must be a non-empty list")
+    for i, r in enumerate(regions):
+        where = f"{path}: regions[{i}]"
+        if not isinstance(r.get("n"), int) or r["n"] < 0:
+            raise EnvelopeError(f"{where}: 'n' must be an integer >= 0, got {r.get('n')!r}")
+        for key in ("f0_Hz", "B_Ns_per_m", "K_N_per_m"):
+            _interval(r, key, where)
+        margin = r.get("margin", data.get("margin"))
+        if not isinstance(margin, int | float) or not 0 < margin <= 1:
+            raise EnvelopeError(f"{where}: 'margin' must be in (0, 1], got {margin!r}")
+    data["_path"] = str(path)
+    return data
+
+
+@dataclass(frozen=True)
+class EnvelopeCheck:
+    """Result of checking gains against an envelope.
+
+    Attributes
+    ----------
+    inside : bool
+        True when the gains (and the device model, if known) are allowed.
+    violations : list of str
+        One sentence per exceeded limit (empty when inside).
+    region : str or None
+        Name of the region the gains fall in (None if none matched).
+    limit_K_N_per_m : float or None
+        Allowed stiffness range top of that region [N/m].
+    """
+
+    inside: bool
+    violations: list[str]
+    region: str | None
+    limit_K_N_per_m: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (for the log header)."""
+        return dict(self.__dict__)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def check_gains(
+    envelope: dict[str, Any],
+    K: float,
+    B: float,
+    f0: float,
+    n: int,
+    *,
+    device_model: Any | None = None,
+) -> EnvelopeCheck:
+    """Check gains K [N/m], B [Ns/m], f0 [Hz], n against a loaded envelope.
+
+    ``device_model`` (DeviceModel or dict), when the device's model is known, must
+    have the envelope's model hash; a mismatch is a violation naming the fields
+    that differ.
+    """
+    violations: list[str] = []
+    env_model = envelope["device_model"]
+    if device_model is not None:
+        dm = _model_dict(device_model)
+        if model_hash(dm) != envelope["model_hash"]:
+            diffs = ", ".join(
+                f"{k} {_fmt(float(env_model.get(k, 0.0)))} vs {_fmt(float(dm.get(k, 0.0)))}"
+                for k in _PHYSICAL
+                if float(env_model.get(k, 0.0)) != float(dm.get(k, 0.0))
+            )
+            violations.append(
+                f"the envelope is for device model '{env_model.get('name', '')}' "
+                f"({envelope['model_hash'][:19]}), not the device's model "
+                f"'{dm.get('name', '')}' ({model_hash(dm)[:19]}): {diffs} (envelope vs device)"
+            )
+    regions = envelope["regions"]
+    same_n = [r for r in regions if r["n"] == n]
+    if not same_n:
+        orders = sorted({r["n"] for r in regions})
+        violations.append(f"n = {n} is outside the envelope: it allows n in {orders}")
+        return EnvelopeCheck(False, violations, None, None)
+    with_f0 = [r for r in same_n if r["f0_Hz"][0] <= f0 <= r["f0_Hz"][1]]
+    if not with_f0:
+        spans = ", ".join(f"[{_fmt(r['f0_Hz'][0])}, {_fmt(r['f0_Hz'][1])}]" for r in same_n)
+        violations.append(
+            f"f0 = {_fmt(f0)} Hz is outside the envelope for n = {n}: allowed f0 in {spans} Hz"
+        )
+        return EnvelopeCheck(False, violations, None, None)
+    cells = [r for r in with_f0 if r["B_Ns_per_m"][0] <= B <= r["B_Ns_per_m"][1]]
+    if not cells:
+        spans = ", ".join(
+            f"[{_fmt(r['B_Ns_per_m'][0])}, {_fmt(r['B_Ns_per_m'][1])}]" for r in with_f0
+        )
+        violations.append(
+            f"B = {_fmt(B)} Ns/m is outside the envelope for n = {n}, f0 = {_fmt(f0)} Hz: "
+            f"allowed B in {spans} Ns/m"
+        )
+        return EnvelopeCheck(False, violations, None, None)
+    # The most permissive matching region decides.
+    best = max(cells, key=lambda r: r["K_N_per_m"][1])
+    k_lo, k_hi = best["K_N_per_m"]
+    margin = best.get("margin", envelope.get("margin"))
+    name = best.get("name", "")
+    if K > k_hi:
+        limit = best.get("stability_limit_N_per_m")
+        why = (
+            f" (margin {_fmt(margin)} x predicted {envelope.get('criterion', 'stability')} "
+            f"limit {_fmt(limit)} N/m)"
+            if limit is not None
+            else ""
+        )
+        violations.append(
+            f"K = {_fmt(K)} N/m exceeds the envelope's limit {_fmt(k_hi)} N/m for region "
+            f"'{name}' (n = {n}, f0 = {_fmt(f0)} Hz, B = {_fmt(B)} Ns/m){why}"
+        )
+    elif K < k_lo:
+        violations.append(
+            f"K = {_fmt(K)} N/m is below the envelope's lower limit {_fmt(k_lo)} N/m for "
+            f"region '{name}'"
+        )
+    return EnvelopeCheck(not violations, violations, name, float(k_hi))
+
+
+def build_envelope(
+    model: Any,
+    cells: Sequence[tuple[int, tuple[float, float], tuple[float, float]]],
+    *,
+    k_max: Callable[[Any, float, float, int], float],
+    margin: float = 0.8,
+    grid: int = 3,
+    provenance: dict[str, Any] | None = None,
+    criterion: str = "uncoupled stability (Eq. 22)",
+) -> dict[str, Any]:
+    """Envelope with one region per cell ``(n, (f0_lo, f0_hi) [Hz], (B_lo, B_hi) [Ns/m])``.
+
+    Each region's stiffness limit is ``margin`` times the minimum of
+    ``k_max(model, B, f0, n)`` [N/m] over a ``grid`` x ``grid`` grid of the cell that
+    includes its corners (e.g. ``hapticrig.analysis.uncoupled_k_max``).
+    """
+    if not 0 < margin <= 1:
+        raise ValueError(f"margin must be in (0, 1], got {margin}")
+    if grid < 2:
+        raise ValueError(f"grid must be >= 2 points per axis to include the corners, got {grid}")
+    regions = []
+    for n, (f_lo, f_hi), (b_lo, b_hi) in cells:
+        preds = []
+        for f0 in np.linspace(f_lo, f_hi, grid):
+            for B in np.linspace(b_lo, b_hi, grid):
+                kmax = float(k_max(model, float(B), float(f0), int(n)))
+                preds.append({"B_Ns_per_m": float(B), "f0_Hz": float(f0), "K_max_N_per_m": kmax})
+        limit = min(p["K_max_N_per_m"] for p in preds)
+        regions.append(
+            {
+                "name": f"n{n}-f0_{_fmt(f_lo)}-{_fmt(f_hi)}-B_{_fmt(b_lo)}-{_fmt(b_hi)}",
+                "n": int(n),
+                "f0_Hz": [float(f_lo), float(f_hi)],
+                "B_Ns_per_m": [float(b_lo), float(b_hi)],
+                "K_N_per_m": [0.0, margin * limit],
+                "margin": margin,
+                "stability_limit_N_per_m": limit,
+                "predictions": preds,
+            }
+        )
+    prov = {
+        "tool": "hapticrig.envelope.build_envelope",
+        "method": getattr(k_max, "__module__", "") + "." + getattr(k_max, "__name__", "k_max"),
+        "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "grid_points_per_axis": grid,
+    }
+    prov.update(provenance or {})
+    md = _model_dict(model)
+    return {
+        "schema": SCHEMA,
+        "device_model": md,
+        "model_hash": model_hash(md),
+        "criterion": criterion,
+        "margin": margin,
+        "regions": regions,
+        "provenance": prov,
+    }
+
+
+def save_envelope(envelope: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    """Write an envelope as indented JSON (without loader-private keys)."""
+    data = {k: v for k, v in envelope.items() if not k.startswith("_")}
+    Path(path).write_text(json.dumps(data, indent=2) + "\n")

@@ -1,0 +1,562 @@
+"""Device identification: excite a device, fit m, b, c per trial, summarise as Table IV.
+
+The fit itself is C++ (Ceres, :func:`hapticrig._core.fit_record`): a
+multiple-shooting output-error fit of
+
+    m x'' + b x' + c sgn(x') = F(t - t_d)
+
+to each excitation trial, with Coulomb friction smoothed to c tanh(v/eps) and
+either an l2 objective or an l1 objective (SoftLOne loss, continued to a small
+scale). This module runs the trials through the device interface, fits every
+trial with each objective, and reports the mean and standard deviation over
+the trials (the convention of the paper's Table IV), per-fit uncertainties and
+diagnostics, and a held-out error (each trial's model predicting the next
+trial). :meth:`IdentificationReport.model` turns one objective's result into
+the :class:`hapticrig.DeviceModel` written to ``calibration/NAME/model.json``.
+
+Example::
+
+    from hapticrig.identify import identify
+    report = identify("sim://phantom", trials=10, objective="both")
+    print(report.table())
+    report.model("l2", name="phantom").save("calibration/phantom/model.json")
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ._core import (
+    DeviceModel,
+    ExcitationOptions,
+    FitOptions,
+    FitResult,
+    IdentificationRecord,
+    evaluate_on_record,
+    fit_record,
+    run_excitation,
+)
+from .model import calibration_dir
+
+__all__ = [
+    "IdentificationReport",
+    "ObjectiveResult",
+    "ParameterStats",
+    "UnusableFit",
+    "fit_trials",
+    "identify",
+    "make_excitation_options",
+    "make_fit_options",
+]
+
+OBJECTIVES = ("l2", "l1")
+
+
+class UnusableFit(ValueError):
+    """A fit's summary says its model must not be used (the message says why)."""
+
+
+class ParameterStats(NamedTuple):
+    """Mean and standard deviation (ddof = 1) over trials, SI units."""
+
+    mean: float
+    std: float
+
+
+@dataclass
+class ObjectiveResult:
+    """One objective's fits over all trials.
+
+    Attributes
+    ----------
+    objective : str
+        ``"l2"`` or ``"l1"``.
+    fits : list of FitResult
+        One per trial (estimate, uncertainties, diagnostics, summary).
+    m, b, c, td : ParameterStats
+        Mean and sigma over trials of m [kg], b [Ns/m], c [N], td [s].
+    held_out_fit_percent, held_out_rms_counts : float
+        Mean over trials of the fit % and residual RMS [counts] of trial i's
+        model on trial i+1 (cyclic), which it was not fitted to.
+    """
+
+    objective: str
+    fits: list[FitResult]
+    m: ParameterStats
+    b: ParameterStats
+    c: ParameterStats
+    td: ParameterStats
+    held_out_fit_percent: float
+    held_out_rms_counts: float
+
+    def warnings(self) -> list[str]:
+        """Distinct warnings of all trials' fits, each with the trials it occurred in."""
+        seen: dict[str, list[int]] = {}
+        for i, fit in enumerate(self.fits):
+            for w in fit.summary.warnings:
+                seen.setdefault(w, []).append(i + 1)
+        return [f"{w} (trial {', '.join(map(str, t))})" for w, t in seen.items()]
+
+
+@dataclass
+class IdentificationReport:
+    """Everything an identification run produced.
+
+    Attributes
+    ----------
+    results : dict
+        ``{"l2": ObjectiveResult, "l1": ObjectiveResult}`` for the objectives run.
+    records : list of IdentificationRecord
+        The excitation trials.
+    device_info : dict
+        What the device said about itself (uri, name, counts_per_m, ...).
+    excitation : dict
+        Excitation settings used.
+    fit_settings : dict
+        Fit settings used.
+    fit_seconds : float
+        Wall time of all fits [s] (excluding the excitation).
+    """
+
+    results: dict[str, ObjectiveResult]
+    records: list[IdentificationRecord]
+    device_info: dict[str, Any]
+    excitation: dict[str, Any]
+    fit_settings: dict[str, Any]
+    fit_seconds: float
+    date: str = field(
+        default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    )
+
+    def table(self) -> str:
+        """The Table IV layout: mean and sigma of m [g], b [Ns/m], c [N] per objective."""
+        lines = [
+            f"{'Obj.':<5} {'m (g)':>15} {'b (Ns/m)':>17} {'c (N)':>17}",
+            f"{'':<5} {'mean':>7} {'sigma':>7} {'mean':>8} {'sigma':>8} {'mean':>8} {'sigma':>8}",
+        ]
+        for name, r in self.results.items():
+            lines.append(
+                f"{name:<5} {1e3 * r.m.mean:7.2f} {1e3 * r.m.std:7.2f} "
+                f"{r.b.mean:8.4f} {r.b.std:8.4f} {r.c.mean:8.4f} {r.c.std:8.4f}"
+            )
+        return "\n".join(lines)
+
+    def details(self) -> str:
+        """Per-objective diagnostics: uncertainties, residuals, held-out error, warnings."""
+        out = []
+        for name, r in self.results.items():
+            f0 = r.fits[0]
+            cov = np.array(
+                [[f.std_covariance.m, f.std_covariance.b, f.std_covariance.c] for f in r.fits]
+            )
+            boot = np.array(
+                [[f.std_bootstrap.m, f.std_bootstrap.b, f.std_bootstrap.c] for f in r.fits]
+            )
+            out.append(f"{name}:")
+            out.append(
+                "  per-fit 1 sigma, Ceres covariance ("
+                + f0.covariance_note
+                + "): "
+                + _triple(np.nanmean(cov, axis=0) if np.isfinite(cov).any() else None)
+            )
+            if np.isfinite(boot).any():
+                out.append(
+                    f"  per-fit 1 sigma, segment bootstrap ({f0.bootstrap_resamples} resamples): "
+                    + _triple(np.nanmean(boot, axis=0))
+                )
+            rms = np.mean([f.residual_rms_counts for f in r.fits])
+            fitp = np.mean([f.fit_percent for f in r.fits])
+            stuck = np.mean([f.stuck_fraction for f in r.fits])
+            rho1 = np.mean(
+                [f.residual_autocorrelation[0] for f in r.fits if len(f.residual_autocorrelation)]
+            )
+            cond = np.mean([f.correlation_condition_number for f in r.fits])
+            its = [f.summary.iterations for f in r.fits]
+            terms = sorted({f.summary.termination_type for f in r.fits})
+            out.append(
+                f"  residual RMS {rms:.3f} counts, fit {fitp:.3f} %, residual autocorrelation "
+                f"(lag 1) {rho1:.2f}, stuck {100 * stuck:.1f} % of the time"
+            )
+            out.append(
+                f"  correlation condition number {cond:.3g}, iterations {min(its)}..{max(its)}, "
+                f"termination {', '.join(terms)}; segments of {f0.segment_length_samples} samples, "
+                f"{f0.substeps} substeps, eps {f0.epsilon_m_s:.3g} m/s "
+                f"(limit {f0.epsilon_limit_m_s:.3g} m/s)"
+            )
+            if name == "l1":
+                change = max(f.l1_last_step_change for f in r.fits)
+                out.append(
+                    "  l1 by SoftLOne continuation: parameters moved at most "
+                    f"{100 * change:.3g} % in the last scale step"
+                )
+            if r.td.mean > 0 or self.fit_settings.get("estimate_delay"):
+                out.append(f"  delay td {1e3 * r.td.mean:.3f} +- {1e3 * r.td.std:.3f} ms")
+            out.append(
+                f"  held-out (trial i's model on trial i+1): fit {r.held_out_fit_percent:.3f} %, "
+                f"RMS {r.held_out_rms_counts:.3f} counts"
+            )
+            for w in r.warnings():
+                out.append(f"  warning: {w}")
+        return "\n".join(out)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"l2": {"m": {"mean", "std"}, "b": .., "c": ..}, "l1": .., "fit_seconds": ..}``
+        plus ``"td"`` per objective and a ``"diagnostics"`` block."""
+        data: dict[str, Any] = {}
+        diag: dict[str, Any] = {}
+        for name, r in self.results.items():
+            data[name] = {
+                k: {"mean": getattr(r, k).mean, "std": getattr(r, k).std}
+                for k in ("m", "b", "c", "td")
+            }
+            diag[name] = {
+                "residual_rms_counts": [f.residual_rms_counts for f in r.fits],
+                "fit_percent": [f.fit_percent for f in r.fits],
+                "stuck_fraction": [f.stuck_fraction for f in r.fits],
+                "iterations": [f.summary.iterations for f in r.fits],
+                "termination": [f.summary.termination_type for f in r.fits],
+                "std_covariance": [_params(f.std_covariance) for f in r.fits],
+                "std_bootstrap": [_params(f.std_bootstrap) for f in r.fits],
+                "covariance_note": r.fits[0].covariance_note,
+                "correlation_condition_number": [f.correlation_condition_number for f in r.fits],
+                "held_out_fit_percent": r.held_out_fit_percent,
+                "held_out_rms_counts": r.held_out_rms_counts,
+                "warnings": r.warnings(),
+            }
+        data["fit_seconds"] = self.fit_seconds
+        data["diagnostics"] = diag
+        return _finite(data)
+
+    def model(self, objective: str = "l2", *, name: str = "", description: str = "") -> DeviceModel:
+        """The identified :class:`~hapticrig.DeviceModel` of one objective.
+
+        m, b, c (and td when estimated) are the means over trials and their
+        ``*_std`` the standard deviations over trials (Table IV convention).
+        Delta, T and max_force come from the device; provenance records the
+        date, device, excitation, fit settings and both objectives' tables.
+
+        Raises
+        ------
+        KeyError
+            If ``objective`` was not run.
+        UnusableFit
+            If any trial's fit summary says it is unusable.
+        """
+        r = self.results[objective]
+        bad = [i + 1 for i, f in enumerate(r.fits) if not f.summary.usable]
+        if bad:
+            msgs = "; ".join(r.fits[i - 1].summary.message for i in bad)
+            raise UnusableFit(f"{objective} fits of trials {bad} are unusable: {msgs}")
+        rec = self.records[0]
+        info = self.device_info
+        td = r.td.mean if self.fit_settings.get("estimate_delay") else self.fit_settings["delay_s"]
+        desc = description or (
+            f"{info.get('name', 'device')}, identified ({objective}, {len(r.fits)} trials)"
+        )
+        provenance = {
+            "date": self.date,
+            "tool": "hapticrig identify",
+            "device": info,
+            "excitation": self.excitation,
+            "fit": {**self.fit_settings, "objective": objective},
+            "table": self.to_json(),
+            "uncertainty": "m_std, b_std, c_std: standard deviation over trials (Table IV)",
+        }
+        provenance["table"].pop("diagnostics", None)
+        return DeviceModel(
+            m=r.m.mean,
+            b=r.b.mean,
+            c=r.c.mean,
+            delta=rec.delta,
+            T=rec.period,
+            td=_snap_delay(td, rec.period),
+            max_force=float(info.get("max_force_N", 0.0) or 0.0),
+            m_std=r.m.std,
+            b_std=r.b.std,
+            c_std=r.c.std,
+            name=name,
+            description=desc,
+            provenance=provenance,
+        )
+
+
+def make_excitation_options(
+    *,
+    kind: str = "chirp",
+    duration: float = 10.0,
+    trials: int = 10,
+    amplitude: float = 0.5,
+    band: tuple[float, float] = (2.0, 20.0),
+    rest: float = 1.0,
+    force_noise: float = 0.0,
+    position_range: float = 0.1,
+    centring_stiffness: float = 2.0,
+    max_force: float = 0.0,
+    seed: int = 1,
+) -> ExcitationOptions:
+    """Build validated :class:`ExcitationOptions`.
+
+    Parameters
+    ----------
+    kind : {"chirp", "multisine", "prbs"}
+    duration : float
+        Recorded length of each trial [s].
+    trials : int
+        Number of trials.
+    amplitude : float
+        Excitation amplitude [N].
+    band : (float, float)
+        Frequency band [Hz] (chirp sweep, multisine tones, PRBS clock = upper).
+    rest : float
+        Rest between trials [s].
+    force_noise : float
+        1 sigma [N] of white actuator noise added to the written force but not
+        recorded (for simulated devices without noise of their own).
+    position_range : float
+        Allowed excursion [m] from the start position.
+    centring_stiffness : float
+        Gentle centring spring [N/m] (part of the recorded command).
+    max_force : float
+        Force clip [N]; 0 uses the device's limit.
+    seed : int
+        PRBS start state and noise seed.
+    """
+    o = ExcitationOptions()
+    o.kind = kind
+    o.duration_s = float(duration)
+    o.trials = int(trials)
+    o.amplitude_N = float(amplitude)
+    o.f_start_Hz, o.f_stop_Hz = (float(band[0]), float(band[1]))
+    o.rest_s = float(rest)
+    o.force_noise_N = float(force_noise)
+    o.position_range_m = float(position_range)
+    o.centring_stiffness_N_per_m = float(centring_stiffness)
+    o.max_force_N = float(max_force)
+    o.seed = int(seed)
+    o.validate()
+    return o
+
+
+def make_fit_options(
+    objective: str = "l2",
+    *,
+    segment_length: float = 0.0,
+    substeps: int = 2,
+    epsilon: float = 0.0,
+    l1_scale: float = 0.1,
+    l1_refine_scale: float = 0.01,
+    delay: float = 0.0,
+    estimate_delay: bool = False,
+    max_delay: float = 0.01,
+    bootstrap: int = 0,
+    covariance: bool = True,
+    seed: int = 1,
+) -> FitOptions:
+    """Build validated :class:`FitOptions`.
+
+    Parameters
+    ----------
+    objective : {"l2", "l1"}
+    segment_length : float
+        Shooting-segment length [s]; 0 chooses from the encoder step and speed.
+    substeps : int
+        Integration substeps per sample.
+    epsilon : float
+        Friction smoothing [m/s]; 0 puts it a margin above c h / (2 m).
+    l1_scale, l1_refine_scale : float
+        SoftLOne scales [counts] of the l1 objective (first solve, refinement).
+    delay : float
+        Known loop delay td [s] (when not estimated).
+    estimate_delay : bool
+        Estimate td in [0, max_delay] [s] from the data.
+    bootstrap : int
+        Segment-bootstrap refits per fit (0: none).
+    covariance : bool
+        Compute the Ceres covariance.
+    seed : int
+        Bootstrap seed.
+    """
+    o = FitOptions()
+    o.objective = objective
+    o.segment_length_s = float(segment_length)
+    o.substeps = int(substeps)
+    o.friction_epsilon_m_s = float(epsilon)
+    o.l1_scale_counts = float(l1_scale)
+    o.l1_refine_scale_counts = float(l1_refine_scale)
+    o.delay_s = float(delay)
+    o.estimate_delay = bool(estimate_delay)
+    o.max_delay_s = float(max_delay)
+    o.bootstrap_resamples = int(bootstrap)
+    o.compute_covariance = bool(covariance)
+    o.bootstrap_seed = int(seed)
+    o.validate()
+    return o
+
+
+def fit_trials(
+    records: Sequence[IdentificationRecord], options: FitOptions
+) -> tuple[ObjectiveResult, float]:
+    """Fit every record with ``options`` and summarise over trials.
+
+    Returns
+    -------
+    (ObjectiveResult, float)
+        The summary and the wall time of the fits [s].
+
+    Raises
+    ------
+    ValueError
+        If a record cannot be fitted (the message names the trial and the problem).
+    """
+    if not records:
+        raise ValueError("no records to fit: run at least one trial")
+    fits: list[FitResult] = []
+    t0 = time.perf_counter()
+    for i, rec in enumerate(records):
+        try:
+            fits.append(fit_record(rec, options))
+        except ValueError as exc:
+            raise ValueError(f"trial {i + 1}: {exc}") from exc
+    seconds = time.perf_counter() - t0
+    held_fit, held_rms = [], []
+    if len(records) > 1:
+        for i, fit in enumerate(fits):
+            pred = evaluate_on_record(records[(i + 1) % len(records)], fit.estimate, options)
+            held_fit.append(pred.fit_percent)
+            held_rms.append(pred.residual_rms_counts)
+
+    def stats(values: list[float]) -> ParameterStats:
+        arr = np.asarray(values, dtype=float)
+        std = float(np.std(arr, ddof=1)) if arr.size > 1 else float("nan")
+        return ParameterStats(float(np.mean(arr)), std)
+
+    result = ObjectiveResult(
+        objective=options.objective,
+        fits=fits,
+        m=stats([f.estimate.m for f in fits]),
+        b=stats([f.estimate.b for f in fits]),
+        c=stats([f.estimate.c for f in fits]),
+        td=stats([f.estimate.td for f in fits]),
+        held_out_fit_percent=float(np.mean(held_fit)) if held_fit else float("nan"),
+        held_out_rms_counts=float(np.mean(held_rms)) if held_rms else float("nan"),
+    )
+    return result, seconds
+
+
+def identify(
+    device: str = "sim://phantom",
+    *,
+    trials: int = 10,
+    objective: str = "both",
+    duration: float = 10.0,
+    excitation: str = "chirp",
+    excitation_options: ExcitationOptions | None = None,
+    fit_options: dict[str, Any] | None = None,
+) -> IdentificationReport:
+    """Excite ``device`` for ``trials`` trials and fit each with the objective(s).
+
+    Parameters
+    ----------
+    device : str
+        Device URI (``sim://phantom``, ``sim://phantom?delta=0.0015``, ``hid://...``).
+    trials : int
+        Number of trials (>= 2 for a standard deviation).
+    objective : {"l2", "l1", "both"}
+    duration : float
+        Length of each trial [s].
+    excitation : {"chirp", "multisine", "prbs"}
+    excitation_options : ExcitationOptions, optional
+        Full excitation settings; overrides ``duration``, ``excitation`` and ``trials``.
+    fit_options : dict, optional
+        Keyword arguments of :func:`make_fit_options` (without ``objective``).
+
+    Returns
+    -------
+    IdentificationReport
+    """
+    if objective not in ("l2", "l1", "both"):
+        raise ValueError(f'objective must be "l2", "l1" or "both", got "{objective}"')
+    eo = excitation_options or make_excitation_options(
+        kind=excitation, duration=duration, trials=trials
+    )
+    run, info = run_excitation(device, eo, str(calibration_dir()))
+    if not run.summary.usable:
+        raise ValueError(f"excitation failed: {run.summary.message}")
+    fit_kwargs = dict(fit_options or {})
+    objectives = OBJECTIVES if objective == "both" else (objective,)
+    results: dict[str, ObjectiveResult] = {}
+    seconds = 0.0
+    for name in objectives:
+        res, sec = fit_trials(run.records, make_fit_options(name, **fit_kwargs))
+        results[name] = res
+        seconds += sec
+    settings = make_fit_options("l2", **fit_kwargs)
+    fit_settings = {
+        "method": "multiple-shooting output error, Ceres autodiff, c tanh(v/eps) friction",
+        "segment_length_s": settings.segment_length_s or "auto",
+        "segment_length_samples": results[objectives[0]].fits[0].segment_length_samples,
+        "substeps": settings.substeps,
+        "epsilon_m_s": settings.friction_epsilon_m_s or "auto",
+        "epsilon_margin": settings.epsilon_margin,
+        "l1": f"SoftLOne, scale {settings.l1_scale_counts} then "
+        f"{settings.l1_refine_scale_counts} counts",
+        "delay_s": settings.delay_s,
+        "estimate_delay": settings.estimate_delay,
+        "bootstrap_resamples": settings.bootstrap_resamples,
+    }
+    excitation_settings = {
+        "kind": eo.kind,
+        "duration_s": eo.duration_s,
+        "trials": eo.trials,
+        "amplitude_N": eo.amplitude_N,
+        "band_Hz": [eo.f_start_Hz, eo.f_stop_Hz],
+        "taper_s": eo.taper_s,
+        "rest_s": eo.rest_s,
+        "centring_stiffness_N_per_m": eo.centring_stiffness_N_per_m,
+        "position_range_m": eo.position_range_m,
+        "force_noise_N": eo.force_noise_N,
+        "summary": run.summary.brief_report(),
+    }
+    return IdentificationReport(
+        results=results,
+        records=list(run.records),
+        device_info=dict(info),
+        excitation=excitation_settings,
+        fit_settings=fit_settings,
+        fit_seconds=seconds,
+    )
+
+
+def _snap_delay(td: float, period: float) -> float:
+    """td rounded to whole samples when within 1e-6 of one (the model file needs k integer
+    for the discrete analysis; an estimated fractional delay is kept as is)."""
+    k = round(td / period)
+    return k * period if abs(td / period - k) < 1e-6 else td
+
+
+def _params(p: Any) -> dict[str, float]:
+    return {"m": p.m, "b": p.b, "c": p.c, "td": p.td}
+
+
+def _triple(v: Any) -> str:
+    if v is None:
+        return "not computed"
+    return f"m {1e3 * v[0]:.3g} g, b {v[1]:.3g} Ns/m, c {v[2]:.3g} N"
+
+
+def _finite(obj: Any) -> Any:
+    """NaN/inf -> None so that the JSON is standard."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj

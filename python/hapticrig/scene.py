@@ -1,0 +1,482 @@
+"""Scene files (TOML): what is rendered, who touches it, what is run and predicted.
+
+A scene names the device (a URI such as ``sim://phantom?td=0.005`` or a model
+file), the virtual environment (spring-damper with velocity filter, a
+unilateral wall, or a general LTI law), the interaction (nobody, a human
+impedance, the malicious touch), the experiments to run and the predictions
+wanted. It decides which model elements are simulated and which analyses are
+computed: nothing the scene does not need is modelled, and
+:meth:`Scene.model_elements` says what was left out and why.
+
+Example::
+
+    [scene]
+    name = "fig20"
+    description = "Uncoupled stability boundary of the Phantom, td = 5 ms"
+
+    [device]
+    uri = "sim://phantom?td=0.005"
+
+    [environment]
+    type = "spring-damper"
+    K = 100.0        # N/m
+    B = 0.5          # Ns/m
+    f0 = 30.0        # Hz, velocity filter cut-off
+    n = 1            # filter order
+
+    [interaction]
+    type = "uncoupled"
+
+    [[experiment]]
+    type = "stability"
+    B = [0.0, 0.5, 1.0]
+    f0 = [20.0, 30.0, 50.0, 100.0]
+    n = [1, 2, 3]
+
+    [predictions]
+    want = ["uncoupled-stability"]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ENVIRONMENT_TYPES",
+    "EXPERIMENT_TYPES",
+    "INTERACTION_TYPES",
+    "PREDICTIONS",
+    "Environment",
+    "ExperimentSpec",
+    "Interaction",
+    "ModelElement",
+    "Scene",
+    "SceneError",
+    "load_scene",
+    "parse_scene",
+]
+
+ENVIRONMENT_TYPES = ("spring-damper", "wall", "lti")
+INTERACTION_TYPES = ("uncoupled", "human", "malicious")
+EXPERIMENT_TYPES = ("stability", "uncoupled-limit-cycle", "malicious-touch", "run")
+PREDICTIONS = (
+    "passivity",
+    "uncoupled-stability",
+    "coupled-stability",
+    "quantization",
+    "limit-cycles",
+    "accuracy",
+)
+
+
+class SceneError(ValueError):
+    """A scene file is malformed; the message names the file, the field and the fix."""
+
+
+@dataclass(frozen=True)
+class Environment:
+    """The virtual environment rendered by the loop.
+
+    Attributes
+    ----------
+    kind : str
+        ``"spring-damper"``, ``"wall"`` (unilateral: force only past the wall)
+        or ``"lti"`` (general causal law ``num/den`` in z^-1, force per metre).
+    K : float
+        Virtual stiffness [N/m] (spring-damper and wall).
+    B : float
+        Virtual damping [Ns/m] (spring-damper and wall).
+    f0 : float or None
+        Velocity filter cut-off [Hz]; None when there is no filter.
+    n : int
+        Velocity filter order (0: no filter).
+    wall_position : float
+        Wall position [m] (wall only).
+    num, den : tuple of float
+        Coefficients of Q(z) in powers of z^-1 (lti only).
+    """
+
+    kind: str
+    K: float = 0.0
+    B: float = 0.0
+    f0: float | None = None
+    n: int = 0
+    wall_position: float = 0.0
+    num: tuple[float, ...] = ()
+    den: tuple[float, ...] = ()
+
+    @property
+    def has_velocity_filter(self) -> bool:
+        """True when a velocity estimate and its filter are needed."""
+        return self.kind != "lti" and self.B != 0.0 and self.n > 0 and self.f0 is not None
+
+    @property
+    def has_velocity_estimate(self) -> bool:
+        return self.kind != "lti" and self.B != 0.0
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """Who touches the device.
+
+    Attributes
+    ----------
+    kind : str
+        ``"uncoupled"`` (nobody), ``"human"`` (impedance m_h s + b_h + k_h/s
+        about a hand position, Eq. 1) or ``"malicious"`` (the Section V-C2
+        user pressing lightly near a quantization boundary).
+    m_h, b_h, k_h : float
+        Human mass [kg], damping [Ns/m] and stiffness [N/m].
+    press_force : float
+        Constant force the user presses with [N] (human and malicious).
+    primed : bool
+        Malicious only: start on the back-and-forth orbit (worst case).
+    """
+
+    kind: str = "uncoupled"
+    m_h: float = 0.0
+    b_h: float = 0.0
+    k_h: float = 0.0
+    press_force: float = 0.0
+    primed: bool = False
+
+    @property
+    def has_human(self) -> bool:
+        return self.kind != "uncoupled"
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """One experiment of the scene: its type and its parameters as given."""
+
+    kind: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ModelElement:
+    """One element of the Fig. 2(a) model or one analysis, and whether it is used."""
+
+    name: str
+    included: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A parsed, validated scene file."""
+
+    name: str
+    description: str
+    device: str
+    environment: Environment
+    interaction: Interaction
+    experiments: tuple[ExperimentSpec, ...]
+    predictions: tuple[str, ...]
+    source: str
+
+    def model_elements(
+        self, *, c: float, delta: float, td: float, b: float | None = None
+    ) -> list[ModelElement]:
+        """Which model elements and analyses this scene needs, and why.
+
+        Parameters
+        ----------
+        c : float
+            Coulomb friction of the device [N].
+        delta : float
+            Encoder quantization [m].
+        td : float
+            Delay [s].
+        b : float, optional
+            Viscous damping [Ns/m].
+        """
+        env, hum = self.environment, self.interaction
+        out = [
+            ModelElement("mass", True, "always: the device's inertia"),
+            _element("viscous damping", b is None or b > 0.0, "b = 0", "b > 0"),
+            _element("Coulomb friction", c > 0.0, "c = 0", f"c = {c:g} N"),
+            _element("encoder quantizer", delta > 0.0, "delta = 0", f"delta = {delta:g} m"),
+            _element("delay stage", td > 0.0, "td = 0", f"td = {td:g} s"),
+            _element(
+                "velocity estimate D(z)",
+                env.has_velocity_estimate,
+                "B = 0" if env.kind != "lti" else "general LTI law has its own dynamics",
+                f"B = {env.B:g} Ns/m",
+            ),
+            _element(
+                "velocity filter H(z)^n",
+                env.has_velocity_filter,
+                _no_filter_reason(env),
+                f"n = {env.n}, f0 = {env.f0} Hz",
+            ),
+            _element(
+                "human impedance",
+                hum.has_human,
+                "uncoupled: nobody touches the device",
+                f"{hum.kind}: m_h = {hum.m_h:g}, b_h = {hum.b_h:g}, k_h = {hum.k_h:g}",
+            ),
+        ]
+        for name in PREDICTIONS:
+            out.append(
+                _element(
+                    f"analysis: {name}",
+                    name in self.predictions,
+                    "not asked for in [predictions]",
+                    "asked for in [predictions]",
+                )
+            )
+        return out
+
+
+def _element(name: str, included: bool, why_not: str, why: str) -> ModelElement:
+    return ModelElement(name, included, why if included else why_not)
+
+
+def _no_filter_reason(env: Environment) -> str:
+    if env.kind == "lti":
+        return "general LTI law has its own dynamics"
+    if env.B == 0.0:
+        return "no filter: B = 0"
+    if env.n == 0 or env.f0 is None:
+        return "no filter: n = 0"
+    return ""
+
+
+def load_scene(path: str | os.PathLike[str]) -> Scene:
+    """Read and validate a scene TOML file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    SceneError
+        If it is not valid TOML or a field is wrong; the message names the
+        file, the field and what to write instead.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"scene file '{p}' does not exist")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{p}: not valid TOML ({exc})") from exc
+    return parse_scene(data, source=str(p), base_dir=p.parent)
+
+
+def parse_scene(
+    data: Mapping[str, Any], *, source: str = "<scene>", base_dir: Path | None = None
+) -> Scene:
+    """Validate a scene given as a mapping (the parsed TOML)."""
+    r = _Reader(source)
+    r.only(data, "", ("scene", "device", "environment", "interaction", "experiment", "predictions"))
+    meta = r.table(data, "scene", required=False)
+    r.only(meta, "scene", ("name", "description"))
+    name = r.string(meta, "scene", "name", default=Path(source).stem)
+    description = r.string(meta, "scene", "description", default="")
+
+    dev = r.table(data, "device", required=True)
+    r.only(dev, "device", ("uri", "model"))
+    if ("uri" in dev) == ("model" in dev):
+        raise SceneError(
+            f"{source}: [device] needs exactly one of 'uri' (e.g. \"sim://phantom\") "
+            "or 'model' (a model file or shipped name)"
+        )
+    if "uri" in dev:
+        device = r.string(dev, "device", "uri")
+    else:
+        model = r.string(dev, "device", "model")
+        mp = Path(model)
+        if base_dir is not None and mp.suffix == ".json" and not mp.is_absolute():
+            model = str((base_dir / mp).resolve())
+        device = f"sim://{model}"
+
+    environment = _environment(r, r.table(data, "environment", required=True))
+    interaction = _interaction(r, r.table(data, "interaction", required=False))
+
+    experiments = []
+    raw = data.get("experiment", [])
+    if isinstance(raw, Mapping):
+        raw = [raw]
+    if not isinstance(raw, list):
+        raise SceneError(f"{source}: 'experiment' must be an array of tables ([[experiment]])")
+    for i, item in enumerate(raw):
+        where = f"experiment[{i}]"
+        if not isinstance(item, Mapping):
+            raise SceneError(f"{source}: {where} must be a table")
+        kind = r.choice(item, where, "type", EXPERIMENT_TYPES)
+        params = {k: v for k, v in item.items() if k != "type"}
+        for key in ("B", "f0", "n", "K"):
+            if key in params:
+                values = params[key] if isinstance(params[key], list) else [params[key]]
+                for v in values:
+                    r.check_number(v, where, key, integer=(key == "n"))
+        experiments.append(ExperimentSpec(kind, params))
+
+    pred = r.table(data, "predictions", required=False)
+    r.only(pred, "predictions", ("want",))
+    want = pred.get("want", [])
+    if not isinstance(want, list) or not all(isinstance(w, str) for w in want):
+        raise SceneError(f"{source}: [predictions].want must be a list of strings")
+    for w in want:
+        if w not in PREDICTIONS:
+            raise SceneError(
+                f"{source}: [predictions].want has unknown prediction '{w}'; "
+                f"choose from {', '.join(PREDICTIONS)}"
+            )
+    return Scene(
+        name=name,
+        description=description,
+        device=device,
+        environment=environment,
+        interaction=interaction,
+        experiments=tuple(experiments),
+        predictions=tuple(want),
+        source=source,
+    )
+
+
+def _environment(r: _Reader, env: Mapping[str, Any]) -> Environment:
+    kind = r.choice(env, "environment", "type", ENVIRONMENT_TYPES)
+    if kind == "lti":
+        r.only(env, "environment", ("type", "num", "den"))
+        num = r.numbers(env, "environment", "num")
+        den = r.numbers(env, "environment", "den")
+        if not den or den[0] == 0.0:
+            raise SceneError(
+                f"{r.source}: [environment].den must start with a non-zero coefficient "
+                f"(causal law in powers of z^-1), got {list(den)}"
+            )
+        return Environment(kind, num=num, den=den)
+    allowed = ("type", "K", "B", "f0", "n") + (("wall_position",) if kind == "wall" else ())
+    r.only(env, "environment", allowed)
+    K = r.number(env, "environment", "K", unit="N/m")
+    B = r.number(env, "environment", "B", unit="Ns/m", default=0.0)
+    n = int(r.number(env, "environment", "n", unit="", default=0.0, integer=True))
+    if n < 0:
+        raise SceneError(f"{r.source}: [environment].n must be >= 0 (0: no filter), got {n}")
+    f0: float | None = None
+    if "f0" in env:
+        f0 = r.number(env, "environment", "f0", unit="Hz")
+        if f0 <= 0.0:
+            raise SceneError(
+                f"{r.source}: [environment].f0 must be a positive cut-off in Hz, got {f0}; "
+                "omit it (and set n = 0) for no filter"
+            )
+    elif n > 0:
+        raise SceneError(
+            f"{r.source}: [environment] has filter order n = {n} but no cut-off f0 [Hz]"
+        )
+    wall = r.number(env, "environment", "wall_position", unit="m", default=0.0)
+    return Environment(kind, K=K, B=B, f0=f0, n=n, wall_position=wall)
+
+
+def _interaction(r: _Reader, hum: Mapping[str, Any]) -> Interaction:
+    if not hum:
+        return Interaction()
+    kind = r.choice(hum, "interaction", "type", INTERACTION_TYPES)
+    if kind == "uncoupled":
+        r.only(hum, "interaction", ("type",))
+        return Interaction()
+    r.only(hum, "interaction", ("type", "m_h", "b_h", "k_h", "press_force", "primed"))
+    vals = {}
+    for key, unit in (("m_h", "kg"), ("b_h", "Ns/m"), ("k_h", "N/m")):
+        vals[key] = r.number(hum, "interaction", key, unit=unit, default=0.0)
+        if vals[key] < 0.0:
+            raise SceneError(
+                f"{r.source}: [interaction].{key} must be >= 0 {unit} (a passive hand), "
+                f"got {vals[key]}"
+            )
+    press = r.number(hum, "interaction", "press_force", unit="N", default=0.0)
+    primed = hum.get("primed", False)
+    if not isinstance(primed, bool):
+        raise SceneError(f"{r.source}: [interaction].primed must be true or false")
+    if primed and kind != "malicious":
+        raise SceneError(f"{r.source}: [interaction].primed only applies to type = 'malicious'")
+    return Interaction(kind, press_force=press, primed=primed, **vals)
+
+
+class _Reader:
+    """Typed field access whose errors name the file, the field and the fix."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def only(self, table: Mapping[str, Any], where: str, allowed: Sequence[str]) -> None:
+        for key in table:
+            if key not in allowed:
+                place = f"[{where}]" if where else "top level"
+                raise SceneError(
+                    f"{self.source}: unknown field '{key}' in {place}; "
+                    f"allowed: {', '.join(allowed)}"
+                )
+
+    def table(self, data: Mapping[str, Any], key: str, *, required: bool) -> Mapping[str, Any]:
+        if key not in data:
+            if required:
+                raise SceneError(f"{self.source}: missing table [{key}]")
+            return {}
+        value = data[key]
+        if not isinstance(value, Mapping):
+            raise SceneError(f"{self.source}: '{key}' must be a table ([{key}])")
+        return value
+
+    def string(
+        self, table: Mapping[str, Any], where: str, key: str, default: str | None = None
+    ) -> str:
+        if key not in table:
+            if default is None:
+                raise SceneError(f"{self.source}: missing field [{where}].{key}")
+            return default
+        value = table[key]
+        if not isinstance(value, str) or (not value and default is None):
+            raise SceneError(f"{self.source}: [{where}].{key} must be a non-empty string")
+        return value
+
+    def choice(self, table: Mapping[str, Any], where: str, key: str, choices: Sequence[str]) -> str:
+        value = table.get(key)
+        if value not in choices:
+            raise SceneError(
+                f"{self.source}: [{where}].{key} = {value!r} is not one of {', '.join(choices)}"
+            )
+        return str(value)
+
+    def check_number(self, value: Any, where: str, key: str, *, integer: bool = False) -> float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        if not ok or not math.isfinite(float(value)):
+            raise SceneError(
+                f"{self.source}: [{where}].{key} must be a finite number, got {value!r}"
+            )
+        if integer and float(value) != int(value):
+            raise SceneError(
+                f"{self.source}: [{where}].{key} must be a whole number, got {value!r}"
+            )
+        return float(value)
+
+    def number(
+        self,
+        table: Mapping[str, Any],
+        where: str,
+        key: str,
+        *,
+        unit: str,
+        default: float | None = None,
+        integer: bool = False,
+    ) -> float:
+        if key not in table:
+            if default is None:
+                raise SceneError(f"{self.source}: missing field [{where}].{key} [{unit}]")
+            return default
+        return self.check_number(table[key], where, key, integer=integer)
+
+    def numbers(self, table: Mapping[str, Any], where: str, key: str) -> tuple[float, ...]:
+        value = table.get(key)
+        if not isinstance(value, list) or not value:
+            raise SceneError(f"{self.source}: [{where}].{key} must be a non-empty list of numbers")
+        return tuple(self.check_number(v, where, key) for v in value)

@@ -1,0 +1,185 @@
+"""Benchmark: the Table I search (stiffest K per region) against the way a user
+would do it today with python-control, and the speed/accuracy trade of the
+search's tolerances.
+
+Run:  PYTHONPATH=python:BUILD/python python tests/bench/bench_limits.py [--quick]
+
+Prints, in one run on the same machine:
+  1. hapticrig.analysis.stiffest on the paper grid (CPU and wall time, result);
+  2. the same grid with python-control: for each node L(z) with K = 1 is built as a
+     transfer function and control.margin gives the stiffness limit (GM); the
+     quantization limits are the same closed forms;
+  3. python-control pole checks on a K grid of 1 N/m (stop at the first unstable K)
+     on a few nodes, extrapolated to the whole grid;
+  4. errors of K_max against a tight-tolerance reference for several settings of
+     the tolerances, with their times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import warnings
+
+import numpy as np
+
+import hapticrig as hr
+from hapticrig.analysis import (
+    PAPER_GRID,
+    SearchOptions,
+    StabilityTolerances,
+    malicious_k_max,
+    quantization_passive_k_max,
+    spring_damper_q,
+    stiffest,
+    uncoupled_k_max,
+    zoh_plant,
+)
+
+
+def timed(fn, *a, **kw):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn(*a, **kw)
+    return out, time.process_time() - c0, time.perf_counter() - w0
+
+
+def loop_tf(control, model, B, f0, n):
+    """L(z) of Eq. (22) with K = 1 as a python-control transfer function."""
+    T, k = model.T, model.delay_samples()
+    g = zoh_plant(model.m, model.b, T)
+    qb = spring_damper_q(0.0, B, f0, n, k, T)
+    P = np.polynomial.polynomial
+    num = P.polymul(g.num, np.concatenate([np.zeros(k), qb.den]))
+    den = P.polyadd(P.polymul(g.den, qb.den), P.polymul(g.num, qb.num))
+    size = max(num.size, den.size)
+    return control.tf(np.pad(num, (0, size - num.size)), np.pad(den, (0, size - den.size)), T)
+
+
+def control_margin_search(control, model, orders):
+    best = {"B1": (0.0,), "B2": (0.0,)}
+    for n in orders:
+        for B in PAPER_GRID.B:
+            for f0 in PAPER_GRID.f0:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    gm = control.margin(loop_tf(control, model, B, f0, n))[0]
+                ks = gm if np.isfinite(gm) else 0.0
+                for name, kq in (
+                    ("B1", quantization_passive_k_max(model, B, f0, n)),
+                    ("B2", malicious_k_max(model, B, f0, n, "table1")),
+                ):
+                    v = min(ks, kq)
+                    if v > best[name][0]:
+                        best[name] = (v, B, 2 * math.pi * f0, n)
+    return best
+
+
+def control_pole_grid(control, model, nodes, dK=1.0, K_top=4000.0):
+    out = []
+    for B, f0, n in nodes:
+        L = loop_tf(control, model, B, f0, n)
+        K = dK
+        last = 0.0
+        while K <= K_top:
+            cl = control.feedback(K * L, 1)
+            if np.max(np.abs(control.poles(cl))) >= 1.0:
+                break
+            last = K
+            K += dK
+        out.append(last)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--quick", action="store_true", help="fewer python-control nodes")
+    args = ap.parse_args()
+    import control
+
+    model = hr.load_model("example")
+    print(f"device: {model}")
+    print("\n1. hapticrig stiffest, paper grid (B = linspace(0,20,20), f0 = 10..500 Hz, n = 1..4)")
+    stiffest(model, grid="paper")  # warm caches and imports
+    res, cpu, wall = timed(stiffest, model, grid="paper")
+    for name, r in res.regions.items():
+        w0 = "-" if r.w0 is None else f"{r.w0:.1f}"
+        print(
+            f"   {name}: K_max = {r.K_max:9.3f} N/m  B = {r.B:6.3f}  w0 = {w0:>6}  "
+            f"n = {r.n}  ({r.binding})"
+        )
+    print(f"   time: {cpu:.3f} s CPU, {wall:.3f} s wall")
+    ours_cpu = cpu
+
+    orders = (3, 4) if args.quick else (1, 2, 3, 4)
+    nodes_frac = len(orders) / 4
+    print(f"\n2. python-control: control.margin of L(z) at every node (orders {orders})")
+    best, cpu, wall = timed(control_margin_search, control, model, orders)
+    for name, v in best.items():
+        print(f"   {name}: K_max = {v[0]:9.3f} N/m  B = {v[1]:6.3f}  w0 = {v[2]:6.1f}  n = {v[3]}")
+        err = abs(v[0] / res.regions[name].K_max - 1)
+        print(f"        relative difference to hapticrig: {err:.2e}")
+    full = cpu / nodes_frac
+    print(
+        f"   time: {cpu:.3f} s CPU ({full:.2f} s for all four orders); "
+        f"hapticrig is {full / ours_cpu:.0f}x faster"
+    )
+
+    nodes = (
+        [(B, 80.0, 4) for B in PAPER_GRID.B[[13, 14]]]
+        if args.quick
+        else [(B, 80.0, 4) for B in PAPER_GRID.B[[5, 10, 13, 14, 15]]]
+    )
+    print(f"\n3. python-control pole checks on a 1 N/m K grid, {len(nodes)} nodes")
+    ks, cpu, wall = timed(control_pole_grid, control, model, nodes)
+    for (B, f0, n), kk in zip(nodes, ks, strict=True):
+        exact = uncoupled_k_max(model, B, f0, n)
+        print(f"   B = {B:6.3f} f0 = {f0} n = {n}: grid K_max = {kk:7.1f}  exact = {exact:9.3f}")
+    per_node = cpu / len(nodes)
+    print(
+        f"   time: {cpu:.2f} s CPU = {per_node:.2f} s/node -> {per_node * 4000:.0f} s for the "
+        f"4000-node grid (extrapolated); hapticrig is {per_node * 4000 / ours_cpu:.0f}x faster"
+    )
+
+    print("\n4. speed/accuracy of the tolerances (error of K_max vs a tight reference)")
+    tight = SearchOptions(
+        B_xatol=1e-6,
+        f0_xatol=1e-5,
+        n_theta=16384,
+        search_n_theta=4096,
+        stability=StabilityTolerances(real_root_rel=1e-6, polish_steps=6, verify_rel=1e-7),
+        refine_within=0.05,
+    )
+    print("   grid search (exact per node): passivity frequency grid and polishing")
+    ref_grid, cpu, _ = timed(stiffest, model, grid="paper", options=tight)
+    print(f"     reference n_theta=16384, polish 6: {cpu:.3f} s CPU")
+    for n_theta, polish in ((64, 0), (256, 0), (2048, 3)):
+        opts = SearchOptions(
+            n_theta=n_theta,
+            search_n_theta=min(n_theta, 512),
+            stability=StabilityTolerances(polish_steps=polish),
+        )
+        r, cpu, _ = timed(stiffest, model, grid="paper", options=opts)
+        errs = ", ".join(
+            f"{k} {abs(r.regions[k].K_max / ref_grid.regions[k].K_max - 1):.1e}" for k in r.regions
+        )
+        print(f"     n_theta={n_theta:5d} polish={polish}: {cpu:.3f} s CPU; rel. error {errs}")
+    print("   continuous search (B, f0): Brent tolerances, regions B1, B2")
+    ref_c, cpu, _ = timed(stiffest, model, regions=("B1", "B2"), options=tight)
+    print(
+        f"     reference B_xatol=1e-6, f0_xatol=1e-5: {cpu:.2f} s CPU; "
+        + ", ".join(f"{k} {v.K_max:.4f} N/m" for k, v in ref_c.regions.items())
+    )
+    for bx, fx in ((1e-1, 1.0), (1e-2, 1e-1), (1e-3, 1e-2)):
+        opts = SearchOptions(B_xatol=bx, f0_xatol=fx)
+        r, cpu, _ = timed(stiffest, model, regions=("B1", "B2"), options=opts)
+        errs = ", ".join(
+            f"{k} {abs(r.regions[k].K_max / ref_c.regions[k].K_max - 1):.1e}" for k in r.regions
+        )
+        print(f"     B_xatol={bx:g} f0_xatol={fx:g}: {cpu:.2f} s CPU; rel. error {errs}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+# The real-time loop on the emulated hidraw rig (umockdev; the harness is
+# tests/cpp/transport/emulated_hid_rig.{h,cc}). Runs under umockdev-wrapper,
+# hence its own add_test rather than the *_test.cc glob.
+pkg_check_modules(HR_LOOP_UMOCKDEV IMPORTED_TARGET umockdev-1.0)
+find_program(HR_LOOP_UMOCKDEV_WRAPPER umockdev-wrapper)
+if(HR_LOOP_UMOCKDEV_FOUND AND HR_LOOP_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmware_logic)
+  add_executable(loop_hid_emulated
+    ${CMAKE_CURRENT_SOURCE_DIR}/hid_emulated_loop.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/../transport/emulated_hid_rig.cc)
+  target_link_libraries(loop_hid_emulated PRIVATE
+    hapticrig_core hapticrig_firmware_logic PkgConfig::HR_LOOP_UMOCKDEV PkgConfig::HIDAPI
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(loop_hid_emulated PRIVATE
+    HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME loop_hid_emulated
+    COMMAND ${HR_LOOP_UMOCKDEV_WRAPPER} $<TARGET_FILE:loop_hid_emulated>)
+  set_tests_properties(loop_hid_emulated PROPERTIES LABELS "loop" TIMEOUT 120)
+else()
+  message(STATUS "umockdev not found: the loop's emulated hidraw test is not built")
+endif()

@@ -1,0 +1,131 @@
+#pragma once
+/// @file
+/// An emulated rig behind an emulated Linux hidraw node, for tests that run
+/// the real hidapi library, the kernel file interface and the rig protocol end
+/// to end without hardware.
+///
+/// Built on umockdev: the process must run under `umockdev-wrapper` (which
+/// preloads libumockdev-preload). The testbed gets a USB HID device
+/// 1209:4852 with a sysfs tree as the kernel makes it (usb_device ->
+/// usb_interface -> hid -> hidraw/hidraw0) and /dev/hidraw0 backed by a pty
+/// whose master end is the "device side". An ioctl handler answers what the
+/// hid core answers: HIDIOCGRDESCSIZE, HIDIOCGRDESC (the protocol's report
+/// descriptor), HIDIOCGRAWINFO and HIDIOCGFEATURE (the DESCRIPTION report).
+///
+/// The device side runs the reference firmware's portable logic
+/// (rig/firmware, hr_fw_*) on a plant:
+///  - Clock::kLockstep: the device advances one period per COMMAND received:
+///      on COMMAND k: hr_fw_on_command; u = hr_fw_update_output;
+///      counts = plant.step(u * newtons_per_unit); send STATE k+1.
+///    STATE 0 (the plant's initial counts) is sent at Start(). This is the
+///    sampled loop a lockstep simulator runs, so the host sees exactly the
+///    trajectory of the same plant driven directly.
+///  - Clock::kFreeRunning: a device thread ticks every period on its own
+///    clock, like the firmware's 1 kHz timer, processing whatever commands
+///    arrived (so the device watchdog and report loss are real).
+///
+/// Unplug() removes the device from the testbed (sysfs, /dev node, "remove"
+/// uevent) and hangs up the node as the kernel does on disconnect, so the
+/// host's poll() sees POLLHUP and hid_read_timeout returns -1. A free-running
+/// device keeps ticking afterwards (a self-powered board whose cable was
+/// pulled), and a lockstep one can be advanced with AdvanceUnattended(): its
+/// watchdog then zeroes the force.
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hapticrig_firmware.h"
+
+typedef struct _UMockdevTestbed UMockdevTestbed;
+typedef struct _UMockdevIoctlBase UMockdevIoctlBase;
+
+namespace hapticrig::testing {
+
+/// The physics behind the emulated encoder: `step(F)` holds force F [N] for one
+/// report period and returns the new encoder count.
+struct EmulatedPlant {
+  std::int32_t initial_counts = 0;
+  std::function<std::int32_t(double force_N)> step;
+};
+
+class EmulatedHidRig {
+ public:
+  enum class Clock { kLockstep, kFreeRunning };
+  struct Options {
+    Clock clock = Clock::kLockstep;
+    hr_description_report description = DefaultDescription();
+    std::string manufacturer = "hapticrig";
+    std::string product = "hapticrig haptic rig (emulated)";
+  };
+  static hr_description_report DefaultDescription();
+
+  /// What the device side saw and did.
+  struct Stats {
+    std::uint32_t states_sent = 0;       ///< STATE reports produced by the firmware
+    std::uint32_t states_not_delivered = 0;  ///< produced but the node was full/gone
+    hr_counters commands{};              ///< the firmware's COMMAND receiver
+    std::int16_t output_units = 0;       ///< force the firmware drives now
+    bool watchdog_tripped = false;
+    std::uint32_t ticks = 0;             ///< plant steps taken
+    std::uint32_t feature_reads = 0;     ///< HIDIOCGFEATURE answered
+  };
+
+  /// Requires umockdev_in_mock_environment(); throws std::runtime_error otherwise.
+  EmulatedHidRig(Options options, EmulatedPlant plant);
+  ~EmulatedHidRig();
+  EmulatedHidRig(const EmulatedHidRig&) = delete;
+  EmulatedHidRig& operator=(const EmulatedHidRig&) = delete;
+
+  const std::string& devnode() const { return devnode_; }
+  /// Starts the device side (sends STATE 0 in lockstep mode).
+  void Start();
+  /// Cable pulled: see the file comment.
+  void Unplug();
+  /// Writes raw bytes to the host as if the device had sent them (for
+  /// malformed-report tests). Lockstep mode only; call while the host waits.
+  void InjectRaw(const std::vector<std::uint8_t>& bytes);
+  /// Lockstep mode: the device keeps running on its own for duration_us after
+  /// the last command (e.g. a self-powered board after Unplug): one firmware
+  /// output update at that device time, so the watchdog acts as on the MCU.
+  void AdvanceUnattended(std::uint64_t duration_us);
+  /// Sets the e-stop input.
+  void SetEmergencyStop(bool active);
+  Stats stats() const;
+
+ private:
+  void RunLockstep();
+  void RunFreeRunning();
+  void HandleCommandBytes(std::uint64_t now_us);
+  void StepAndSend(std::uint64_t now_us);
+  void WriteToHost(const std::uint8_t* data, std::size_t n, bool is_state);
+
+  Options options_;
+  EmulatedPlant plant_;
+  UMockdevTestbed* testbed_ = nullptr;
+  UMockdevIoctlBase* handler_ = nullptr;
+  std::string devnode_ = "/dev/hidraw0";
+  std::string syspath_;
+  std::string usb_syspath_;
+  int master_fd_ = -1;
+  mutable std::mutex mu_;
+  hr_fw fw_{};
+  Stats stats_{};
+  bool estop_ = false;
+  bool unplugged_ = false;
+  std::uint8_t frame_[HR_REPORT_SIZE] = {};
+  std::size_t frame_have_ = 0;
+  std::uint64_t lockstep_k_ = 0;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+  std::atomic<std::uint32_t> feature_reads_{0};
+
+ public:
+  /// The ioctl handler's entry (runs on umockdev's worker thread).
+  int HandleIoctl(void* client);
+};
+
+}  // namespace hapticrig::testing

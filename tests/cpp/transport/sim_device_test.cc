@@ -1,0 +1,97 @@
+// The simulated device behind the Device lifecycle and its sim:// URIs
+// (cpp/src/transport/sim_device.cc, device_uri.cc).
+#include "hapticrig/transport/sim_device.h"
+
+#include <gtest/gtest.h>
+
+#include "hapticrig/transport/device_uri.h"
+
+namespace hapticrig {
+namespace {
+
+const std::string kCalibration = std::string(HAPTICRIG_SOURCE_DIR) + "/calibration";
+
+TEST(SimDevice, FirstReadIsTimeZeroThenOnePeriodPerRead) {
+  auto dev = OpenSimDevice(DeviceUri::Parse("sim://phantom?v0=0.01"), kCalibration);
+  DeviceSample s;
+  EXPECT_EQ(dev->Read(&s), IoStatus::kRefused);  // unconfigured
+  dev->Configure();
+  EXPECT_EQ(dev->Write(1.0), IoStatus::kRefused);  // inactive: no force
+  ASSERT_EQ(dev->Read(&s), IoStatus::kOk);
+  EXPECT_EQ(s.device_time_us, 0);
+  ASSERT_EQ(dev->Read(&s), IoStatus::kOk);
+  EXPECT_EQ(s.device_time_us, 1000);
+  EXPECT_EQ(s.sequence, 2u);
+  // Phantom Δ = 52.5 µm, κ = 0.5: counts = floor(x/Δ + 0.5).
+  EXPECT_EQ(s.encoder_counts, QuantizePosition(dev->plant().position_m(), 52.5e-6, 0.5));
+  EXPECT_DOUBLE_EQ(s.position_m, s.encoder_counts * 52.5e-6);
+  dev->Activate();
+  EXPECT_EQ(dev->Write(std::nan("")), IoStatus::kInvalidCommand);
+  EXPECT_EQ(dev->plant().command_N(), 0.0);
+  const auto info = dev->Info();
+  EXPECT_EQ(info.kind, "sim");
+  EXPECT_EQ(info.uri, "sim://phantom?v0=0.01");
+  EXPECT_DOUBLE_EQ(info.counts_per_m, 1 / 52.5e-6);
+}
+
+TEST(SimDevice, QueryOverridesTheModel) {
+  auto dev = OpenSimDevice(
+      DeviceUri::Parse("sim://phantom?m=0.12&b=0.2&c=0.05&delta=1.5e-3&td=0.005&kappa=0.25"
+                       "&max_force=3&k_h=10&F_ext=0.01"),
+      kCalibration);
+  EXPECT_EQ(dev->model().m_kg, 0.12);
+  EXPECT_EQ(dev->model().b_Ns_per_m, 0.2);
+  EXPECT_EQ(dev->model().c_N, 0.05);
+  EXPECT_EQ(dev->model().delta_m, 1.5e-3);
+  EXPECT_EQ(dev->model().td_s, 0.005);
+  EXPECT_EQ(dev->model().max_force_N, 3.0);
+  EXPECT_EQ(dev->plant().parameters().kappa, 0.25);
+  EXPECT_EQ(dev->plant().parameters().human.k_h_N_per_m, 10.0);
+  auto file = OpenSimDevice(DeviceUri::Parse("sim://" + kCalibration + "/example/model.json"), "");
+  EXPECT_EQ(file->model().m_kg, 0.25);
+}
+
+TEST(SimDevice, BadUrisNameKeyAndValue) {
+  const auto message = [](const std::string& uri) {
+    try {
+      OpenSimDevice(DeviceUri::Parse(uri), kCalibration);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message("sim://phantom?mass=1"),
+            "device URI 'sim://phantom?mass=1': unknown key 'mass' (value '1'); accepted keys: m, "
+            "b, c, delta, T, td, max_force, kappa, m_h, b_h, k_h, x_hand, F_ext, x0, v0, "
+            "event_substeps, event_tolerance");
+  EXPECT_EQ(message("sim://phantom?m=abc"),
+            "device URI 'sim://phantom?m=abc': value 'abc' of key 'm' is not a finite number");
+  EXPECT_EQ(message("sim://phantom?delta=-1e-3"),
+            "device URI 'sim://phantom?delta=-1e-3': quantization delta must be non-negative and "
+            "finite, got -0.001 m");
+  EXPECT_EQ(message("sim://phantom?kappa=2"),
+            "device URI 'sim://phantom?kappa=2': encoder initialization kappa must be in [0, 1] "
+            "(Fig. 3), got 2");
+  EXPECT_EQ(message("sim://nosuch"),
+            "device URI 'sim://nosuch': no shipped model 'nosuch' (looked for " + kCalibration +
+                "/nosuch/model.json)");
+  EXPECT_EQ(message("phantom"),
+            "device URI 'phantom' has no scheme; expected e.g. sim://phantom, sim://FILE.json or "
+            "hid://VID:PID");
+}
+
+TEST(SimDevice, ResetStateRestartsAtTimeZero) {
+  auto dev = OpenSimDevice(DeviceUri::Parse("sim://example"), kCalibration);
+  dev->Configure();
+  DeviceSample s;
+  dev->Read(&s);
+  dev->Read(&s);
+  dev->ResetState(0.001, 0.0);
+  dev->Read(&s);
+  EXPECT_EQ(s.device_time_us, 0);
+  EXPECT_EQ(dev->plant().position_m(), 0.001);
+  EXPECT_EQ(dev->options().x0_m, 0.0);  // the configured initial state is kept
+}
+
+}  // namespace
+}  // namespace hapticrig

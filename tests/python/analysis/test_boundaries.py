@@ -1,0 +1,39 @@
+"""K-B boundary curves and plots (Figs. 7, 9, 13, 17, 18)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hapticrig.analysis import (
+    HumanImpedance,
+    boundary_curves,
+    malicious_k_max,
+    plot_boundaries,
+    plot_region_envelope,
+    region_envelope,
+    uncoupled_k_max,
+)
+
+
+def test_curves_equal_the_pointwise_boundaries(phantom):
+    Bs = np.array([0.0, 1.0, 4.0])
+    c = boundary_curves(phantom, 30.0, 1, Bs, humans={"grasp": HumanImpedance(0.2, 5.0, 300.0)})
+    for i, B in enumerate(Bs):
+        assert c.uncoupled_stability[i] == pytest.approx(uncoupled_k_max(phantom, B, 30.0, 1))
+        assert c.malicious_touch[i] == pytest.approx(malicious_k_max(phantom, B, 30.0, 1))
+    # Fig. 9 / 13: damping shrinks the passive range but widens the stable one.
+    assert c.sampled_data_passivity[1] < c.sampled_data_passivity[0]
+    assert c.uncoupled_stability[1] > c.uncoupled_stability[0]
+    assert np.all(c.coupled["grasp"] > 0)
+
+
+def test_pngs_are_written(tmp_path, example):
+    c = boundary_curves(example, 50.0, 2, np.linspace(0, 10, 5))
+    p = plot_boundaries(c, tmp_path / "kb.png")
+    env = region_envelope(example, ("A1", "B1"), np.linspace(0, 20, 5), np.array([50.0, 100.0]))
+    q = plot_region_envelope(env, tmp_path / "env.png")
+    for path in (p, q):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Fig. 7: B1 reaches far beyond A1 once damping is added.
+    assert env["B1"].max() > 5 * env["A1"].max()

@@ -1,0 +1,110 @@
+"""Stiffest rendering per region (Table I)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hapticrig.analysis import (
+    PAPER_GRID,
+    SearchGrid,
+    classify,
+    parse_region,
+    region_sets,
+    stiffest,
+)
+from hapticrig.analysis.regions import sup
+
+
+@pytest.fixture(scope="module")
+def table1(example):
+    return stiffest(example, regions=("A1", "B1", "B2", "B2-eq52"), grid="paper")
+
+
+@pytest.fixture(scope="module")
+def continuous(example):
+    return stiffest(example, regions=("A1", "B1", "B2"))
+
+
+def test_table1_is_reproduced_node_for_node(table1):
+    r = table1.regions
+    # A1: 143 N/m at B = 0 (the filter is irrelevant there).
+    assert r["A1"].K_max == pytest.approx(143.0, rel=5e-3)
+    assert r["A1"].B == 0.0 and r["A1"].n is None and r["A1"].w0 is None
+    # B1: 1063 N/m at B = 5.26, w0 = 314 rad/s, n = 3; limited by uncoupled stability.
+    assert r["B1"].K_max == pytest.approx(1063.0, rel=5e-3)
+    assert (round(r["B1"].B, 2), round(r["B1"].w0), r["B1"].n) == (5.26, 314, 3)
+    assert r["B1"].binding == "uncoupled_stability"
+    # B2: 1892 N/m at B = 14.74, w0 = 503 rad/s, n = 4; limited by the back-and-forth
+    # (malicious-touch) condition read with the full interval, c > |Q(-1)| Delta.
+    assert r["B2"].K_max == pytest.approx(1892.0, rel=5e-3)
+    assert (round(r["B2"].B, 2), round(r["B2"].w0), r["B2"].n) == (14.74, 503, 4)
+    assert r["B2"].binding == "malicious_touch_eq52"
+    assert r["B2"].bounds["uncoupled_stability"] > r["B2"].K_max
+
+
+def test_eq52_with_half_interval_does_not_give_table1(table1):
+    # With c > |Q(-1)| Delta/2 the B2 optimum moves to the edge of the grid.
+    b = table1.regions["B2-eq52"]
+    assert b.K_max > 1.5 * table1.regions["B2"].K_max
+    assert b.B == pytest.approx(20.0)
+
+
+def test_grid_optimum_matches_exhaustive_evaluation(example):
+    # The pruned, batched search equals the maximum over every node of the exact
+    # per-node region sets (scalar path), and that K classifies inside B2.
+    grid = SearchGrid(np.linspace(0.0, 20.0, 6), np.array([30.0, 80.0, 200.0]))
+    res = stiffest(example, regions=("B2",), orders=(2, 4), grid=grid)
+    best = max(
+        sup(region_sets(example, B, f0, n, convention="table1").region("B", 2))
+        for n in (2, 4)
+        for B in grid.B
+        for f0 in grid.f0
+    )
+    assert res.regions["B2"].K_max == pytest.approx(best, rel=1e-8)
+    o = res.regions["B2"]
+    r = classify(example, o.K_max, o.B, o.f0, o.n, baf_convention="table1")
+    assert (r.stability_region, r.quantization_region) == ("B", 2)
+    r = classify(example, o.K_max * 1.001, o.B, o.f0, o.n, baf_convention="table1")
+    assert (r.stability_region, r.quantization_region) != ("B", 2)
+
+
+def test_continuous_search_beats_the_grid_and_stays_inside(example, table1, continuous):
+    for name in ("A1", "B1", "B2"):
+        c = continuous.regions[name]
+        assert c.K_max >= table1.regions[name].K_max * (1 - 1e-9)
+        stab, quant, conv = parse_region(name)
+        f0 = c.f0 if c.f0 is not None else None
+        r = classify(example, c.K_max, c.B, f0, c.n or 0, baf_convention=conv)
+        assert (r.stability_region, r.quantization_region) == (stab, quant)
+        assert 0.0 <= c.B <= 20.0
+        assert c.f0 is None or 10.0 <= c.f0 <= 500.0
+
+
+def test_search_reports_time_and_json(table1):
+    d = table1.to_dict()
+    assert set(d["regions"]) == {"A1", "B1", "B2", "B2-eq52"}
+    assert d["elapsed_s"] > 0 and d["mode"] == "grid"
+    assert all(math.isfinite(v["K_max"]) for v in d["regions"].values())
+
+
+def test_paper_grid_is_the_papers():
+    assert PAPER_GRID.B.size == 20 and PAPER_GRID.B[-1] == 20.0
+    assert PAPER_GRID.f0[0] == 10.0 and PAPER_GRID.f0[-1] == 500.0 and PAPER_GRID.f0.size == 50
+
+
+def test_bad_search_arguments(example):
+    with pytest.raises(ValueError, match="orders must be filter orders >= 1"):
+        stiffest(example, orders=(0,), grid="paper")
+    with pytest.raises(ValueError, match="unknown grid 'fine'"):
+        stiffest(example, grid="fine")
+
+
+def test_empty_and_unbounded_regions(example):
+    # A2 (passive but quantization-active) is empty for this display: passivity caps
+    # K at 143 N/m, far below the quantization-passive limit c/Delta = 2000 N/m.
+    res = stiffest(example, regions=("A2", "C4"), orders=(1,), grid="paper")
+    assert res.regions["A2"].K_max == 0.0 and res.regions["A2"].binding == "empty"
+    assert math.isinf(res.regions["C4"].K_max)

@@ -1,0 +1,174 @@
+"""Uncoupled and coupled stability (Inequalities 21-23, Fig. 10)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from hapticrig.analysis import (
+    PAPER_GRID,
+    HumanImpedance,
+    batched_uncoupled_k_max,
+    coulomb_equivalent_damping,
+    coupled_k_max,
+    law_stability,
+    lti_q,
+    spring_damper_q,
+    stable_k_intervals,
+    uncoupled_k_max,
+    uncoupled_stability,
+    zoh_plant,
+)
+from hapticrig.analysis.stability import _loop
+
+
+def _z_poles(dev, K, B, f0, n):
+    """Closed-loop poles from the expanded polynomials in z^-1 (an independent path)."""
+    g = zoh_plant(dev.m, dev.b, dev.T)
+    q = spring_damper_q(K, B, f0, n, dev.delay_samples(), dev.T)
+    P = np.polynomial.polynomial
+    char = P.polyadd(P.polymul(g.den, q.den), P.polymul(g.num, q.num))
+    return np.roots(np.trim_zeros(char, "b"))
+
+
+@pytest.mark.parametrize(("B", "f0", "n"), [(5.26, 50.0, 3), (14.74, 80.0, 4), (0.0, None, 0)])
+def test_boundary_separates_stable_from_unstable_poles(example, B, f0, n):
+    k_max = uncoupled_k_max(example, B, f0, n)
+    inside = np.max(np.abs(_z_poles(example, k_max * (1 - 1e-5), B, f0, n)))
+    outside = np.max(np.abs(_z_poles(example, k_max * (1 + 1e-5), B, f0, n)))
+    assert inside < 1.0 < outside
+
+
+def test_table1_stability_limits_at_the_paper_nodes(example):
+    # Table I: B1 = 1063 N/m at B = 5.26, w0 = 314 (f0 = 50 Hz), n = 3 is the
+    # uncoupled-stability limit there; at the B2 node it is just above 1892 N/m.
+    assert uncoupled_k_max(example, 100 / 19, 50.0, 3) == pytest.approx(1063.0, rel=5e-3)
+    assert uncoupled_k_max(example, 280 / 19, 80.0, 4) == pytest.approx(1892.0, rel=5e-3)
+
+
+@pytest.mark.parametrize(
+    ("m", "b", "T", "td", "B"), [(1.0, 1.0, 1e-4, 1e-3, 2.0), (2.0, 0.5, 1e-5, 1e-4, 1.0)]
+)
+def test_fast_sampling_limit_eq23(make_device, m, b, T, td, B):
+    # Large dimensionless inertia, no filter: b + B > K (T/2 + td) to within 0.1 %.
+    dev = make_device(m=m, b=b, T=T, td=td)
+    assert uncoupled_k_max(dev, B, None, 0) == pytest.approx((b + B) / (T / 2 + td), rel=1e-3)
+
+
+def test_gain_margin_and_phase_crossover(example):
+    res = uncoupled_stability(example, 500.0, 5.26, 50.0, 3)
+    assert res.stable and res.gain_margin == pytest.approx(res.k_max / 500.0)
+    # At w*, the loop L(z) = K G z^-k / (1 + G Q_B) (Eq. 22) is real and equals -1/GM.
+    T = example.T
+    z = np.exp(1j * res.w_star * T)
+    g = zoh_plant(example.m, example.b, T).at_offset(z - 1)
+    qb = spring_damper_q(0.0, 5.26, 50.0, 3, 3, T).at(z)
+    L = 500.0 * g * z**-3 / (1 + g * qb)
+    assert L == pytest.approx(-1.0 / res.gain_margin, rel=1e-9, abs=1e-12)
+    assert uncoupled_stability(example, 1.2 * res.k_max, 5.26, 50.0, 3).stable is False
+
+
+@pytest.mark.filterwarnings("ignore:stability_margins")
+def test_gain_margin_agrees_with_python_control(example):
+    T = example.T
+    g = zoh_plant(example.m, example.b, T)
+    q = spring_damper_q(1.0, 5.26, 50.0, 3, 3, T)
+    # L(z) with K = 1: num/den in powers of z (python-control convention).
+    P = np.polynomial.polynomial
+    qb = spring_damper_q(0.0, 5.26, 50.0, 3, 3, T)
+    num = P.polymul(g.num, np.concatenate([np.zeros(3), q.den]))
+    den = P.polyadd(P.polymul(g.den, qb.den), P.polymul(g.num, qb.num))
+    size = max(num.size, den.size)
+    # sum_i a_i z^-i times z^(size-1): the z^-1 coefficients are the descending z ones.
+    num = np.pad(num, (0, size - num.size))
+    den = np.pad(den, (0, size - den.size))
+    gm, _pm, wcg, _wcp = control.margin(control.tf(num, den, T))
+    res = uncoupled_stability(example, 1.0, 5.26, 50.0, 3)
+    assert res.gain_margin == pytest.approx(gm, rel=1e-6)
+    assert res.w_star == pytest.approx(wcg, rel=1e-6)
+
+
+def test_batched_boundaries_equal_the_scalar_ones(example):
+    Bs = PAPER_GRID.B[::4]
+    for f0 in (30.0, 250.0):
+        lp = _loop(example, 0.0, f0, 2)
+        P = lp.P1[None, :] + Bs[:, None] * lp.P2[None, :]
+        R = np.repeat(lp.R[None, :], Bs.size, axis=0)
+        k, ok = batched_uncoupled_k_max(P, R)
+        ref = [uncoupled_k_max(example, b, f0, 2) for b in Bs]
+        assert ok.all()
+        np.testing.assert_allclose(k, ref, rtol=1e-9)
+
+
+def test_extra_damping_is_the_same_boundary_with_larger_b(make_device):
+    # Coulomb friction c at velocity amplitude V acts like b + 4c/(pi V).
+    dev = make_device(b=0.5, c=0.1, td=3e-3)
+    extra = coulomb_equivalent_damping(0.1, 0.02)
+    assert extra == pytest.approx(4 * 0.1 / (math.pi * 0.02))
+    heavier = make_device(b=0.5 + extra, c=0.1, td=3e-3)
+    a = uncoupled_k_max(dev, 2.0, 40.0, 2, extra_damping=extra)
+    assert a == pytest.approx(uncoupled_k_max(heavier, 2.0, 40.0, 2), rel=1e-12)
+    assert a > uncoupled_k_max(dev, 2.0, 40.0, 2)
+
+
+def test_strong_negative_damping_has_no_stable_stiffness(example):
+    assert uncoupled_k_max(example, -5.0, 50.0, 1) == 0.0
+    assert stable_k_intervals(example, -5.0, 50.0, 1) == []
+
+
+def test_human_coupling_fig10(example):
+    # Fig. 10: a pure spring is close to the worst case (less stable than uncoupled),
+    # a realistic spring-damper human aids stability.
+    unc = uncoupled_k_max(example, 5.26, 50.0, 3)
+    spring = coupled_k_max(example, 5.26, 50.0, 3, HumanImpedance(0.0, 0.0, 300.0))
+    grasp = coupled_k_max(example, 5.26, 50.0, 3, HumanImpedance(0.2, 5.0, 300.0))
+    assert spring < unc < grasp
+
+
+def test_coupled_boundary_is_a_pole_crossing(example):
+    h = HumanImpedance(0.2, 5.0, 300.0)
+    k = coupled_k_max(example, 5.26, 50.0, 3, h)
+    T = example.T
+    g = zoh_plant(example.m, example.b, T, h)
+    for scale, expect in ((1 - 1e-5, True), (1 + 1e-5, False)):
+        q = spring_damper_q(k * scale, 5.26, 50.0, 3, 3, T)
+        assert law_stability(example, q, human=h).stable is expect
+    assert g.det_E != 0.0
+
+
+def test_general_law_stability_and_gain_margin(example):
+    # A general law: the same spring-damper given as num/den; its gain margin scales
+    # the whole law, so c Q is stable just below c = GM and unstable just above.
+    q = spring_damper_q(900.0, 5.26, 50.0, 3, 3, example.T)
+    gen = law_stability(example, lti_q(q.num, q.den, example.T))
+    assert gen.stable == uncoupled_stability(example, 900.0, 5.26, 50.0, 3).stable
+    for scale, expect in ((1 - 1e-5, True), (1 + 1e-5, False)):
+        c = gen.gain_margin * scale
+        assert law_stability(example, lti_q(c * q.num, q.den, example.T)).stable is expect
+
+
+def test_fractional_delay_is_rejected_with_the_fix(make_device):
+    dev = make_device(td=2.5e-3)
+    with pytest.raises(ValueError, match=r"td = 0.0025 s is not a whole number of samples"):
+        uncoupled_k_max(dev, 1.0, 50.0, 1)
+
+
+def test_mutated_model_is_revalidated(make_device):
+    dev = make_device()
+    dev.m = -0.2
+    with pytest.raises(ValueError, match="mass m must be positive, got -0.2 kg"):
+        uncoupled_k_max(dev, 1.0, 50.0, 1)
+    dev = make_device()
+    dev.T = float("nan")
+    with pytest.raises(ValueError, match="sample period T must be a finite number, got nan s"):
+        uncoupled_k_max(dev, 1.0, 50.0, 1)
+
+
+def test_no_warning_for_ordinary_devices(example):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        uncoupled_k_max(example, 5.0, 50.0, 2)

@@ -1,0 +1,109 @@
+"""The safe-gains envelope: limits built from the analysis' uncoupled stability
+boundary (Eq. 22), checks that name the exceeded limit, and a tamper-proof model
+binding."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hapticrig.analysis import uncoupled_k_max
+from hapticrig.envelope import (
+    EnvelopeError,
+    build_envelope,
+    check_gains,
+    load_envelope,
+    model_hash,
+    save_envelope,
+)
+from hapticrig.model import load_model
+
+
+@pytest.fixture(scope="module")
+def envelope_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    model = load_model("phantom")
+    env = build_envelope(
+        model,
+        [(2, (80.0, 120.0), (0.4, 0.6)), (1, (50.0, 100.0), (0.0, 0.5))],
+        k_max=uncoupled_k_max,
+        margin=0.8,
+    )
+    path = tmp_path_factory.mktemp("env") / "gains.json"
+    save_envelope(env, path)
+    return path
+
+
+def test_region_limit_is_the_margin_times_the_smallest_predicted_k_max(
+    envelope_file: Path,
+) -> None:
+    env = load_envelope(envelope_file)
+    model = load_model("phantom")
+    region = env["regions"][0]
+    corners = [uncoupled_k_max(model, B, f0, 2) for f0 in (80.0, 120.0) for B in (0.4, 0.6)]
+    assert region["stability_limit_N_per_m"] <= min(corners) + 1e-9
+    assert region["K_N_per_m"][1] == pytest.approx(0.8 * region["stability_limit_N_per_m"])
+    assert len(region["predictions"]) == 9
+    assert env["provenance"]["method"] == "hapticrig.analysis.stability.uncoupled_k_max"
+
+
+def test_gains_inside_pass_and_each_exceeded_limit_is_named(envelope_file: Path) -> None:
+    env = load_envelope(envelope_file)
+    region = env["regions"][0]
+    k_allowed = region["K_N_per_m"][1]
+    ok = check_gains(env, 0.9 * k_allowed, 0.5, 100.0, 2)
+    assert ok.inside and ok.violations == [] and ok.region == region["name"]
+
+    k = 1.3 * region["stability_limit_N_per_m"]
+    bad = check_gains(env, k, 0.5, 100.0, 2)
+    assert not bad.inside
+    assert bad.violations[0].startswith(
+        f"K = {k:.6g} N/m exceeds the envelope's limit {k_allowed:.6g} N/m for region "
+    )
+    assert "margin 0.8 x predicted uncoupled stability (Eq. 22) limit" in bad.violations[0]
+
+    assert check_gains(env, 100.0, 2.0, 100.0, 2).violations == [
+        "B = 2 Ns/m is outside the envelope for n = 2, f0 = 100 Hz: allowed B in [0.4, 0.6] Ns/m"
+    ]
+    assert check_gains(env, 100.0, 0.5, 300.0, 2).violations == [
+        "f0 = 300 Hz is outside the envelope for n = 2: allowed f0 in [80, 120] Hz"
+    ]
+    assert check_gains(env, 100.0, 0.5, 100.0, 4).violations == [
+        "n = 4 is outside the envelope: it allows n in [1, 2]"
+    ]
+
+
+def test_envelope_for_another_model_is_a_violation_naming_the_fields(
+    envelope_file: Path,
+) -> None:
+    env = load_envelope(envelope_file)
+    other = load_model("phantom").to_dict()
+    other["td_s"] = 0.005
+    check = check_gains(env, 100.0, 0.5, 100.0, 2, device_model=other)
+    assert not check.inside
+    assert check.violations[0].endswith(": td_s 0 vs 0.005 (envelope vs device)")
+    assert model_hash(other) != env["model_hash"]
+    same = check_gains(env, 100.0, 0.5, 100.0, 2, device_model=load_model("phantom"))
+    assert same.inside
+
+
+def test_edited_or_malformed_files_are_rejected_naming_the_problem(
+    envelope_file: Path, tmp_path: Path
+) -> None:
+    data = json.loads(envelope_file.read_text())
+    data["device_model"]["m_kg"] = 0.5  # someone edits the model but not the hash
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(data))
+    with pytest.raises(EnvelopeError, match="does not match its device_model"):
+        load_envelope(edited)
+    data = json.loads(envelope_file.read_text())
+    data["regions"][0]["K_N_per_m"] = [500.0, 100.0]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(EnvelopeError, match=r"regions\[0\]: 'K_N_per_m' must be \[low, high\]"):
+        load_envelope(bad)
+    data["schema"] = "other/1"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(EnvelopeError, match="schema must be 'hapticrig.gains_envelope/1'"):
+        load_envelope(bad)

@@ -1,0 +1,207 @@
+"""``hapticrig run`` end to end on the simulated device: a 10 s paced run logs
+every tick, the envelope refuses gains past the stability limit, --unsafe lets the
+instability detector stop the run with force zero, and Ctrl-C closes the log."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hapticrig.analysis import uncoupled_k_max
+from hapticrig.cli import main
+from hapticrig.envelope import GainsOutsideEnvelope, build_envelope, save_envelope
+from hapticrig.logfile import info, load
+from hapticrig.model import load_model
+from hapticrig.runner import run_spring_damper
+
+GAINS = {"B": 0.5, "f0": 100.0, "n": 2}
+
+
+@pytest.fixture(scope="module")
+def frictionless(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, float]:
+    """The Phantom model without Coulomb friction (whose amplitude-dependent damping
+    the linear boundary leaves out), its envelope, and its K_max for GAINS [N/m]."""
+    d = tmp_path_factory.mktemp("frictionless")
+    model = load_model("phantom").to_dict()
+    model["c_N"] = 0.0
+    model["name"] = "phantom-frictionless"
+    model_path = d / "model.json"
+    model_path.write_text(json.dumps(model))
+    env = build_envelope(
+        model,
+        [(2, (90.0, 110.0), (0.4, 0.6))],
+        k_max=lambda m, B, f0, n: uncoupled_k_max(load_model(str(model_path)), B, f0, n),
+        margin=0.8,
+    )
+    env_path = d / "gains.json"
+    save_envelope(env, env_path)
+    k_max = uncoupled_k_max(load_model(str(model_path)), GAINS["B"], GAINS["f0"], GAINS["n"])
+    return model_path, env_path, k_max
+
+
+def test_ten_second_1khz_run_logs_every_tick_and_prints_statistics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.hrlog"
+    argv = [
+        "run",
+        "--device",
+        "sim://phantom?x0=0.002",
+        "--K",
+        "500",
+        "--B",
+        "0.5",
+        "--f0",
+        "100",
+        "--n",
+        "2",
+        "--duration",
+        "10",
+        "--rate",
+        "1000",
+        "--log",
+        str(log),
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "run completed" in out and "p99.9" in out and "jitter histogram" in out
+    li = info(log)
+    assert li.records + li.overruns == 10_000  # every deadline: a tick or a counted overrun
+    assert li.dropped == 0 and li.corrupt == 0
+    summary = load(log).summary
+    assert summary["ticks"] == li.records
+    assert summary["statistics"]["period"]["count"] == li.records - 1
+    ticks = load(log).records["tick"].astype(np.int64)
+    assert np.sum(np.diff(ticks) - 1) + (9_999 - ticks[-1]) == li.overruns
+
+
+def test_gains_past_the_stability_limit_are_refused_naming_the_limit(
+    frictionless: tuple[Path, Path, float], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model_path, env_path, k_max = frictionless
+    log = tmp_path / "refused.hrlog"
+    argv = [
+        "run",
+        "--device",
+        f"sim://{model_path}?x0=0.002",
+        "--K",
+        f"{1.3 * k_max}",
+        "--B",
+        "0.5",
+        "--f0",
+        "100",
+        "--n",
+        "2",
+        "--duration",
+        "2",
+        "--log",
+        str(log),
+        "--gains",
+        str(env_path),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"hapticrig run: error: gains refused by {env_path}: K = {1.3 * k_max:.6g} N/m "
+        "exceeds the envelope's limit" in err
+    )
+    assert "(pass --unsafe to run anyway)" in err
+    assert not log.exists()  # refused before the first tick
+    with pytest.raises(GainsOutsideEnvelope):
+        run_spring_damper(f"sim://{model_path}", 1.3 * k_max, 0.5, 100.0, 2, gains=env_path)
+
+
+def test_unsafe_run_past_the_limit_is_stopped_by_the_instability_detector(
+    frictionless: tuple[Path, Path, float], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """1.3 K_max: closed-loop poles outside the unit circle, the oscillation grows
+    (x1.6 in 0.5 s here) until the detector zeroes the force and ends the run."""
+    model_path, env_path, k_max = frictionless
+    log = tmp_path / "unsafe.hrlog"
+    argv = [
+        "run",
+        "--device",
+        f"sim://{model_path}?x0=0.002",
+        "--K",
+        f"{1.3 * k_max}",
+        "--B",
+        "0.5",
+        "--f0",
+        "100",
+        "--n",
+        "2",
+        "--duration",
+        "5",
+        "--log",
+        str(log),
+        "--gains",
+        str(env_path),
+        "--unsafe",
+    ]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "warning: --unsafe: running outside the envelope: K = " in err
+    assert "hapticrig run: stopped: instability detector: force oscillation grew" in err
+    lf = load(log)
+    assert lf.summary["reason"] == "instability" and lf.summary["force_zeroed"] is True
+    assert lf.header["envelope"]["unsafe"] is True and lf.header["envelope"]["inside"] is False
+    last = lf.records[-1]
+    assert last["force_command_N"] == 0.0 and last["flags"] & lf.header["flags"]["instability"]
+    assert lf.records.size < 5000
+    # It was a growing oscillation: the first 100 ms swing less than the last 100 ms.
+    f = lf.records["force_law_N"]
+    assert np.ptp(f[-100:]) > 1.25 * np.ptp(f[100:200])
+
+
+def test_sigint_zeroes_force_and_closes_the_log(tmp_path: Path) -> None:
+    log = tmp_path / "int.hrlog"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hapticrig.cli",
+            "run",
+            "--device",
+            "sim://phantom?x0=0.002",
+            "--K",
+            "300",
+            "--duration",
+            "30",
+            "--log",
+            str(log),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (log.exists() and log.stat().st_size > 70000):
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 130, err
+    assert "interrupted; force zeroed, log closed" in err
+    assert "run interrupted: interrupted by signal 2" in out
+    lf = load(log)
+    assert lf.summary["reason"] == "interrupted" and lf.summary["force_zeroed"] is True
+    assert lf.summary["records"] == lf.records.size
+
+
+def test_rate_that_does_not_match_the_simulation_is_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["run", "--K", "100", "--rate", "2000", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "rate 2000 Hz does not match the simulated device's period T = 0.001 s" in err
+    assert "sim://phantom?T=0.0005" in err
