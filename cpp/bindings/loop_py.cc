@@ -18,6 +18,7 @@
 #include "hapticrig/control/spring_damper_law.h"
 #include "hapticrig/device/device_factory.h"
 #include "hapticrig/logging/log_writer.h"
+#include "hapticrig/loop/pulse_excitation.h"
 #include "hapticrig/loop/realtime_loop.h"
 #include "hapticrig/transport/sim_device.h"
 #include "json_cast.h"
@@ -104,7 +105,7 @@ py::dict RunSpringDamper(const std::string& device_uri, double K, double B, doub
                          double instability_window_s, double instability_growth_ratio,
                          int instability_growing_windows, double instability_min_total_growth,
                          double instability_min_amplitude_N, int fifo_priority, bool lock_memory,
-                         int cpu, double flush_interval_s) {
+                         int cpu, double flush_interval_s, double impulse_Ns) {
   DeviceOpenOptions open;
   open.calibration_dir = calibration_dir;
   std::unique_ptr<Device> device = OpenDevice(device_uri, open);
@@ -154,6 +155,9 @@ py::dict RunSpringDamper(const std::string& device_uri, double K, double B, doub
   p.T_s = 1.0 / o.rate_hz;
   p.Validate();
   SpringDamperLaw law(p);
+  // The impulse excitation: an open-loop pulse within the force limit before the law.
+  const ForcePulse pulse = PulseForImpulse(impulse_Ns, p.T_s, o.safety.max_force_N);
+  PulsedLaw pulsed(law, pulse);
 
   nlohmann::json header = nlohmann::json::object();
   if (!before_run.is_none()) {
@@ -170,6 +174,10 @@ py::dict RunSpringDamper(const std::string& device_uri, double K, double B, doub
                    {"n", n},
                    {"k", k},
                    {"T_s", p.T_s}};
+  header["excitation"] = {{"kind", pulse.ticks > 0 ? "force pulse" : "none"},
+                          {"impulse_Ns", impulse_Ns},
+                          {"pulse_force_N", pulse.force_N},
+                          {"pulse_ticks", pulse.ticks}};
   header["loop"] = LoopOptionsJson(o);
   o.time_origin_ns = MonotonicNs();
   header["time_origin"] = {{"clock", "CLOCK_MONOTONIC"},
@@ -186,7 +194,7 @@ py::dict RunSpringDamper(const std::string& device_uri, double K, double B, doub
 
   LoopSummary summary;
   {
-    RealtimeLoop loop(*device, law, o, log.get());
+    RealtimeLoop loop(*device, pulsed, o, log.get());
     py::gil_scoped_release release;
     summary = loop.Run();  // ends with zero force commanded
     try {
@@ -204,6 +212,7 @@ py::dict RunSpringDamper(const std::string& device_uri, double K, double B, doub
   result["log"] = writer;
   result["log_path"] = log_path ? nlohmann::json(*log_path) : nlohmann::json(nullptr);
   result["device"] = description;
+  result["excitation"] = header["excitation"];
   result["report"] = summary.Report();
   return JsonToPy(result);
 }
@@ -222,6 +231,7 @@ void InitLoop(py::module_& m) {
         py::arg("instability_min_total_growth") = 1.25,
         py::arg("instability_min_amplitude_N") = 0.2, py::arg("fifo_priority") = 0,
         py::arg("lock_memory") = false, py::arg("cpu") = -1, py::arg("flush_interval_s") = 0.01,
+        py::arg("impulse_Ns") = 0.0,
         R"doc(
 Render the spring-damper F = -[K + B H(z)^n D(z)] z^-k x_hat (paper Eq. 15) on
 the device at `device` (URI) with the paced real-time loop, logging every tick.
@@ -234,6 +244,10 @@ refuse the run, and the dict it returns is merged into the log header (as is
 log_header). Safety: max_force_N (0: the device's limit), velocity_limit_m_s
 (0: no brake), brake_damping_Ns_per_m, instability_* (see safety_monitor.h).
 Real time: fifo_priority (0: off), lock_memory, cpu (-1: no pinning).
+impulse_Ns [N s]: an open-loop force pulse before the law takes over, F_p =
+impulse / (M T) over the first M = ceil(impulse / (F_max T)) samples, F_max the
+safety force limit (loop/pulse_excitation.h); "excitation" in the result and
+the log header states F_p and M.
 
 Returns the run summary as a dict: reason, message, ticks, overruns,
 statistics, ..., "report" (text), "log" (writer counters), "device".

@@ -1,4 +1,4 @@
-// Bindings for cpp/include/hapticrig/sysid/{fit,excitation}.h
+// Bindings for cpp/include/hapticrig/sysid/{fit,excitation,excitation_law}.h
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -10,6 +10,7 @@
 
 #include "hapticrig/device/device_factory.h"
 #include "hapticrig/sysid/excitation.h"
+#include "hapticrig/sysid/excitation_law.h"
 #include "hapticrig/sysid/fit.h"
 #include "registry.h"
 
@@ -231,7 +232,7 @@ Options of run_excitation (see hapticrig/sysid/excitation.h): kind
 ("chirp", "multisine", "prbs"), duration_s, amplitude_N, band f_start_Hz ..
 f_stop_Hz, taper_s, rest_s between trials, centring_stiffness_N_per_m,
 position_range_m, max_force_N, force_noise_N (unrecorded actuator noise),
-trials, seed.)doc")
+trials, seed, clock, log_dir.)doc")
       .def(py::init<>())
       .def_property(
           "kind", [](const ExcitationOptions& o) { return std::string(sysid::ToString(o.kind)); },
@@ -250,6 +251,12 @@ trials, seed.)doc")
       .def_readwrite("max_force_N", &ExcitationOptions::max_force_N)
       .def_readwrite("force_noise_N", &ExcitationOptions::force_noise_N)
       .def_readwrite("trials", &ExcitationOptions::trials)
+      .def_readwrite("clock", &ExcitationOptions::clock,
+                     "loop clock: auto (lockstep on sim, device clock otherwise), host, device, "
+                     "lockstep")
+      .def_readwrite("log_dir", &ExcitationOptions::log_dir,
+                     "directory of the trial logs trial_NN.hrlog / rest_NN.hrlog (\"\": none, "
+                     "records from the loop's in-memory copy)")
       .def("validate", &ExcitationOptions::Validate);
 
   py::class_<ExcitationSummary>(m, "ExcitationSummary")
@@ -262,9 +269,20 @@ trials, seed.)doc")
       .def_readonly("saturated_fraction", &ExcitationSummary::saturated_fraction)
       .def("brief_report", &ExcitationSummary::BriefReport);
 
-  py::class_<ExcitationRun>(m, "ExcitationRun", "records (one per trial), summary, device info.")
+  py::class_<ExcitationRun>(m, "ExcitationRun",
+                            "records (one per trial), summary, log_paths (one per trial), "
+                            "rest_log_paths, clock.")
       .def_readonly("records", &ExcitationRun::records)
-      .def_readonly("summary", &ExcitationRun::summary);
+      .def_readonly("summary", &ExcitationRun::summary)
+      .def_readonly("log_paths", &ExcitationRun::log_paths)
+      .def_readonly("rest_log_paths", &ExcitationRun::rest_log_paths)
+      .def_readonly("clock", &ExcitationRun::clock);
+
+  m.def("identification_record_from_log", &sysid::IdentificationRecordFromLog, py::arg("path"),
+        py::call_guard<py::gil_scoped_release>(),
+        "The IdentificationRecord of an excitation trial log (ticks with a fresh sample:\n"
+        "x_hat_m and force_command_N; T, delta and max_force from the header). Raises\n"
+        "RuntimeError for a file that is not an intact excitation log.");
 
   m.def(
       "excitation_signal",
@@ -296,8 +314,8 @@ trials, seed.)doc")
         return py::make_tuple(std::move(run), d);
       },
       py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
-      "Open the device at uri, play options.trials excitation trials in lockstep and\n"
-      "return (ExcitationRun, device_info dict).");
+      "Open the device at uri, play options.trials excitation trials through the\n"
+      "real-time loop (logged to options.log_dir) and return (ExcitationRun, device_info).");
 }
 
 const Registrar kReg(40, "sysid", &InitSysid);

@@ -30,6 +30,7 @@ from .analysis import (  # noqa: E402
     uncoupled_k_max,
 )
 from .control import ControlLaw, LtiLaw, SpringDamperLaw, VirtualWall  # noqa: E402
+from .demo import run_demo  # noqa: E402
 from .device import SimDevice, open_device  # noqa: E402
 from .envelope import (  # noqa: E402
     GainsOutsideEnvelope,
@@ -43,6 +44,7 @@ from .logfile import load as load_log  # noqa: E402
 from .model import calibration_dir, load_model, model_names  # noqa: E402
 from .runner import LoopSettings, RunResult, run_spring_damper  # noqa: E402
 from .scene import Scene, load_scene  # noqa: E402
+from .scene_run import plan_scene, run_scene  # noqa: E402
 from .sim import HumanCoupling, SimulationError, SimulationResult, simulate  # noqa: E402
 
 __all__ = [
@@ -76,6 +78,9 @@ __all__ = [
     "lti_q",
     "model_names",
     "open_device",
+    "plan_scene",
+    "run_demo",
+    "run_scene",
     "run_spring_damper",
     "simulate",
     "spring_damper_q",

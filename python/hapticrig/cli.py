@@ -18,6 +18,7 @@ from . import commands
 __all__ = ["build_parser", "main"]
 
 EPILOG = """examples:
+  hapticrig demo                # identify, predict, validate, export, report (simulated Phantom)
   hapticrig limits --device phantom
   hapticrig classify --device example --K 500 --B 2 --f0 50 --n 2 --json
   hapticrig COMMAND --help      (each command lists its own examples)

@@ -10,6 +10,7 @@ File layout (all SI units, names carry them)::
       "schema": "hapticrig.gains_envelope/1",
       "device_model": {...},            # the DeviceModel dict (model.json contents)
       "model_hash": "sha256:<hex>",     # of the model's physical parameters, see model_hash()
+      "device_serial": "SN1",           # optional: only the device with this serial
       "criterion": "uncoupled stability (Eq. 22)",
       "margin": 0.8,                    # default fraction of the predicted limit allowed
       "regions": [
@@ -110,22 +111,35 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     try:
         data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise EnvelopeError(f"{path}: not valid JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise EnvelopeError(f"{path}: an envelope must be a JSON object")
     if data.get("schema") != SCHEMA:
         raise EnvelopeError(f"{path}: schema must be '{SCHEMA}', got {data.get('schema')!r}")
     if not isinstance(data.get("device_model"), dict):
         raise EnvelopeError(f"{path}: 'device_model' must be the model dict")
-    if data.get("model_hash") != model_hash(data["device_model"]):
+    try:
+        expected_hash = model_hash(data["device_model"])
+    except (TypeError, ValueError) as exc:
+        raise EnvelopeError(
+            f"{path}: device_model: a physical field is not a number ({exc})"
+        ) from exc
+    if data.get("model_hash") != expected_hash:
         raise EnvelopeError(
             f"{path}: model_hash {data.get('model_hash')!r} does not match its device_model "
-            f"({model_hash(data['device_model'])}); the file was edited or is corrupt"
+            f"({expected_hash}); the file was edited or is corrupt"
         )
+    serial = data.get("device_serial")
+    if serial is not None and not isinstance(serial, str):
+        raise EnvelopeError(f"{path}: 'device_serial' must be a string, got {serial!r}")
     regions = data.get("regions")
     if not isinstance(regions, list) or not regions:
         raise EnvelopeError(f"{path}: 'regions' must be a non-empty list")
     for i, r in enumerate(regions):
         where = f"{path}: regions[{i}]"
+        if not isinstance(r, dict):
+            raise EnvelopeError(f"{where} must be an object, got {r!r}")
         if not isinstance(r.get("n"), int) or r["n"] < 0:
             raise EnvelopeError(f"{where}: 'n' must be an integer >= 0, got {r.get('n')!r}")
         for key in ("f0_Hz", "B_Ns_per_m", "K_N_per_m"):
@@ -175,15 +189,23 @@ def check_gains(
     n: int,
     *,
     device_model: Any | None = None,
+    device_serial: str | None = None,
 ) -> EnvelopeCheck:
     """Check gains K [N/m], B [Ns/m], f0 [Hz], n against a loaded envelope.
 
     ``device_model`` (DeviceModel or dict), when the device's model is known, must
     have the envelope's model hash; a mismatch is a violation naming the fields
-    that differ.
+    that differ. When the envelope names a ``device_serial``, the connected device's
+    ``device_serial`` must be that serial (a device that reports none is refused).
     """
     violations: list[str] = []
     env_model = envelope["device_model"]
+    env_serial = envelope.get("device_serial")
+    if env_serial and device_serial != env_serial:
+        violations.append(
+            f"the envelope is for the device with serial '{env_serial}', not the connected "
+            f"device (serial '{device_serial or ''}')"
+        )
     if device_model is not None:
         dm = _model_dict(device_model)
         if model_hash(dm) != envelope["model_hash"]:
@@ -254,12 +276,14 @@ def build_envelope(
     grid: int = 3,
     provenance: dict[str, Any] | None = None,
     criterion: str = "uncoupled stability (Eq. 22)",
+    device_serial: str | None = None,
 ) -> dict[str, Any]:
     """Envelope with one region per cell ``(n, (f0_lo, f0_hi) [Hz], (B_lo, B_hi) [Ns/m])``.
 
     Each region's stiffness limit is ``margin`` times the minimum of
     ``k_max(model, B, f0, n)`` [N/m] over a ``grid`` x ``grid`` grid of the cell that
-    includes its corners (e.g. ``hapticrig.analysis.uncoupled_k_max``).
+    includes its corners (e.g. ``hapticrig.analysis.uncoupled_k_max``). With
+    ``device_serial`` the envelope applies to that one device only.
     """
     if not 0 < margin <= 1:
         raise ValueError(f"margin must be in (0, 1], got {margin}")
@@ -297,6 +321,7 @@ def build_envelope(
         "schema": SCHEMA,
         "device_model": md,
         "model_hash": model_hash(md),
+        **({"device_serial": device_serial} if device_serial else {}),
         "criterion": criterion,
         "margin": margin,
         "regions": regions,

@@ -11,7 +11,11 @@ scale). This module runs the trials through the device interface, fits every
 trial with each objective, and reports the mean and standard deviation over
 the trials (the convention of the paper's Table IV), per-fit uncertainties and
 diagnostics, and a held-out error (each trial's model predicting the next
-trial). :meth:`IdentificationReport.model` turns one objective's result into
+trial). Every trial (and every rest between trials) is played by the
+real-time loop with an open-loop excitation law; with ``log_dir`` each trial
+is logged to ``log_dir/trial_NN.hrlog`` (rests to ``rest_NN.hrlog``) and the
+fit reads the trial's record back from that log (:func:`hapticrig.logfile.load`
+reads the same files). :meth:`IdentificationReport.model` turns one objective's result into
 the :class:`hapticrig.DeviceModel` written to ``calibration/NAME/model.json``.
 
 Example::
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -123,6 +128,8 @@ class IdentificationReport:
         Fit settings used.
     fit_seconds : float
         Wall time of all fits [s] (excluding the excitation).
+    log_paths : list of str
+        The trial logs, one per trial (empty when the run was not logged).
     """
 
     results: dict[str, ObjectiveResult]
@@ -131,6 +138,7 @@ class IdentificationReport:
     excitation: dict[str, Any]
     fit_settings: dict[str, Any]
     fit_seconds: float
+    log_paths: list[str] = field(default_factory=list)
     date: str = field(
         default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     )
@@ -300,6 +308,7 @@ def make_excitation_options(
     centring_stiffness: float = 2.0,
     max_force: float = 0.0,
     seed: int = 1,
+    clock: str = "auto",
 ) -> ExcitationOptions:
     """Build validated :class:`ExcitationOptions`.
 
@@ -327,6 +336,9 @@ def make_excitation_options(
         Force clip [N]; 0 uses the device's limit.
     seed : int
         PRBS start state and noise seed.
+    clock : {"auto", "host", "device", "lockstep"}
+        Real-time loop clock; ``"auto"`` is lockstep on simulated devices and the
+        device clock on ``hid://`` / ``usb://``.
     """
     o = ExcitationOptions()
     o.kind = kind
@@ -340,6 +352,7 @@ def make_excitation_options(
     o.centring_stiffness_N_per_m = float(centring_stiffness)
     o.max_force_N = float(max_force)
     o.seed = int(seed)
+    o.clock = clock
     o.validate()
     return o
 
@@ -459,6 +472,7 @@ def identify(
     excitation: str = "chirp",
     excitation_options: ExcitationOptions | None = None,
     fit_options: dict[str, Any] | None = None,
+    log_dir: str | os.PathLike[str] | None = None,
 ) -> IdentificationReport:
     """Excite ``device`` for ``trials`` trials and fit each with the objective(s).
 
@@ -476,16 +490,31 @@ def identify(
         Full excitation settings; overrides ``duration``, ``excitation`` and ``trials``.
     fit_options : dict, optional
         Keyword arguments of :func:`make_fit_options` (without ``objective``).
+    log_dir : path-like, optional
+        Directory (created) for the real-time loop's logs, ``trial_NN.hrlog`` per
+        trial and ``rest_NN.hrlog`` per rest; the fit then reads each trial's
+        record from its log. Overrides ``excitation_options.log_dir``. Without
+        one the records come from the loop's in-memory copy of the same records.
 
     Returns
     -------
     IdentificationReport
+
+    Raises
+    ------
+    ValueError
+        Bad options or a record that cannot be fitted.
+    RuntimeError
+        The loop stopped early (device error, position range left: the force
+        was zeroed and the message names the range) or a log failed.
     """
     if objective not in ("l2", "l1", "both"):
         raise ValueError(f'objective must be "l2", "l1" or "both", got "{objective}"')
     eo = excitation_options or make_excitation_options(
         kind=excitation, duration=duration, trials=trials
     )
+    if log_dir is not None:
+        eo.log_dir = os.fspath(log_dir)
     run, info = run_excitation(device, eo, str(calibration_dir()))
     if not run.summary.usable:
         raise ValueError(f"excitation failed: {run.summary.message}")
@@ -522,6 +551,8 @@ def identify(
         "centring_stiffness_N_per_m": eo.centring_stiffness_N_per_m,
         "position_range_m": eo.position_range_m,
         "force_noise_N": eo.force_noise_N,
+        "loop": f"real-time loop, {run.clock} clock",
+        "log_dir": eo.log_dir or None,
         "summary": run.summary.brief_report(),
     }
     return IdentificationReport(
@@ -531,6 +562,7 @@ def identify(
         excitation=excitation_settings,
         fit_settings=fit_settings,
         fit_seconds=seconds,
+        log_paths=[p for p in run.log_paths if p],
     )
 
 

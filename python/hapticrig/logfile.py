@@ -61,12 +61,17 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         first = f.readline(256)
         if not first.startswith(MAGIC):
             raise LogFormatError(f"{path} is not a hapticrig log (no 'HAPTICRIG-LOG 1' line)")
-        fields = dict(item.split("=", 1) for item in first.decode().split()[2:])
         try:
+            fields = dict(item.split("=", 1) for item in first.decode().split()[2:])
             header_bytes = int(fields["header_bytes"])
             record_bytes = int(fields["record_bytes"])
         except (KeyError, ValueError) as exc:
             raise LogFormatError(f"{path}: malformed first line {first!r}") from exc
+        if not len(first) < header_bytes <= os.fstat(f.fileno()).st_size:
+            raise LogFormatError(
+                f"{path}: header_bytes={header_bytes} does not fit the file "
+                f"({os.fstat(f.fileno()).st_size} bytes); the header is cut short or corrupt"
+            )
         body = f.read(header_bytes - len(first))
     if len(body) != header_bytes - len(first):
         raise LogFormatError(
@@ -76,8 +81,10 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         header = json.loads(body.decode().strip())
     except ValueError as exc:
         raise LogFormatError(f"{path}: header is not valid JSON: {exc}") from exc
+    if not isinstance(header, dict):
+        raise LogFormatError(f"{path}: header must be a JSON object, got {type(header).__name__}")
     header["header_bytes"] = header_bytes
-    if int(header.get("record_bytes", record_bytes)) != record_bytes:
+    if header.get("record_bytes", record_bytes) != record_bytes:
         raise LogFormatError(f"{path}: record_bytes disagree between line 1 and header")
     return header
 
@@ -152,7 +159,12 @@ def load(path: str | os.PathLike[str], *, check: bool = True) -> LogFile:
     """
     path = Path(path)
     header = read_header(path)
-    dt = record_dtype(header)
+    try:
+        dt = record_dtype(header)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LogFormatError(
+            f"{path}: header 'fields' must list the record fields (name, type, offset): {exc!r}"
+        ) from exc
     size = path.stat().st_size
     payload = max(size - header["header_bytes"], 0)
     count = payload // dt.itemsize

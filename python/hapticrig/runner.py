@@ -175,7 +175,15 @@ def run_spring_damper(
                 f"({envelope['model_hash'][:19]}) is assumed to describe it",
                 file=sys.stderr,
             )
-        check = check_gains(envelope, K, B, f0, n, device_model=description.get("model"))
+        check = check_gains(
+            envelope,
+            K,
+            B,
+            f0,
+            n,
+            device_model=description.get("model"),
+            device_serial=description.get("serial"),
+        )
         outcome["check"] = check
         header["envelope"] = {
             "file": envelope["_path"],

@@ -3,7 +3,11 @@
 Physics checked: three short chirp trials on the simulated Phantom
 (m = 94 g, b = 0.10 Ns/m, c = 0.11 N, sticking friction, 52.5 um encoder)
 give m within 1 %, c within 3 % and b within 15 % per objective; the numbers
-that leave Python (table, JSON, model file) are those of the fits.
+that leave Python (table, JSON, model file) are those of the fits. Every
+trial runs through the real-time loop and is logged; the record the fit used
+is exactly the logged x_hat_m and force_command_N (read independently by
+hapticrig.logfile.load), and leaving the position range stops the run with
+zero force.
 """
 
 from __future__ import annotations
@@ -13,7 +17,12 @@ import math
 
 import numpy as np
 import pytest
-from hapticrig._core import FitOptions, IdentificationRecord, fit_record
+from hapticrig._core import (
+    FitOptions,
+    IdentificationRecord,
+    fit_record,
+    identification_record_from_log,
+)
 
 from hapticrig import DeviceModel
 from hapticrig.cli import main
@@ -23,14 +32,55 @@ from hapticrig.identify import (
     identify,
     make_excitation_options,
 )
+from hapticrig.logfile import load
 
 TRUTH = {"m": 0.094, "b": 0.10, "c": 0.11}
 
 
 @pytest.fixture(scope="module")
-def report() -> IdentificationReport:
+def report(tmp_path_factory: pytest.TempPathFactory) -> IdentificationReport:
     eo = make_excitation_options(duration=4.0, trials=3, force_noise=0.005, rest=0.2)
-    return identify("sim://phantom", objective="both", excitation_options=eo)
+    logs = tmp_path_factory.mktemp("identify") / "logs"
+    return identify("sim://phantom", objective="both", excitation_options=eo, log_dir=logs)
+
+
+def test_fit_records_are_the_logged_loop_records(report: IdentificationReport) -> None:
+    assert [p.split("/")[-1] for p in report.log_paths] == [
+        "trial_01.hrlog",
+        "trial_02.hrlog",
+        "trial_03.hrlog",
+    ]
+    assert report.excitation["loop"] == "real-time loop, lockstep clock"
+    for path, rec in zip(report.log_paths, report.records, strict=True):
+        log = load(path)
+        assert log.corrupt.size == 0
+        assert log.header["law"]["name"] == "excitation"
+        assert log.summary is not None and log.summary["reason"] == "completed"
+        r = log.records
+        assert r.size == len(rec) == 4000
+        np.testing.assert_array_equal(rec.position, r["x_hat_m"])
+        np.testing.assert_array_equal(rec.force, r["force_command_N"])
+        np.testing.assert_array_equal(rec.time, (r["tick"] - r["tick"][0]) * 1e-3)
+        again = identification_record_from_log(path)
+        np.testing.assert_array_equal(again.force, rec.force)
+        assert again.delta == rec.delta
+    # The rests between trials are logged too, with zero force.
+    rest = load(report.log_paths[0].replace("trial_01", "rest_01"))
+    assert rest.records.size == 200
+    assert np.all(rest.records["force_command_N"] == 0.0)
+
+
+def test_leaving_the_position_range_stops_with_zero_force(tmp_path) -> None:
+    eo = make_excitation_options(
+        duration=2.0, trials=2, band=(0.5, 5.0), position_range=0.002, centring_stiffness=0.0
+    )
+    with pytest.raises(RuntimeError, match=r"trial 1 left the position range ±0.002 m at t = "):
+        identify("sim://phantom", excitation_options=eo, log_dir=tmp_path)
+    log = load(tmp_path / "trial_01.hrlog")
+    assert log.summary["excitation_law"]["left_range"] is True
+    assert log.summary["force_zeroed"] is True
+    assert log.records["force_command_N"][-1] == 0.0
+    assert log.records.size < 2000
 
 
 def test_both_objectives_recover_the_simulated_phantom(report: IdentificationReport) -> None:
@@ -120,6 +170,20 @@ def test_cli_json_and_model_file(tmp_path, capsys) -> None:
     assert model.name == "sim"
     assert model.m == data["l2"]["m"]["mean"]
     assert model.m_std == data["l2"]["m"]["std"]
+    # The logs default to a directory beside the model file.
+    logs = sorted(p.name for p in (out.parent / "identify-logs").iterdir())
+    assert logs == ["rest_01.hrlog", "trial_01.hrlog", "trial_02.hrlog"]
+
+
+def test_cli_reports_a_stopped_run_and_keeps_its_log(tmp_path, capsys) -> None:
+    logs = tmp_path / "logs"
+    args = ["identify", "--trials", "2", "--duration", "2", "--band", "0.5", "5"]
+    code = main([*args, "--position-range", "0.002", "--log-dir", str(logs)])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "left the position range ±0.002 m" in err
+    assert "the force was set to zero" in err
+    assert load(logs / "trial_01.hrlog").summary["reason"] == "stop requested"
 
 
 def test_cli_reports_bad_input_as_error(capsys) -> None:

@@ -267,11 +267,26 @@ nlohmann::json ReadLogHeader(const std::string& path) {
   }
   const auto pos = first.find("header_bytes=");
   if (pos == std::string::npos) throw std::runtime_error("log: '" + path + "': bad first line");
-  const std::size_t header_bytes = std::stoul(first.substr(pos + 13));
+  // The size comes from the file: check it before allocating (tests/fuzz/log_header).
+  const std::string size_text = first.substr(pos + 13, first.find(' ', pos + 13) - pos - 13);
+  char* end = nullptr;
+  const unsigned long long header_bytes = std::strtoull(size_text.c_str(), &end, 10);
+  in.seekg(0, std::ios::end);
+  const auto file_bytes = static_cast<unsigned long long>(in.tellg());
+  if (size_text.empty() || *end != '\0' || header_bytes <= first.size()) {
+    throw std::runtime_error("log: '" + path + "': bad header_bytes '" + size_text +
+                             "' in the first line");
+  }
+  if (header_bytes > file_bytes) throw std::runtime_error("log: '" + path + "': header is cut short");
+  in.seekg(static_cast<std::streamoff>(first.size() + 1));
   std::string body(header_bytes - first.size() - 1, '\0');
   in.read(body.data(), static_cast<std::streamsize>(body.size()));
   if (!in) throw std::runtime_error("log: '" + path + "': header is cut short");
-  return nlohmann::json::parse(body);
+  try {
+    return nlohmann::json::parse(body);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw std::runtime_error("log: '" + path + "': header is not valid JSON (" + e.what() + ")");
+  }
 }
 
 }  // namespace hapticrig

@@ -41,6 +41,7 @@ const char* ToString(StopReason reason) noexcept {
     case StopReason::kDisconnected: return "disconnected";
     case StopReason::kDeviceError: return "device error";
     case StopReason::kWatchdog: return "watchdog";
+    case StopReason::kLogFailed: return "log failed";
   }
   return "unknown";
 }
@@ -267,6 +268,11 @@ LoopSummary RealtimeLoop::Run() {
   std::uint32_t seq0 = 0, prev_seq = 0;
   std::uint32_t pending_flags = 0;
   int protocol_streak = 0;
+  // More reports missing than the watchdog allows is a fault, not lost reports.
+  const double jump_limit = o.watchdog_s * o.rate_hz;
+  const std::uint32_t max_sequence_step =
+      jump_limit < 2.0 ? 2u : (jump_limit > 1e9 ? 1000000000u : static_cast<std::uint32_t>(jump_limit));
+  char sequence_fault[160] = "";
   StopReason reason = StopReason::kCompleted;
   char message[320] = "all deadlines done";
   TickRecord tr;
@@ -307,6 +313,13 @@ LoopSummary RealtimeLoop::Run() {
       if (!have_seq) {
         have_seq = true;
         seq0 = seq;
+      } else if (seq == prev_seq || seq - prev_seq > max_sequence_step) {
+        std::snprintf(sequence_fault, sizeof(sequence_fault),
+                      "device report sequence %s: %u after %u (at most %u reports may be "
+                      "lost); force set to zero",
+                      seq == prev_seq ? "repeated"
+                                      : (seq - prev_seq > 0x80000000u ? "went back" : "jumped"),
+                      seq, prev_seq, max_sequence_step);
       } else if (o.clock == ClockSource::kDevice) {
         const std::uint32_t gap = seq - prev_seq;  // unsigned: wraps correctly
         if (gap > 1) {
@@ -346,7 +359,7 @@ LoopSummary RealtimeLoop::Run() {
       sum.statistics.AddCompute(tr.write_done_ns - start);
     }
 
-    if (log_ != nullptr) {
+    if (log_ != nullptr || records_ != nullptr) {
       LogRecord r;
       r.host_time_ns = start - origin;
       r.device_time_us = tr.sample.device_time_us;
@@ -363,7 +376,11 @@ LoopSummary RealtimeLoop::Run() {
       r.flags = flags;
       const std::int64_t c = tr.write_done_ns - start;
       r.compute_ns = static_cast<std::uint32_t>(c < 0 ? 0 : (c > 0xFFFFFFFFLL ? 0xFFFFFFFFLL : c));
-      log_->Push(r);
+      if (records_ != nullptr && records_->size() < records_->capacity()) {
+        SealRecord(&r);
+        records_->push_back(r);
+      }
+      if (log_ != nullptr) log_->Push(r);
     }
     ++sum.ticks;
     if (tr.read_status == IoStatus::kOk) {
@@ -372,8 +389,22 @@ LoopSummary RealtimeLoop::Run() {
     }
 
     // Ways out.
+    if (sequence_fault[0] != '\0' || (log_ != nullptr && log_->disk_errors() != 0)) {
+      const bool log_failed = sequence_fault[0] == '\0';
+      reason = log_failed ? StopReason::kLogFailed : StopReason::kDeviceError;
+      if (log_failed) {
+        std::snprintf(message, sizeof(message),
+                      "log: a write failed (disk full or I/O error) by tick %llu; the log holds "
+                      "every tick it could write; force set to zero",
+                      (unsigned long long)tick_index);
+      } else {
+        std::snprintf(message, sizeof(message), "%s", sequence_fault);
+      }
+      k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
+      break;
+    }
     if (monitor.tripped()) {
-      reason = StopReason::kInstability;
+      reason = monitor.sample_fault() ? StopReason::kDeviceError : StopReason::kInstability;
       std::snprintf(message, sizeof(message), "%s", monitor.trip_message());
       k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
       break;

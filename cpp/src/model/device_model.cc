@@ -1,6 +1,7 @@
 #include "hapticrig/model/device_model.h"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 
 #include "hapticrig/common/check.h"
@@ -105,11 +106,20 @@ DeviceModel DeviceModel::FromJson(const nlohmann::json& j, const std::string& so
 DeviceModel DeviceModel::Load(const std::string& path) {
   std::ifstream in(path);
   if (!in) ThrowInvalid("cannot open device model file '", path, "'");
+  std::error_code ec;  // a directory opens, then throws std::ios_failure on read
+  if (std::filesystem::is_directory(path, ec)) {
+    ThrowInvalid("device model file '", path, "' is a directory; give a model.json file");
+  }
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    ThrowInvalid(path, ": not valid JSON (", e.what(), ")");
+  } catch (const nlohmann::json::exception& e) {  // parse_error, out_of_range (1e999)
+    // The parser quotes the bytes it read: keep the message valid UTF-8 / ASCII.
+    std::string what = e.what();
+    for (char& ch : what) {
+      if (static_cast<unsigned char>(ch) >= 0x80 || static_cast<unsigned char>(ch) < 0x20) ch = '?';
+    }
+    ThrowInvalid(path, ": not valid JSON (", what, ")");
   }
   return FromJson(j, path);
 }

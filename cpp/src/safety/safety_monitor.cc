@@ -14,6 +14,7 @@ void SafetyOptions::Validate() const {
   CheckNonNegative(velocity_limit_m_s, "velocity_limit_m_s (0 disables the brake)", "m/s");
   CheckNonNegative(brake_damping_Ns_per_m, "brake_damping_Ns_per_m", "Ns/m");
   CheckPositive(velocity_cutoff_Hz, "velocity_cutoff_Hz", "Hz");
+  CheckNonNegative(max_plausible_speed_m_s, "max_plausible_speed_m_s (0 disables)", "m/s");
   const InstabilityOptions& i = instability;
   CheckPositive(i.window_s, "instability window_s", "s");
   if (i.window_s < 4 * period_s) {
@@ -131,12 +132,34 @@ void SafetyMonitor::Reset() noexcept {
   have_x_ = false;
   x_prev_ = v_ = 0.0;
   braking_ = false;
+  sample_fault_ = false;
+  sample_message_[0] = '\0';
   saturated_ticks_ = brake_ticks_ = 0;
 }
 
 double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
                              std::uint32_t* flags) noexcept {
   const double x = sample.position_m;
+  if (!sample_fault_) {
+    const double max_step_m = options_.max_plausible_speed_m_s * options_.period_s;
+    if (!std::isfinite(x)) {
+      sample_fault_ = true;
+      std::snprintf(sample_message_, sizeof(sample_message_),
+                    "safety: the device reported a non-finite position (%g m, encoder %lld); "
+                    "force set to zero", x, static_cast<long long>(sample.encoder_counts));
+    } else if (have_x_ && max_step_m > 0.0 && std::fabs(x - x_prev_) > max_step_m) {
+      sample_fault_ = true;
+      std::snprintf(sample_message_, sizeof(sample_message_),
+                    "safety: the position jumped %.6g m in one %.3g ms sample (%.4g m/s, above "
+                    "the plausible %.4g m/s): encoder fault or counter overflow; force set to "
+                    "zero", x - x_prev_, options_.period_s * 1e3,
+                    std::fabs(x - x_prev_) / options_.period_s, options_.max_plausible_speed_m_s);
+    }
+  }
+  if (sample_fault_) {
+    *flags |= kFlagReadError;
+    return 0.0;
+  }
   if (have_x_) {
     const double raw = (x - x_prev_) / options_.period_s;
     v_ = alpha_ * v_ + (1.0 - alpha_) * raw;

@@ -2,11 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
+#include <filesystem>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
+#include <nlohmann/json.hpp>
+
 #include "hapticrig/common/check.h"
+#include "hapticrig/loop/realtime_loop.h"
+#include "hapticrig/sysid/excitation_law.h"
 
 namespace hapticrig::sysid {
 
@@ -51,6 +56,10 @@ void ExcitationOptions::Validate() const {
   CheckNonNegative(max_force_N, "excitation max_force_N", "N");
   CheckNonNegative(force_noise_N, "force_noise_N", "N");
   if (trials < 1) ThrowInvalid("trials must be >= 1, got ", trials);
+  if (clock != "auto" && clock != "host" && clock != "device" && clock != "lockstep") {
+    ThrowInvalid("excitation clock must be \"auto\", \"host\", \"device\" or \"lockstep\", got \"",
+                 clock, "\"");
+  }
 }
 
 std::vector<double> ExcitationSignal(const ExcitationOptions& o, double period_s) {
@@ -142,23 +151,72 @@ std::string ExcitationSummary::BriefReport() const {
 
 namespace {
 
-// Reads one fresh sample, retrying timeouts; throws on any other status.
-DeviceSample ReadFresh(Device& device) {
-  DeviceSample s;
-  for (int attempt = 0; attempt < 1000; ++attempt) {
-    const IoStatus st = device.Read(&s);
-    if (st == IoStatus::kOk) return s;
-    if (st != IoStatus::kTimeout) {
-      throw std::runtime_error(std::string("excitation: device read failed: ") + ToString(st));
-    }
-  }
-  throw std::runtime_error("excitation: device read timed out 1000 times in a row");
+std::string LogName(const char* stem, int index, int count) {
+  const int width = std::max(2, static_cast<int>(std::to_string(count).size()));
+  std::string num = std::to_string(index);
+  if (static_cast<int>(num.size()) < width) num.insert(0, width - num.size(), '0');
+  return std::string(stem) + "_" + num + ".hrlog";
 }
 
-void WriteOrThrow(Device& device, double force_N) {
-  const IoStatus st = device.Write(force_N);
-  if (st != IoStatus::kOk) {
-    throw std::runtime_error(std::string("excitation: device write failed: ") + ToString(st));
+nlohmann::json DeviceJson(const DeviceInfo& i) {
+  return {{"uri", i.uri},
+          {"kind", i.kind},
+          {"name", i.name},
+          {"serial", i.serial},
+          {"firmware_version", i.firmware_version},
+          {"counts_per_m", i.counts_per_m},
+          {"max_force_N", i.max_force_N},
+          {"period_s", i.period_s}};
+}
+
+nlohmann::json ExcitationJson(const ExcitationOptions& o, double limit_N) {
+  return {{"kind", ToString(o.kind)},
+          {"duration_s", o.duration_s},
+          {"amplitude_N", o.amplitude_N},
+          {"band_Hz", {o.f_start_Hz, o.f_stop_Hz}},
+          {"logarithmic_sweep", o.logarithmic_sweep},
+          {"taper_s", o.taper_s},
+          {"num_tones", o.num_tones},
+          {"seed", o.seed},
+          {"rest_s", o.rest_s},
+          {"centring_stiffness_N_per_m", o.centring_stiffness_N_per_m},
+          {"position_range_m", o.position_range_m},
+          {"max_force_N", limit_N},
+          {"force_noise_N", o.force_noise_N},
+          {"force_noise_note", "added below the loop: not in force_law_N or force_command_N"},
+          {"trials", o.trials}};
+}
+
+// Throws (after the caller's cleanup) when a loop run cannot give a record.
+void CheckLoopRun(const ExcitationLoopRun& run, const ExcitationLaw& law, const char* what,
+                  int trial, double range_m) {
+  if (law.left_range()) {
+    std::ostringstream os;
+    os << "excitation: " << what << " " << trial << " left the position range ±" << range_m
+       << " m at t = " << law.left_range_time_s() << " s (x - x_ref = " << law.left_range_offset_m()
+       << " m); the force was set to zero and the run stopped; lower amplitude_N, raise "
+          "f_start_Hz or centring_stiffness_N_per_m";
+    throw std::runtime_error(os.str());
+  }
+  if (run.loop.reason != StopReason::kCompleted) {
+    std::ostringstream os;
+    os << "excitation: " << what << " " << trial << " stopped early (" << ToString(run.loop.reason)
+       << ": " << run.loop.message << ") after " << run.loop.ticks << " of "
+       << run.loop.deadlines_planned << " ticks; the force was set to zero";
+    throw std::runtime_error(os.str());
+  }
+  if (!run.log_path.empty() && (run.log.ring_dropped > 0 || run.log.disk_lost_records > 0)) {
+    std::ostringstream os;
+    os << "excitation: the log " << run.log_path << " lost " << run.log.ring_dropped
+       << " record(s) in the ring and " << run.log.disk_lost_records << " on disk ("
+       << run.log.last_disk_error << "); free disk space or use another log_dir";
+    throw std::runtime_error(os.str());
+  }
+  if (run.records.size() < run.loop.ticks) {
+    std::ostringstream os;
+    os << "excitation: the in-memory record of " << what << " " << trial << " kept "
+       << run.records.size() << " of " << run.loop.ticks << " ticks";
+    throw std::runtime_error(os.str());
   }
 }
 
@@ -183,67 +241,120 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   const int n = static_cast<int>(u.size());
   const int rest = static_cast<int>(std::lround(o.rest_s / T));
   const double delta = info.counts_per_m > 0.0 ? 1.0 / info.counts_per_m : 0.0;
-  std::mt19937_64 rng(o.seed ^ 0x9e3779b97f4a7c15ull);
-  std::normal_distribution<double> noise(0.0, 1.0);
+
+  LoopOptions lo;
+  lo.rate_hz = 1.0 / T;
+  const ClockSource automatic = info.kind == "sim" ? ClockSource::kLockstep : ClockSource::kDevice;
+  lo.clock = o.clock == "auto" ? automatic : ParseClockSource(o.clock);
+  lo.duration_s = n * T;
+  lo.enable_safety = true;
+  lo.safety.max_force_N = limit;
+  lo.safety.instability.enabled = false;  // the taper-in would read as growth
+  lo.realtime.print_warnings = false;
+  lo.Validate();  // e.g. a paced loop needs 250 .. 10000 Hz
+  LoopOptions rest_lo = lo;
+  rest_lo.duration_s = rest * T;
 
   ExcitationRun run;
+  run.clock = ToString(lo.clock);
   ExcitationSummary& sum = run.summary;
-  if (device.state() == LifecycleState::kInactive) device.Activate();
-  std::size_t saturated = 0, total = 0;
-  double x_ref = 0.0;  // where the first trial started; all trials are centred on it
+  if (!o.log_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.log_dir, ec);
+    if (ec || !std::filesystem::is_directory(o.log_dir)) {
+      throw std::runtime_error("excitation: cannot create the log directory '" + o.log_dir +
+                               "' (" + ec.message() + "); pass a writable log_dir");
+    }
+  }
+  // The noise sits below the loop: the loop logs the clean command.
+  std::unique_ptr<ActuatorNoiseDevice> noisy;
+  if (o.force_noise_N > 0.0) {
+    noisy = std::make_unique<ActuatorNoiseDevice>(device, o.force_noise_N, o.seed);
+  }
+  Device& excite = noisy ? static_cast<Device&>(*noisy) : device;
+
+  ExcitationLawOptions lawo;
+  lawo.period_s = T;
+  lawo.centring_stiffness_N_per_m = o.centring_stiffness_N_per_m;
+  lawo.position_range_m = o.position_range_m;
+  lawo.max_force_N = limit;
+  lawo.reference_from_first_sample = true;  // the first trial's first sample
+  const nlohmann::json dev_json = DeviceJson(info);
+  const nlohmann::json exc_json = ExcitationJson(o, limit);
+  std::size_t clipped = 0, total = 0;
+  const auto path_for = [&](const char* stem, int index) {
+    if (o.log_dir.empty()) return std::string();
+    return (std::filesystem::path(o.log_dir) / LogName(stem, index, o.trials)).string();
+  };
   try {
+    if (device.state() == LifecycleState::kInactive) device.Activate();
+    if (noisy) {
+      noisy->Configure();
+      noisy->Activate();
+    }
     for (int trial = 0; trial < o.trials; ++trial) {
-      IdentificationRecord rec;
-      rec.delta_m = delta;
-      rec.period_s = T;
-      rec.max_force_N = limit;
       std::ostringstream desc;
       desc << info.name << " (" << info.uri << "), " << ToString(o.kind) << " " << o.f_start_Hz
            << "-" << o.f_stop_Hz << " Hz, " << o.amplitude_N << " N, " << o.duration_s
            << " s, trial " << trial + 1 << "/" << o.trials;
-      rec.description = desc.str();
-      rec.time_s.reserve(n);
-      rec.position_m.reserve(n);
-      rec.force_N.reserve(n);
-      auto centring = [&](double x) {
-        const double d = x - x_ref;
-        const double kc = o.centring_stiffness_N_per_m;
-        const double wall = std::max(std::abs(d) - 0.7 * o.position_range_m, 0.0);
-        return -kc * d - 20.0 * kc * wall * (d > 0.0 ? 1.0 : -1.0);
-      };
-      auto clip = [&](double f) { return limit > 0.0 ? std::clamp(f, -limit, limit) : f; };
-      for (int k = 0; k < n; ++k) {
-        const DeviceSample s = ReadFresh(device);
-        if (trial == 0 && k == 0) x_ref = s.position_m;
-        const double d = s.position_m - x_ref;
-        sum.peak_excursion_m = std::max(sum.peak_excursion_m, std::abs(d));
-        if (std::abs(d) > o.position_range_m) {
-          device.SafeStop();
-          std::ostringstream os;
-          os << "excitation: trial " << trial + 1 << " left the position range ±"
-             << o.position_range_m << " m at t = " << k * T << " s (x - x_ref = " << d
-             << " m); lower amplitude_N, raise f_start_Hz or centring_stiffness_N_per_m";
-          throw std::runtime_error(os.str());
-        }
-        const double raw = u[k] + centring(s.position_m);
-        const double f = clip(raw);
-        if (f != raw) ++saturated;
-        ++total;
-        const double applied = o.force_noise_N > 0.0 ? f + o.force_noise_N * noise(rng) : f;
-        WriteOrThrow(device, applied);
-        rec.time_s.push_back(k * T);
-        rec.position_m.push_back(s.position_m);
-        rec.force_N.push_back(f);
-        sum.peak_force_N = std::max(sum.peak_force_N, std::abs(f));
+      ExcitationLaw law(u, lawo);
+      law.set_noise_device(noisy.get());
+      nlohmann::json header = {
+          {"device", dev_json},
+          {"law",
+           {{"name", "excitation"},
+            {"equation",
+             "F_k = sat(u_k - K_c d - 20 K_c (|d| - 0.7 R)+ sgn(d)), d = x_hat - x_ref"},
+            {"reference_position_m", lawo.reference_from_first_sample
+                                         ? nlohmann::json("first sample")
+                                         : nlohmann::json(lawo.reference_position_m)}}},
+          {"excitation", exc_json},
+          {"trial", trial + 1},
+          {"description", desc.str()},
+          {"loop", {{"rate_hz", lo.rate_hz}, {"duration_s", lo.duration_s},
+                    {"clock", ToString(lo.clock)}, {"instability_detector", false}}}};
+      const std::string path = path_for("trial", trial + 1);
+      ExcitationLoopRun lr = RunExcitationLoop(excite, law, lo, path, header);
+      sum.peak_excursion_m = std::max(sum.peak_excursion_m, law.peak_excursion_m());
+      CheckLoopRun(lr, law, "trial", trial + 1, o.position_range_m);
+      // All trials are centred on where the first one started.
+      lawo.reference_from_first_sample = false;
+      lawo.reference_position_m = law.reference_position_m();
+      // The fit's record: read back from the log file, or the loop's
+      // in-memory copy of the same records when there is no file.
+      IdentificationRecord rec =
+          path.empty() ? LogRecordsToIdentificationRecord(lr.records, T, delta, limit, desc.str())
+                       : IdentificationRecordFromLog(path);
+      if (static_cast<int>(rec.time_s.size()) != n) {
+        sum.warnings.push_back("trial " + std::to_string(trial + 1) + " has " +
+                               std::to_string(rec.time_s.size()) + " fresh samples of " +
+                               std::to_string(n) + " (skipped reports or read timeouts)");
       }
+      for (double f : rec.force_N) sum.peak_force_N = std::max(sum.peak_force_N, std::abs(f));
+      clipped += law.clipped_samples();
+      if (lr.loop.brake_ticks > 0) {
+        sum.warnings.push_back("trial " + std::to_string(trial + 1) + ": the loop's velocity brake "
+                               "acted in " + std::to_string(lr.loop.brake_ticks) +
+                               " ticks (its force is in the record); lower amplitude_N");
+      }
+      total += rec.force_N.size();
       run.records.push_back(std::move(rec));
+      run.log_paths.push_back(path);
       ++sum.trials_recorded;
-      // Rest: zero excitation, centring on, not recorded.
-      if (trial + 1 < o.trials) {
-        for (int k = 0; k < rest; ++k) {
-          const DeviceSample s = ReadFresh(device);
-          WriteOrThrow(device, clip(centring(s.position_m)));
-        }
+      // Rest: zero force through the loop (range still watched), logged, not recorded.
+      if (trial + 1 < o.trials && rest > 0) {
+        ExcitationLawOptions resto = lawo;
+        resto.centring_stiffness_N_per_m = 0.0;
+        ExcitationLaw zero({}, resto);
+        nlohmann::json rest_header = header;
+        rest_header["law"] = {{"name", "rest"}, {"equation", "F_k = 0"},
+                              {"reference_position_m", resto.reference_position_m}};
+        rest_header["loop"]["duration_s"] = rest_lo.duration_s;
+        const std::string rest_path = path_for("rest", trial + 1);
+        const ExcitationLoopRun rr =
+            RunExcitationLoop(device, zero, rest_lo, rest_path, rest_header);
+        CheckLoopRun(rr, zero, "the rest after trial", trial + 1, o.position_range_m);
+        run.rest_log_paths.push_back(rest_path);
       }
     }
   } catch (...) {
@@ -252,7 +363,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
     throw;
   }
   if (device.state() == LifecycleState::kActive) device.Deactivate();
-  sum.saturated_fraction = total > 0 ? static_cast<double>(saturated) / total : 0.0;
+  sum.saturated_fraction = total > 0 ? static_cast<double>(clipped) / total : 0.0;
   sum.usable = true;
   sum.message = "ok";
   if (sum.saturated_fraction > 0.05) {

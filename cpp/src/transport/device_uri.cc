@@ -17,6 +17,9 @@ DeviceUri DeviceUri::Parse(const std::string& text) {
     ThrowInvalid("device URI '", text, "' has no scheme; expected e.g. sim://phantom, ",
                  "sim://FILE.json or hid://VID:PID");
   }
+  if (text.find('\0') != std::string::npos) {  // the OS would see a different file name
+    ThrowInvalid("device URI '", text.substr(0, text.find('\0')), "...' contains a NUL byte");
+  }
   uri.scheme = text.substr(0, sep);
   for (char& ch : uri.scheme) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
   const std::string rest = text.substr(sep + 3);

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import tempfile
 from pathlib import Path
 
 from ..identify import identify, make_excitation_options
@@ -15,6 +17,9 @@ EPILOG = """examples:
   hapticrig identify --device "sim://phantom?delta=0.0015" --out calibration/coarse/model.json
   hapticrig identify --excitation prbs --duration 5 --trials 3 --json
 
+Each trial is played by the real-time loop (lockstep on sim://, device clock
+on hid:// and usb://) and logged to --log-dir/trial_NN.hrlog (default
+identify-logs/ beside --out); the fit reads the records back from the logs.
 The fit is a multiple-shooting output-error fit (Ceres) of
 m x'' + b x' + c sgn(x') = F(t - td); the table gives the mean and standard
 deviation over trials of each objective (the paper's Table IV). The model file
@@ -60,6 +65,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--max-delay", type=float, default=0.01, help="largest td estimated [s]")
     g.add_argument("--bootstrap", type=int, default=0, help="segment-bootstrap refits per fit")
     p.add_argument("--out", type=Path, default=None, help="write the model file here")
+    p.add_argument(
+        "--log-dir",
+        type=Path,
+        default=None,
+        help="directory of the real-time loop's logs (trial_NN.hrlog, rest_NN.hrlog); "
+        "default: identify-logs beside --out, or a temporary directory removed at the end",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("auto", "host", "device", "lockstep"),
+        default="auto",
+        help="loop clock (auto: lockstep on sim://, device clock on hid:// and usb://)",
+    )
     p.add_argument("--name", default=None, help="model name (default: the --out directory)")
     p.add_argument("--model-objective", choices=("l2", "l1"), default="l2")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
@@ -78,6 +96,7 @@ def _run(args: argparse.Namespace) -> int:
         position_range=args.position_range,
         max_force=args.max_force,
         seed=args.seed,
+        clock=args.clock,
     )
     fit = {
         "segment_length": args.segment_length,
@@ -89,7 +108,21 @@ def _run(args: argparse.Namespace) -> int:
         "bootstrap": args.bootstrap,
         "seed": args.seed,
     }
-    report = identify(args.device, objective=args.objective, excitation_options=eo, fit_options=fit)
+    log_dir = args.log_dir
+    if log_dir is None and args.out is not None:
+        log_dir = args.out.parent / "identify-logs"
+    with tempfile.TemporaryDirectory(prefix="hapticrig-identify-") as tmp:
+        try:
+            report = identify(
+                args.device,
+                objective=args.objective,
+                excitation_options=eo,
+                fit_options=fit,
+                log_dir=log_dir if log_dir is not None else tmp,
+            )
+        except RuntimeError as e:  # the loop stopped the run (force zeroed) or a log failed
+            print(f"hapticrig identify: {e}", file=sys.stderr)
+            return 1
     model_objective = args.model_objective
     if model_objective not in report.results:
         model_objective = next(iter(report.results))
@@ -116,4 +149,8 @@ def _run(args: argparse.Namespace) -> int:
         )
         if args.out is not None:
             print(f"wrote {args.out} ({model_objective} model)")
+        if log_dir is not None:
+            print(f"logs: {len(report.log_paths)} trial logs in {log_dir}")
+        else:
+            print("logs: not kept (give --log-dir or --out)")
     return 0

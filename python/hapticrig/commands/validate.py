@@ -21,6 +21,12 @@ from ..experiments import (
     run_malicious_touch,
     run_uncoupled_limit_cycle,
 )
+from ..experiments.device_trials import (
+    current_settings,
+    device_trial_settings,
+    record_malicious_touch,
+    scripted_user_refusal,
+)
 from ..experiments.trials import device_model, device_uri, with_query
 
 __all__ = ["register"]
@@ -44,6 +50,9 @@ EPILOG = """examples:
   # uncoupled limit cycles at K = 150 and 350 N/m with force histories (Fig. 21(c))
   hapticrig validate --experiment uncoupled-limit-cycle --delta 1.5e-3 --B 0.2 --f0 30 --n 1 \\
       --K 150 350 --plot fig21c.png
+  # a scene's experiments (its [[experiment]] tables), on its device or another one
+  hapticrig validate --scene calibration/phantom/fig20.toml
+  hapticrig validate --scene calibration/phantom/fig21.toml --device "sim://phantom?delta=0.002"
 """
 
 
@@ -67,13 +76,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--device",
-        default="sim://phantom",
-        help="device URI or model file/name (default sim://phantom)",
+        default=None,
+        help="device URI or model file/name (default sim://phantom, or the scene's device)",
     )
-    p.add_argument("--experiment", required=True, choices=EXPERIMENTS)
-    p.add_argument("--B", type=float, nargs="+", required=True, help="virtual damping [Ns/m]")
-    p.add_argument("--f0", type=float, nargs="+", required=True, help="filter cut-off [Hz]")
-    p.add_argument("--n", type=int, nargs="+", required=True, help="filter order")
+    p.add_argument(
+        "--scene",
+        default=None,
+        metavar="FILE",
+        help="run a scene file's experiments (--device overrides its device)",
+    )
+    p.add_argument("--experiment", default=None, choices=EXPERIMENTS)
+    p.add_argument("--B", type=float, nargs="+", default=None, help="virtual damping [Ns/m]")
+    p.add_argument("--f0", type=float, nargs="+", default=None, help="filter cut-off [Hz]")
+    p.add_argument("--n", type=int, nargs="+", default=None, help="filter order")
     p.add_argument(
         "--K",
         type=float,
@@ -104,6 +119,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="primed",
         help="malicious-touch user: primed worst case or a sweep of human-like presses",
     )
+    hw = p.add_argument_group("real devices (hid://, usb://): the loop runs paced, with safety")
+    hw.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE|NAME",
+        help="the real device's model for the predictions (or put #model=FILE in the URI)",
+    )
+    hw.add_argument(
+        "--clock",
+        choices=("device", "host"),
+        default="device",
+        help="pace trials on the device's reports (default) or on host deadlines",
+    )
+    hw.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="malicious-touch on a real device: record a person's touch for S seconds and "
+        "run the vibration detector (the scripted users are simulated only)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--plot", default=None, metavar="PNG", help="save a figure like Fig. 20/21")
     p.set_defaults(func=_run)
@@ -120,6 +156,10 @@ def _device(args: argparse.Namespace) -> str:
         raise ValueError(
             f"--td/--c/--delta/--kappa override a simulated device; {args.device!r} is not one"
         )
+    if not uri.startswith("sim://"):
+        if args.model is not None:
+            uri = f"{uri.partition('#')[0]}#model={args.model}"
+        return uri
     return with_query(uri, keys)
 
 
@@ -150,9 +190,48 @@ def _emit(args: argparse.Namespace, rows: list[dict[str, Any]], device: str) -> 
     print(json.dumps(_clean(payload), indent=2))
 
 
+def _run_scene(args: argparse.Namespace) -> int:
+    from ..scene import load_scene
+    from ..scene_run import run_scene
+
+    for flag in ("experiment", "B", "f0", "n", "K"):
+        if getattr(args, flag) is not None:
+            raise ValueError(
+                f"--scene takes its experiments from the file; drop --{flag} "
+                "(or drop --scene to give the experiment on the command line)"
+            )
+    scene = load_scene(args.scene)
+    if args.device is None:
+        args.device = scene.device
+    device = _device(args)
+    result = run_scene(
+        scene, device, rel_tol=args.rel_tol, stream=sys.stderr if args.json else sys.stdout
+    )
+    if args.json:
+        print(json.dumps(_clean(result.to_dict()), indent=2))
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.scene is not None:
+        return _run_scene(args)
+    missing = [f"--{f}" for f in ("experiment", "B", "f0", "n") if getattr(args, f) is None]
+    if missing:
+        raise ValueError(
+            f"validate needs {', '.join(missing)} (or --scene FILE); e.g. "
+            "hapticrig validate --experiment stability --B 0.5 --f0 30 --n 2 --td 0.005"
+        )
+    if args.device is None:
+        args.device = "sim://phantom"
     device = _device(args)
     model = device_model(device)
+    if not device.startswith("sim://"):
+        with device_trial_settings(current_settings()._replace(clock=args.clock)):
+            if args.experiment == "malicious-touch":
+                return _recorded_touch(args, device)
+            if args.experiment == "stability":
+                return _stability(args, device, model)
+            return _uncoupled(args, device, model)
     if args.experiment == "stability":
         return _stability(args, device, model)
     if args.experiment == "uncoupled-limit-cycle":
@@ -333,6 +412,33 @@ def _malicious(args: argparse.Namespace, device: str, model) -> int:
         _print_onsets(f"primed malicious-touch onset on {device}", rows)
     if args.plot:
         _plot_onsets(args, model, malicious=onsets)
+    return 0
+
+
+def _recorded_touch(args: argparse.Namespace, device: str) -> int:
+    """Malicious touch on a real device: record a person's touch, detect vibration."""
+    if args.duration is None or args.K is None:
+        raise ValueError(
+            f"{scripted_user_refusal(device)}; give --duration SECONDS and --K for the recording"
+        )
+    print(
+        f"recording {args.duration:g} s per stiffness on {device}: the scripted users are "
+        "simulated only; press the handle lightly now",
+        file=sys.stderr,
+    )
+    results = [
+        record_malicious_touch(device, K, B, f0, n, duration_s=args.duration, keep_record=True)
+        for (B, f0, n), K in itertools.product(_configs(args), args.K)
+    ]
+    if args.json:
+        _emit(args, _limit_rows(results), device)
+    else:
+        _print_trials(f"recorded touch on {device}", results)
+    if args.plot:
+        from ..experiments.plotting import plot_force_histories
+
+        plot_force_histories(results, args.plot, title=f"recorded touch, {device}")
+        print(f"figure written to {args.plot}", file=sys.stderr)
     return 0
 
 

@@ -30,6 +30,14 @@ from .detectors import (
     dominant_frequency,
     half_cycle_peaks,
 )
+from .device_trials import (
+    DeviceRecord,
+    DeviceTrialSettings,
+    ScriptedUserOnHardware,
+    device_trial_settings,
+    record_malicious_touch,
+    run_device_trial,
+)
 from .impulse_amplitude import (
     BoundaryMode,
     FrictionBoundary,
@@ -63,6 +71,12 @@ from .stability_ramp import (
 from .trials import Record, device_model, device_uri, run_spring_damper
 
 __all__ = [
+    "DeviceRecord",
+    "DeviceTrialSettings",
+    "ScriptedUserOnHardware",
+    "device_trial_settings",
+    "record_malicious_touch",
+    "run_device_trial",
     "BoundaryMode",
     "EnvelopeGrowth",
     "FrictionBoundary",

@@ -7,12 +7,20 @@ lockstep loop (read -> law -> write, the LoopCore the paced loop uses) with
 the GIL released. The record keeps what the device reported (``t``,
 ``x_hat``) and what was commanded (``F_a``); the detectors use only those.
 
-The impulse is simulate's force impulse at t = 0; scripted users are scene
-elements of the simulated device given as its URI query keys (``m_h b_h k_h
-x_hand F_ext x0 v0``), so the experiments depend only on the documented URI
-grammar. Devices without a simulated plant (``hid://``, ``usb://``) are
-refused with a message: they need a model file for the predictions and an
-actuator-driven excitation, which the paced loop does not offer yet.
+On a simulated device the impulse is simulate's force impulse at t = 0 (an
+initial velocity J / m) and the run is the lockstep LoopCore, so results are
+bit-identical to the plain simulator; scripted users are scene elements of
+the simulated device given as its URI query keys (``m_h b_h k_h x_hand F_ext
+x0 v0``), so the experiments depend only on the documented URI grammar.
+
+On any other device (``hid://``, ``usb://``) the same trial runs through the
+paced real-time loop with its safety monitor
+(:func:`hapticrig.experiments.device_trials.run_device_trial`): the impulse is
+an open-loop force pulse J / (M T) over the first M samples within the force
+limit, the record is the loop's log, and the model for the predictions is
+named in the URI fragment, ``hid://VID:PID/SERIAL#model=FILE.json``. Scripted
+users are refused there with a message pointing to the recorded-touch
+variant (:func:`~hapticrig.experiments.device_trials.record_malicious_touch`).
 """
 
 from __future__ import annotations
@@ -30,12 +38,21 @@ from .._core import DeviceModel
 from ..control import SpringDamperLaw
 from ..device import SimDevice, open_device
 from ..sim import simulate
+from .device_trials import (
+    DeviceRecord,
+    current_settings,
+    hardware_model,
+    run_device_trial,
+    scripted_user_refusal,
+    split_model,
+)
 
 __all__ = [
     "Record",
     "device_kappa",
     "device_model",
     "device_uri",
+    "is_simulated",
     "run_spring_damper",
     "with_query",
 ]
@@ -48,6 +65,11 @@ class Record(NamedTuple):
     x_hat: np.ndarray
     F_a: np.ndarray
     x: np.ndarray
+
+
+def is_simulated(device: str | os.PathLike[str]) -> bool:
+    """True when ``device`` names a simulated device (sim://, a model file or name)."""
+    return device_uri(device).startswith("sim://")
 
 
 def device_uri(device: str | os.PathLike[str]) -> str:
@@ -71,6 +93,9 @@ def with_query(uri: str, keys: Mapping[str, float]) -> str:
 
 @functools.lru_cache(maxsize=64)
 def _opened(uri: str) -> tuple[DeviceModel, float]:
+    if not uri.startswith("sim://"):
+        # a real device: the model comes from the URI's #model= fragment, not the device
+        return hardware_model(uri), float("nan")
     dev = open_device(uri)
     try:
         if not isinstance(dev, SimDevice):
@@ -85,13 +110,23 @@ def _opened(uri: str) -> tuple[DeviceModel, float]:
 
 
 def device_model(device: str | os.PathLike[str]) -> DeviceModel:
-    """The DeviceModel of a simulated device (URI query overrides applied)."""
+    """The DeviceModel of a device: a simulated one's (URI query overrides applied), or
+    the ``#model=`` fragment's of a real one."""
     return _opened(device_uri(device))[0]
 
 
 def device_kappa(device: str | os.PathLike[str]) -> float:
-    """Encoder initialization κ of a simulated device."""
-    return _opened(device_uri(device))[1]
+    """Encoder initialization κ of a simulated device.
+
+    Raises
+    ------
+    ScriptedUserOnHardware
+        For a real device: κ only places the simulator's scripted users.
+    """
+    uri = device_uri(device)
+    if not uri.startswith("sim://"):
+        raise scripted_user_refusal(uri)
+    return _opened(uri)[1]
 
 
 def run_spring_damper(
@@ -104,8 +139,14 @@ def run_spring_damper(
     duration_s: float,
     impulse_Ns: float = 0.0,
     scene: Mapping[str, float] | None = None,
-) -> Record:
+) -> Record | DeviceRecord:
     """Render Eq. (15) on ``device`` for ``duration_s`` after the given excitation.
+
+    Simulated devices run in lockstep (:func:`hapticrig.sim.simulate`), the
+    impulse as an initial velocity; real ones on the paced loop
+    (:func:`~hapticrig.experiments.device_trials.run_device_trial`), the
+    impulse as an open-loop force pulse, with the settings of
+    :func:`~hapticrig.experiments.device_trials.device_trial_settings`.
 
     Parameters
     ----------
@@ -122,18 +163,41 @@ def run_spring_damper(
     impulse_Ns : float
         Force impulse at t = 0 [N s].
     scene : mapping, optional
-        Further simulator scene keys (hand, initial position).
+        Further simulator scene keys (hand, initial position); simulated
+        devices only.
 
     Returns
     -------
-    Record
+    Record or DeviceRecord
+        Both have ``t``, ``x_hat``, ``F_a`` and ``x`` (NaN on hardware).
 
     Raises
     ------
     hapticrig.sim.SimulationError
         If the loop stopped early (the message names tick and value).
+    ScriptedUserOnHardware
+        A ``scene`` for a real device.
+    RuntimeError
+        A real device's loop ended on an error (the loop's message).
     """
     uri = device_uri(device)
+    if not uri.startswith("sim://"):
+        if scene:
+            raise scripted_user_refusal(uri)
+        split_model(uri)  # a malformed fragment is reported before the device is touched
+        return run_device_trial(
+            uri, K=K, B=B, f0=f0, n=n, duration_s=duration_s, impulse_Ns=impulse_Ns
+        )
+    if current_settings().simulated_via_loop:
+        return run_device_trial(
+            with_query(uri, scene or {}),
+            K=K,
+            B=B,
+            f0=f0,
+            n=n,
+            duration_s=duration_s,
+            impulse_Ns=impulse_Ns,
+        )
     model = device_model(uri)
     law = SpringDamperLaw(
         K=float(K), B=float(B), f0=float(f0 or 0.0), n=int(n), k=0, T=float(model.T)

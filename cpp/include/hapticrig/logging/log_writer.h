@@ -72,6 +72,10 @@ class LogWriter {
   LogWriterSummary Close(const nlohmann::json& summary);
 
   LogWriterSummary stats() const;
+  /// Failed write calls so far; lock-free, for the tick to notice a full disk.
+  std::uint64_t disk_errors() const noexcept {
+    return disk_errors_.load(std::memory_order_relaxed);
+  }
   const std::string& path() const noexcept { return path_; }
   bool is_open() const noexcept { return fd_ >= 0; }
 

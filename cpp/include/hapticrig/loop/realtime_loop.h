@@ -21,7 +21,9 @@
 /// The tick does no allocation, takes no lock, throws nothing and does no I/O:
 /// records go to the LogWriter's lock-free ring, statistics to preallocated
 /// histograms. On every way out (completion, instability, device error or
-/// disconnection, watchdog, SIGINT/SIGTERM, RequestStop) the device is sent
+/// disconnection, watchdog, SIGINT/SIGTERM, RequestStop, a repeated or
+/// backward report sequence or one that jumps by more than watchdog_s · rate
+/// reports, a sample fault of the SafetyMonitor, a failed log write) the device is sent
 /// zero force before Run returns; the caller then closes the log.
 ///
 /// Optional real-time setup (SCHED_FIFO, mlockall, CPU affinity): a request
@@ -57,6 +59,7 @@ enum class StopReason : std::uint8_t {
   kDisconnected,  ///< the device went away
   kDeviceError,   ///< protocol error, fault, refused or invalid command
   kWatchdog,      ///< no fresh sample for watchdog_s
+  kLogFailed,     ///< the log writer could not write (disk full, I/O error)
 };
 const char* ToString(StopReason reason) noexcept;
 
@@ -128,11 +131,19 @@ class RealtimeLoop {
 
   const LoopOptions& options() const noexcept { return options_; }
 
+  /// Optional in-memory copy of the log: every record the loop logs (sealed,
+  /// identical to what LogWriter::Push receives) is also appended to
+  /// `records` while it has spare capacity (reserve before Run: the tick never
+  /// allocates, records beyond the capacity are not kept). Works with or
+  /// without a LogWriter; null (the default) disables it. Must outlive Run.
+  void set_record_buffer(std::vector<LogRecord>* records) noexcept { records_ = records; }
+
  private:
   Device& device_;
   ControlLaw& law_;
   LoopOptions options_;
   LogWriter* log_;
+  std::vector<LogRecord>* records_ = nullptr;
   std::atomic<bool> stop_{false};
 };
 

@@ -19,6 +19,11 @@
 ///    of it) the law's force is replaced by the braking force -B_brake v̂.
 /// 3. Saturation: |F| <= max_force_N (0: no limit).
 ///
+/// Before all three, the sample itself is checked: a non-finite x̂, or a step
+/// |x̂_i - x̂_{i-1}| > max_plausible_speed_m_s · T (an encoder glitch or counter
+/// overflow no hand can cause), latches a sample fault: zero force for good,
+/// kFlagReadError, sample_fault() and tripped() true.
+///
 /// Inputs: the sample (x̂ [m]) and the law force [N]; output: the force to
 /// write [N] and LogFlag bits. No allocation, no exception, no I/O.
 #include <cstdint>
@@ -43,6 +48,7 @@ struct SafetyOptions {
   double velocity_limit_m_s = 1.0;        ///< brake above this speed [m/s]; 0 = no brake
   double brake_damping_Ns_per_m = 5.0;    ///< B_brake [N s/m]
   double velocity_cutoff_Hz = 30.0;       ///< cut-off of the brake's velocity estimate [Hz]
+  double max_plausible_speed_m_s = 20.0;  ///< faster x̂ steps are sensor faults [m/s]; 0 = off
   InstabilityOptions instability;
   /// Throws std::invalid_argument naming the bad field.
   void Validate() const;
@@ -95,8 +101,13 @@ class SafetyMonitor final : public ForceFilter {
   double Filter(const DeviceSample& sample, double law_force_N,
                 std::uint32_t* flags) noexcept override;
 
-  bool tripped() const noexcept { return detector_.tripped(); }
-  const char* trip_message() const noexcept { return detector_.message(); }
+  /// The instability detector tripped or the device sent an impossible sample.
+  bool tripped() const noexcept { return sample_fault_ || detector_.tripped(); }
+  /// True when the trip is a sample fault (non-finite or impossible x̂ step).
+  bool sample_fault() const noexcept { return sample_fault_; }
+  const char* trip_message() const noexcept {
+    return sample_fault_ ? sample_message_ : detector_.message();
+  }
   std::uint64_t saturated_ticks() const noexcept { return saturated_ticks_; }
   std::uint64_t brake_ticks() const noexcept { return brake_ticks_; }
   double velocity_estimate_m_s() const noexcept { return v_; }
@@ -110,6 +121,8 @@ class SafetyMonitor final : public ForceFilter {
   bool have_x_ = false;
   double x_prev_ = 0.0, v_ = 0.0;
   bool braking_ = false;
+  bool sample_fault_ = false;
+  char sample_message_[256] = {0};
   std::uint64_t saturated_ticks_ = 0, brake_ticks_ = 0;
 };
 

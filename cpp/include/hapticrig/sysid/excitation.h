@@ -1,19 +1,34 @@
 #pragma once
 /// @file
 /// Open-loop excitation for identification, played through the Device
-/// interface in lockstep (Read -> Write per tick) and recorded.
+/// interface by the real-time loop (RealtimeLoop, one run per trial, every
+/// tick logged) and recorded.
 ///
-/// Commanded force per tick k (after reading x̂_k):
+/// Commanded force per tick k (after reading x̂_k), by ExcitationLaw
+/// (sysid/excitation_law.h):
 ///   F_k = sat( u_k + F_centre(x̂_k) ),   sat = clip to ±max_force,
 /// where u_k is the excitation signal (chirp, multisine or PRBS, amplitude A,
 /// tapered in and out) and F_centre a gentle centring policy that keeps the
 /// device inside ±position_range_m of where the trial started (x_ref):
 ///   d = x̂_k - x_ref,
 ///   F_centre = -K_c d - K_w (|d| - 0.7 R)₊ sgn(d)   (K_w = 20 K_c, soft wall).
-/// Both use only the measured position, and the *commanded* F_k (their sum,
-/// after saturation) is what is recorded and what the fit sees, so the
-/// centring is accounted for in the fit exactly like the excitation.
-/// A trial that still leaves ±R is stopped with an error.
+/// Both use only the measured position, and the *commanded* F_k the loop
+/// wrote (force_command_N of its log, after the loop's interlocks) is what is
+/// recorded and what the fit sees, so the centring is accounted for in the
+/// fit exactly like the excitation. A trial that still leaves ±R is stopped:
+/// the law commands zero from that tick, the loop stops and zeroes the force,
+/// and RunExcitation throws an error naming the range.
+///
+/// Loop: rate 1/T of the device; clock "auto" is lockstep for simulated
+/// devices (kind "sim": the plant advances one T per read, so the record is
+/// exactly that of the sampled loop) and the device clock (a tick per fresh
+/// report) for hid:// and usb://. The loop's safety interlocks stay on
+/// (saturation at the device limit, velocity brake) except the instability
+/// detector, which would read the tapered-in excitation as growth. Trial i
+/// is logged to log_dir/trial_NN.hrlog (NN = i + 1, two digits or more) and
+/// the rest after it to log_dir/rest_NN.hrlog; the record of each trial is
+/// then read back from its log file (hapticrig.log/1). Without a log_dir the
+/// record comes from the loop's in-memory copy of the same records.
 ///
 /// Signals (t from the start of the trial, D = duration, taper w(t) a raised
 /// cosine of length taper_s at both ends):
@@ -24,13 +39,14 @@
 ///              scaled so max |Σ| = 1.
 ///   PRBS:      u = ±A w(t), a maximum-length 15-bit LFSR sequence clocked at
 ///              f_stop (its power is flat up to about 0.4 f_stop).
-/// A rest of rest_s (zero excitation, centring on) separates the trials and
-/// is not recorded.
+/// A rest of rest_s separates the trials: zero force commanded through the
+/// loop (the position range still watched), logged, not part of any record.
 ///
 /// Optional force noise: force_noise_N > 0 adds white Gaussian noise of that
-/// standard deviation to the force actually written, *not* to the record: an
-/// actuator disturbance the fit is not told about, for devices whose
-/// simulation has no noise of its own.
+/// standard deviation to the force actually written, *not* to the record (nor
+/// to the log: ActuatorNoiseDevice adds it below the loop): an actuator
+/// disturbance the fit is not told about, for devices whose simulation has
+/// no noise of its own.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -61,6 +77,12 @@ struct ExcitationOptions {
   double max_force_N = 0.0;        ///< clip [N]; 0: the device's limit (or none)
   double force_noise_N = 0.0;      ///< unrecorded actuator noise 1σ [N]
   int trials = 1;                  ///< repeated trials
+  /// Loop clock: "auto" (lockstep for kind "sim", else "device"), "host",
+  /// "device" or "lockstep".
+  std::string clock = "auto";
+  /// Directory for the trial logs (created if missing); "": no files, the
+  /// records come from the loop's in-memory copy.
+  std::string log_dir;
 
   void Validate() const;
 };
@@ -83,12 +105,17 @@ struct ExcitationSummary {
 struct ExcitationRun {
   std::vector<IdentificationRecord> records;  ///< one per trial
   ExcitationSummary summary;
+  std::vector<std::string> log_paths;       ///< trial logs, one per trial ("" entries: none)
+  std::vector<std::string> rest_log_paths;  ///< rest logs (trials - 1 of them when rest_s > 0)
+  std::string clock;                        ///< the loop clock used
 };
 
-/// Plays options.trials trials through `device` in lockstep and records them.
-/// The device is configured and activated if needed and deactivated at the
-/// end (also on error). Throws std::runtime_error when the device fails
-/// (read/write status other than ok/timeout) or leaves the position range.
+/// Plays options.trials trials through `device` with the real-time loop
+/// (see the file comment) and records them. The device is configured and
+/// activated if needed and deactivated at the end (also on error). Throws
+/// std::runtime_error when the loop stops early (device error or
+/// disconnection, watchdog, signal), the device leaves the position range,
+/// or a log cannot be written or read back.
 ExcitationRun RunExcitation(Device& device, const ExcitationOptions& options);
 
 }  // namespace hapticrig::sysid

@@ -1,0 +1,111 @@
+"""``hapticrig export-gains``: write the safe-gains envelope the real-time loop enforces."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..analysis.regions import REGION_NAMES
+
+__all__ = ["register"]
+
+EPILOG = """examples:
+  # B1 envelope of an identified model, 80 % of the predicted limits
+  hapticrig export-gains --model calibration/phantom/model.json --region B1 --out gains.json
+  # the shipped Phantom with the 5 ms delay of Fig. 20 added in software
+  hapticrig export-gains --model phantom --td 0.005 --region B1 --margin 0.7 --out gains.json
+  # the model a simulated device reports (so `hapticrig run --gains` accepts that device)
+  hapticrig export-gains --model "sim://phantom?td=0.005" --region B2 --out gains.json
+  # then the loop refuses gains outside it unless --unsafe:
+  hapticrig run --device "sim://phantom?td=0.005" --gains gains.json --K 400 --B 5.26 \\
+      --f0 60 --n 2 --clock lockstep
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export-gains",
+        help="export the safe-gains envelope (gains.json) of a region for a model",
+        description=(
+            "Predict, for a device model, the largest stiffness K allowed in a region "
+            "(A1..B4: uncoupled stable (21) and the quantization condition of the region) "
+            "over cells of (n, f0, B), apply a margin and write the envelope file the "
+            "real-time loop enforces (`hapticrig run --gains`). The file records the model, "
+            "its hash, the predicted limits, the margin, the recommended (stiffest) gains "
+            "and provenance."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--model",
+        required=True,
+        metavar="FILE|NAME|URI",
+        help="model file, shipped name (phantom, example) or sim:// URI",
+    )
+    p.add_argument("--region", default="B1", help="region to export, A1..B4 (default B1)")
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=0.8,
+        help="fraction of the predicted limit allowed, in (0, 1] (default 0.8)",
+    )
+    p.add_argument("--td", type=float, default=None, help="override the model's delay [s]")
+    p.add_argument(
+        "--orders", type=int, nargs="+", default=[1, 2, 3], help="filter orders (default 1 2 3)"
+    )
+    p.add_argument("--out", required=True, help="envelope file to write (gains.json)")
+    p.add_argument("--json", action="store_true", help="print the recommended gains as JSON")
+    p.set_defaults(func=_run)
+
+
+def _load(spec: str, td: float | None):
+    from .._core import DeviceModel
+    from ..experiments.trials import device_model
+    from ..model import load_model
+
+    model = device_model(spec) if spec.startswith("sim://") else load_model(spec)
+    if td is not None:
+        if not td >= 0:
+            raise ValueError(f"--td must be >= 0 s, got {td}")
+        d = model.to_dict()
+        d["td_s"] = td
+        model = DeviceModel.from_dict(d, source="--td override")
+    return model
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..demo import export_region_envelope
+    from ..envelope import save_envelope
+
+    region = args.region.upper()
+    if region not in REGION_NAMES or region.startswith("C"):
+        raise ValueError(
+            f"--region {args.region!r} is not exportable; choose one of "
+            f"{', '.join(r for r in REGION_NAMES if not r.startswith('C'))}"
+        )
+    if not 0 < args.margin <= 1:
+        raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
+    model = _load(args.model, args.td)
+    env = export_region_envelope(
+        model,
+        region,
+        margin=args.margin,
+        orders=args.orders,
+        provenance={"model_source": args.model},
+    )
+    save_envelope(env, args.out)
+    rec = env["recommended"]
+    if args.json:
+        print(json.dumps(rec, indent=2))
+    else:
+        print(
+            f"wrote {args.out}: {len(env['regions'])} regions of {region}, margin {args.margin:g}, "
+            f"model {env['model_hash'][:19]}"
+        )
+        print(
+            f"recommended: K = {rec['K_N_per_m']:.4g} N/m, B = {rec['B_Ns_per_m']:.4g} Ns/m, "
+            f"f0 = {rec['f0_Hz']:.4g} Hz, n = {rec['n']} (stiffest {region}: "
+            f"{rec['stiffest_K_N_per_m']:.4g} N/m, bound by {rec['binding']})"
+        )
+    return 0

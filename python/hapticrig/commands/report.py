@@ -1,0 +1,56 @@
+"""``hapticrig report``: the HTML page with PNG plots, from a model, gains and/or results."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
+
+EPILOG = """examples:
+  # regenerate the demo's report from its saved results
+  hapticrig report --out hapticrig-demo/report --results hapticrig-demo/results.json
+  # a model and an exported envelope only (K-B regions with the gains marked)
+  hapticrig report --out report --model calibration/phantom/model.json --gains gains.json
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report",
+        help="write the HTML report (identified model, regions, predicted vs measured)",
+        description=(
+            "Write DIR/index.html with PNG figures: the identified model with its "
+            "uncertainties, the K-B regions with the exported gains marked, predicted "
+            "against measured boundaries (Figs. 20 and 21) and limit-cycle time histories. "
+            "--results is the results.json `hapticrig demo` keeps in its output directory."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="directory of the page")
+    p.add_argument("--model", default=None, metavar="FILE", help="model file or shipped name")
+    p.add_argument("--gains", default=None, metavar="FILE", help="envelope file (gains.json)")
+    p.add_argument("--results", default=None, metavar="FILE", help="demo results.json")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..demo import load_results, write_report
+    from ..envelope import load_envelope
+    from ..model import load_model
+
+    if args.model is None and args.gains is None and args.results is None:
+        raise ValueError(
+            "nothing to report: give --results FILE (e.g. hapticrig-demo/results.json), "
+            "--model FILE or --gains FILE"
+        )
+    results = None
+    if args.results is not None:
+        results = load_results(args.results)
+        results["_dir"] = str(Path(args.results).resolve().parent)
+    model = load_model(args.model) if args.model is not None else None
+    gains = load_envelope(args.gains) if args.gains is not None else None
+    index = write_report(args.out, results=results, model=model, gains=gains)
+    print(index)
+    return 0

@@ -1,0 +1,333 @@
+"""Running a scene: which model elements are simulated, which analyses are computed.
+
+A scene (:mod:`hapticrig.scene`) lists experiments as ``[[experiment]]`` tables
+whose ``B``, ``f0``, ``n`` (and ``K``) may be lists; missing ones come from the
+scene's ``[environment]``. :func:`plan_scene` expands them into concrete
+configurations and applies the scene's rule "model only what is required":
+
+* with ``B = 0`` the law has no velocity estimate and no filter, so the
+  configuration is run with ``n = 0`` (no H(z)^n, no D(z)); all (f0, n) with
+  B = 0 are one configuration, measured once ("no filter: B = 0");
+* the device's own elements (friction, quantizer, delay) are reported as
+  included or left out from the device model (``c = 0``, ``delta = 0``, ``td = 0``);
+* analyses not asked for in ``[predictions]`` are not computed.
+
+:func:`run_scene` then runs every planned configuration on the scene's device
+(or an override URI) through :mod:`hapticrig.experiments` and prints one line
+per result beside the prediction.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+from .analysis.quantization import malicious_k_max, uncoupled_lc_k_max
+from .analysis.stability import uncoupled_k_max
+from .experiments import (
+    LimitCycleOptions,
+    StabilityRampOptions,
+    find_malicious_onset,
+    measure_uncoupled_k_max,
+    run_uncoupled_limit_cycle,
+)
+from .experiments.trials import device_model, device_uri
+from .progress import Progress
+from .scene import ModelElement, Scene
+
+__all__ = [
+    "PlannedConfig",
+    "ScenePlan",
+    "SceneRunResult",
+    "plan_scene",
+    "run_scene",
+]
+
+
+@dataclass(frozen=True)
+class PlannedConfig:
+    """One concrete experiment configuration.
+
+    Attributes
+    ----------
+    kind : str
+        Experiment type (``stability``, ``uncoupled-limit-cycle``, ``malicious-touch``, ``run``).
+    B : float
+        Virtual damping [Ns/m].
+    f0 : float or None
+        Filter cut-off [Hz] (None when no filter is simulated).
+    n : int
+        Filter order actually simulated (0 when B = 0).
+    K : float or None
+        Stiffness [N/m] for fixed-K trials; None for boundary searches.
+    stands_for : tuple of (float or None, int)
+        The (f0, n) pairs of the scene this configuration represents.
+    params : dict
+        The experiment table's other settings (e.g. ``duration`` of a run).
+    """
+
+    kind: str
+    B: float
+    f0: float | None
+    n: int
+    K: float | None = None
+    stands_for: tuple[tuple[float | None, int], ...] = ()
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ScenePlan:
+    """What a scene runs, on which device, and what it leaves out."""
+
+    device: str
+    configs: tuple[PlannedConfig, ...]
+    elements: tuple[ModelElement, ...]
+    notes: tuple[str, ...]
+
+    @property
+    def left_out(self) -> list[ModelElement]:
+        """The model elements and analyses the scene does not need."""
+        return [e for e in self.elements if not e.included]
+
+    def describe(self) -> str:
+        """Lines 'left out: ... (why)' and the notes on collapsed configurations."""
+        lines = [f"left out: {e.name} ({e.reason})" for e in self.left_out]
+        lines += [f"note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def _values(params: dict[str, Any], key: str, default: Any) -> list[Any]:
+    value = params.get(key, default)
+    return list(value) if isinstance(value, list) else [value]
+
+
+def plan_scene(scene: Scene, device: str | None = None) -> ScenePlan:
+    """Expand a scene's experiments into configurations and list what is left out.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene.
+    device : str, optional
+        Device URI overriding the scene's ``[device]``.
+
+    Raises
+    ------
+    ValueError
+        An experiment type this runner cannot execute on the interaction, or a
+        filter order without a cut-off.
+    """
+    uri = device_uri(device or scene.device)
+    env = scene.environment
+    if env.kind != "spring-damper" and scene.experiments:
+        raise ValueError(
+            f"{scene.source}: the experiments render the spring-damper of Eq. (15); "
+            f"[environment] type = '{env.kind}' cannot be run by them yet; use "
+            'type = "spring-damper" (or run the scene\'s law from Python with hapticrig.sim)'
+        )
+    configs: list[PlannedConfig] = []
+    notes: list[str] = []
+    for spec in scene.experiments:
+        p = dict(spec.params)
+        if spec.kind == "run":
+            configs.append(
+                PlannedConfig("run", env.B, env.f0, env.n if env.B else 0, env.K, params=p)
+            )
+            continue
+        Bs = [float(b) for b in _values(p, "B", env.B)]
+        f0s = [None if f is None else float(f) for f in _values(p, "f0", env.f0)]
+        ns = [int(n) for n in _values(p, "n", env.n)]
+        Ks = [float(k) for k in _values(p, "K", None)] if "K" in p else [None]
+        extra = {k: v for k, v in p.items() if k not in ("B", "f0", "n", "K")}
+        for B in Bs:
+            for K in Ks:
+                if B == 0.0:
+                    pairs = tuple(itertools.product(f0s, ns))
+                    configs.append(PlannedConfig(spec.kind, 0.0, None, 0, K, pairs, extra))
+                    if len(pairs) > 1:
+                        notes.append(
+                            f"{spec.kind}: B = 0 has no velocity estimate or filter, so its "
+                            f"{len(pairs)} (f0, n) settings are one configuration, run once"
+                        )
+                    continue
+                for f0, n in itertools.product(f0s, ns):
+                    if n > 0 and f0 is None:
+                        raise ValueError(
+                            f"{scene.source}: {spec.kind} has n = {n} but no f0; give f0 [Hz] "
+                            "in the experiment or [environment]"
+                        )
+                    configs.append(PlannedConfig(spec.kind, B, f0, n, K, ((f0, n),), extra))
+    if uri.startswith("sim://"):
+        model = device_model(uri)
+        elements = scene.model_elements(
+            c=float(model.c), delta=float(model.delta), td=float(model.td), b=float(model.b)
+        )
+    else:
+        device_parts = ("viscous damping", "Coulomb friction", "encoder quantizer", "delay stage")
+        elements = [
+            ModelElement(e.name, True, "a real device has it") if e.name in device_parts else e
+            for e in scene.model_elements(c=1.0, delta=1.0, td=1.0)
+        ]
+    return ScenePlan(uri, tuple(configs), tuple(elements), tuple(dict.fromkeys(notes)))
+
+
+@dataclass
+class SceneRunResult:
+    """Results of :func:`run_scene`: one dict per configuration, in plan order."""
+
+    plan: ScenePlan
+    rows: list[dict[str, Any]]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "device": self.plan.device,
+            "left_out": [{"name": e.name, "reason": e.reason} for e in self.plan.left_out],
+            "notes": list(self.plan.notes),
+            "results": self.rows,
+        }
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    return x
+
+
+def run_scene(
+    scene: Scene,
+    device: str | None = None,
+    *,
+    rel_tol: float = 1e-3,
+    stream: TextIO | None = None,
+    progress: bool = True,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+) -> SceneRunResult:
+    """Run every experiment of ``scene`` and print measured beside predicted.
+
+    Parameters
+    ----------
+    scene : Scene
+    device : str, optional
+        Device URI overriding the scene's.
+    rel_tol : float
+        Relative bisection tolerance of the boundary searches.
+    stream : file, optional
+        Where the table goes (default stdout).
+    progress : bool
+        Draw a progress bar on stderr.
+    on_result : callable, optional
+        Called with each result row as it completes (incremental saving).
+    """
+    out = stream or sys.stdout
+    plan = plan_scene(scene, device)
+    text = plan.describe()
+    if text:
+        print(text, file=out)
+    model = device_model(plan.device)
+    print(
+        f"scene {scene.name} on {plan.device}: measured beside predicted (stability: "
+        "friction-corrected (21) at the impulse's amplitude; malicious-touch: (52); "
+        "uncoupled-limit-cycle: (53))",
+        file=out,
+    )
+    rows: list[dict[str, Any]] = []
+    with Progress(f"validate {scene.name}", total=len(plan.configs), enabled=progress) as bar:
+        for cfg in plan.configs:
+            row = _run_config(plan.device, model, cfg, rel_tol, scene)
+            row = _clean(row)
+            rows.append(row)
+            print(_line(row), file=out)
+            if on_result is not None:
+                on_result(row)
+            bar.advance(note=f"{cfg.kind} B={cfg.B:g} f0={cfg.f0} n={cfg.n}")
+    return SceneRunResult(plan, rows)
+
+
+def _run_config(
+    device: str, model: Any, cfg: PlannedConfig, rel_tol: float, scene: Scene
+) -> dict[str, Any]:
+    base: dict[str, Any] = {
+        "experiment": cfg.kind,
+        "B": cfg.B,
+        "f0": cfg.f0,
+        "n": cfg.n,
+        "stands_for": [list(p) for p in cfg.stands_for],
+    }
+    if cfg.kind == "stability":
+        r = measure_uncoupled_k_max(
+            device, cfg.B, cfg.f0, cfg.n, StabilityRampOptions(rel_tol=rel_tol)
+        )
+        d = r.to_dict()
+        d["trials"] = len(r.trials)
+        return {**base, **d, "measured": r.measured_K_max, "predicted": r.predicted_K_max_friction}
+    if cfg.kind == "malicious-touch":
+        r = find_malicious_onset(device, cfg.B, cfg.f0, cfg.n, rel_tol=max(rel_tol, 1e-2))
+        return {
+            **base,
+            "measured": r.onset_K,
+            "predicted": malicious_k_max(model, cfg.B, cfg.f0, cfg.n),
+        }
+    if cfg.kind == "uncoupled-limit-cycle":
+        opts = LimitCycleOptions()
+        Ks = [cfg.K] if cfg.K is not None else _onset_grid(model, cfg)
+        first = None
+        for K in Ks:
+            r = run_uncoupled_limit_cycle(device, K, cfg.B, cfg.f0, cfg.n, opts)
+            if r.limit_cycle:
+                first = r
+                break
+        return {
+            **base,
+            "K": cfg.K,
+            "measured": first.K if first is not None else math.nan,
+            "predicted": uncoupled_lc_k_max(model, cfg.B, cfg.f0, cfg.n),
+            "note": "first K with a sustained cycle" if first else "no cycle found",
+        }
+    if cfg.kind == "run":
+        from .runner import run_spring_damper
+
+        res = run_spring_damper(
+            device,
+            float(cfg.K or 0.0),
+            cfg.B,
+            float(cfg.f0 or 0.0),
+            cfg.n,
+            duration_s=float(cfg.params.get("duration", 10.0)),
+            clock="lockstep" if device.startswith("sim://") else "host",
+        )
+        return {
+            **base,
+            "K": cfg.K,
+            "reason": res.reason,
+            "message": res.message,
+            "measured": math.nan,
+            "predicted": math.nan,
+        }
+    raise ValueError(f"unknown experiment type {cfg.kind!r}")
+
+
+def _onset_grid(model: Any, cfg: PlannedConfig) -> Sequence[float]:
+    k_max = uncoupled_k_max(model, cfg.B, cfg.f0, cfg.n)
+    return [k_max * (0.05 + 0.9 * i / 19) for i in range(20)]
+
+
+def _line(row: dict[str, Any]) -> str:
+    def f(x: Any) -> str:
+        return f"{x:10.3f}" if isinstance(x, int | float) and math.isfinite(x) else f"{'-':>10s}"
+
+    f0 = "-" if row["f0"] is None else f"{row['f0']:g}"
+    meas, pred = row.get("measured"), row.get("predicted")
+    ratio = meas / pred if isinstance(meas, float) and isinstance(pred, float) and pred else None
+    extra = f" {row['reason']}" if "reason" in row else ""
+    return (
+        f"{row['experiment']:>22s} B={row['B']:<5g} f0={f0:<5s} n={row['n']} "
+        f"measured {f(meas)} predicted {f(pred)} ratio {f(ratio)}{extra}"
+    )

@@ -1,0 +1,184 @@
+"""The Section VI stability experiment on hid://, end to end, against the emulated rig.
+
+Run by ctest (tests/cpp/experiments/CMakeLists.txt) under umockdev-wrapper:
+the unchanged experiment code (``measure_uncoupled_k_max``) drives the C++
+real-time loop of ``hapticrig._core`` on ``hid://1209:4852/EMU0001`` through
+the real hidapi and the kernel hidraw file interface, which umockdev plays
+against the emulated rig (tests/cpp/transport/emulated_hid_rig.h: the
+reference firmware logic in lockstep on the simulator's Plant). The rig is put
+on the testbed in this process by the small ctypes library
+``hr_emulated_rig_c`` (``HAPTICRIG_EMULATED_RIG_LIB``).
+
+Each trial gets a fresh rig at rest (``before_open``) that starts reporting
+once the host has configured it (``after_configure``), as an operator would
+release the handle between trials. The excitation is the hardware one: the
+loop's open-loop force pulse, J = m v0 = 20 mN s as M = ceil(J / (F_max T)) = 3
+samples of J / (M T) = 6.67 N within the rig's F_max = 8 N, then the law; the
+device clock ticks the loop on each report.
+
+Physics checked: on a frictionless plant, the measured K_max lies within 1 %
+of the exact linear boundary (21) (the bisection's bracket is 1 % wide), the
+trial at 0.95 of it decays and the one at 1.026 of it grows, and the bisection
+takes the same decisions as on the simulator of the same model (initial
+velocity instead of the pulse); with no person touching, the recorded
+malicious-touch run finds no vibration.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+
+import pytest
+
+from hapticrig import logfile
+from hapticrig.experiments import StabilityRampOptions, measure_uncoupled_k_max
+from hapticrig.experiments.device_trials import (
+    DeviceTrialSettings,
+    device_trial_settings,
+    record_malicious_touch,
+)
+from hapticrig.runner import LoopSettings
+
+URI = "hid://1209:4852/EMU0001"
+# The rig: 40000 counts/m (Δ = 25 µm), 1 kHz reports, 8 N actuator.
+MODEL = {
+    "schema": "hapticrig.device_model/1",
+    "name": "emulated-rig",
+    "description": "plant behind the emulated hidraw rig (tests/cpp/experiments)",
+    "m_kg": 0.1,
+    "b_Ns_per_m": 0.1,
+    "c_N": 0.0,
+    "delta_m": 2.5e-5,
+    "T_s": 0.001,
+    "td_s": 0.002,
+    "max_force_N": 8.0,
+}
+B, F0, N = 0.5, 50.0, 1
+V0 = 0.2  # impulse 20 mN s: 3 samples of 6.67 N within the rig's 8 N
+
+
+class RigPerTrial:
+    """A fresh emulated rig for every trial (ctypes over hr_emulated_rig_c)."""
+
+    def __init__(self, model_path: str) -> None:
+        lib = ctypes.CDLL(os.environ["HAPTICRIG_EMULATED_RIG_LIB"])
+        lib.hr_emu_rig_create.restype = ctypes.c_void_p
+        lib.hr_emu_rig_create.argtypes = [
+            ctypes.c_char_p,
+            ctypes.c_double,
+            ctypes.c_char_p,
+            ctypes.c_size_t,
+        ]
+        for name in ("hr_emu_rig_start", "hr_emu_rig_destroy"):
+            getattr(lib, name).argtypes = [ctypes.c_void_p]
+        lib.hr_emu_rig_ticks.argtypes = [ctypes.c_void_p]
+        lib.hr_emu_rig_ticks.restype = ctypes.c_uint
+        self._lib = lib
+        self._model = model_path.encode()
+        self._rig: int | None = None
+        self.descriptions: list[dict] = []
+        self.ticks: list[int] = []
+
+    def before_open(self) -> None:
+        self.close()
+        error = ctypes.create_string_buffer(512)
+        rig = self._lib.hr_emu_rig_create(self._model, 0.0, error, len(error))
+        if not rig:
+            raise RuntimeError(f"emulated rig: {error.value.decode()}")
+        self._rig = rig
+
+    def after_configure(self, description: dict) -> None:
+        self.descriptions.append(description)
+        self._lib.hr_emu_rig_start(self._rig)
+
+    def close(self) -> None:
+        if self._rig is not None:
+            self.ticks.append(int(self._lib.hr_emu_rig_ticks(self._rig)))
+            self._lib.hr_emu_rig_destroy(self._rig)
+            self._rig = None
+
+
+@pytest.fixture()
+def rig(tmp_path):
+    path = tmp_path / "emulated-rig.json"
+    path.write_text(json.dumps(MODEL))
+    r = RigPerTrial(str(path))
+    # Host stalls on this shared machine can last 100s of ms: a lenient watchdog.
+    settings = DeviceTrialSettings(
+        clock="device",
+        loop=LoopSettings(watchdog_s=5.0),
+        before_open=r.before_open,
+        after_configure=r.after_configure,
+        log_dir=str(tmp_path / "logs"),
+    )
+    with device_trial_settings(settings):
+        yield r, str(path), tmp_path / "logs"
+    r.close()
+
+
+def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
+    r, model_path, logs = rig
+    options = StabilityRampOptions(
+        impulse_velocity_m_s=V0, rel_tol=0.01, ramp_factor=1.08, start_fraction=0.95
+    )
+    hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
+    sim = measure_uncoupled_k_max(f"sim://{model_path}", B, F0, N, options)
+    print(
+        f"\nhid:// K_max {hid.measured_K_max:.3f} N/m (bracket {hid.bracket[0]:.3f}.."
+        f"{hid.bracket[1]:.3f}, {len(hid.trials)} trials, {sum(r.ticks)} rig ticks); "
+        f"sim:// {sim.measured_K_max:.3f}; Inequality (21) {hid.predicted_K_max:.3f}; "
+        f"ratio {hid.ratio:.4f}"
+    )
+    for t in hid.trials:
+        print(f"  K = {t.K_N_per_m:9.3f} N/m  grows {t.growing!s:5s} g {t.growth_per_window:.5f}")
+    # every trial really went through hidapi to the emulated rig
+    assert len(r.descriptions) == len(hid.trials)
+    assert all(d["kind"] == "hid" and d["uri"].startswith(URI) for d in r.descriptions)
+    assert all(ticks > 1000 for ticks in r.ticks)
+    # ... excited by the open-loop pulse the loop commanded before the law
+    headers = [logfile.read_header(p) for p in sorted(logs.glob("*.hrlog"))]
+    assert len(headers) == len(hid.trials)
+    for h in headers:
+        assert h["device"]["kind"] == "hid"
+        assert h["excitation"]["pulse_ticks"] == 3
+        assert h["excitation"]["pulse_force_N"] == pytest.approx(0.02 / 3e-3, rel=1e-12)
+        assert h["summary"]["reason"] == "completed"
+    # 0.95 K_max decays, 0.95 * 1.08 = 1.026 K_max grows: the pair around (21)
+    first, second = hid.trials[0], hid.trials[1]
+    assert first.K_N_per_m < hid.predicted_K_max < second.K_N_per_m
+    assert (first.growing, second.growing) == (False, True)
+    assert hid.ratio == pytest.approx(1.0, abs=0.01)
+    assert [t.growing for t in hid.trials] == [t.growing for t in sim.trials]
+    assert hid.measured_K_max == pytest.approx(sim.measured_K_max, rel=1e-12)
+
+
+def test_validate_cli_on_hid_prints_measured_against_predicted(rig, capsys) -> None:
+    from hapticrig.cli import main
+
+    r, model_path, _ = rig
+    argv = ["validate", "--device", URI, "--model", model_path, "--experiment", "stability"]
+    argv += ["--B", str(B), "--f0", str(F0), "--n", str(N), "--v0", str(V0)]
+    argv += ["--rel-tol", "0.01", "--json"]
+    assert main(argv) == 0
+    d = json.loads(capsys.readouterr().out)
+    print(f"\nhapticrig validate on hid://: {json.dumps(d)}")
+    assert d["device"] == f"{URI}#model={model_path}"
+    assert d["predicted_K_max"] == pytest.approx(230.75, rel=1e-3)
+    assert d["ratio"] == pytest.approx(1.0, abs=0.01)
+    assert d["impulse_velocity_m_s"] == V0
+    assert len(r.descriptions) == d["trials"]
+
+
+def test_recorded_touch_on_hid_runs_the_vibration_detector(rig) -> None:
+    r, model_path, _ = rig
+    # Nobody touches the emulated handle: at rest on a boundary-free reading
+    # there is no vibration, whatever K is relative to the onset (52).
+    res = record_malicious_touch(
+        f"{URI}#model={model_path}", 300.0, B, F0, N, duration_s=2.0, keep_record=True
+    )
+    assert r.descriptions and r.descriptions[-1]["kind"] == "hid"
+    assert res.limit_cycle is False
+    assert res.t is not None and res.t.size >= 1900
+    assert res.user == "recorded touch, 2 s"

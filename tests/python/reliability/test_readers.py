@@ -1,0 +1,325 @@
+"""Property-based tests (hypothesis) of the four readers of outside files: the device
+model (``model.json``, read by C++ ``DeviceModel::Load``), the scene (TOML), the
+safe-gains envelope (``gains.json``) and the loop log (``.hrlog``).
+
+The property: a malformed file is rejected with a ``ValueError`` subclass whose
+message names the file, the field and the problem; never another exception type,
+never a silent acceptance of a value outside the field's physical range (a mass
+must be positive, a period positive, a damping non-negative). Valid files are built
+from the shipped ones and then broken one field at a time, so every rejection is
+attributable to exactly one field. Arbitrary bytes are also fed to each reader.
+"""
+
+from __future__ import annotations
+
+import json
+import string
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hapticrig.envelope import EnvelopeError, load_envelope
+from hapticrig.logfile import LogFormatError, read_header
+from hapticrig.model import load_model
+from hapticrig.scene import SceneError, load_scene
+
+ROOT = Path(__file__).resolve().parents[3]
+PHANTOM = json.loads((ROOT / "calibration/phantom/model.json").read_text())
+SCENE = (ROOT / "calibration/phantom/fig20.toml").read_text()
+FAST = settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+
+# What the C++ validator calls each physical field, and its admissible range.
+MODEL_FIELDS = {
+    "m_kg": ("mass m", "positive"),
+    "b_Ns_per_m": ("viscous damping b", "non-negative"),
+    "c_N": ("Coulomb friction c", "non-negative"),
+    "delta_m": ("quantization delta", "non-negative"),
+    "T_s": ("sample period T", "positive"),
+    "td_s": ("delay td", "non-negative"),
+}
+
+not_a_number = st.one_of(
+    st.text(max_size=8),
+    st.booleans(),
+    st.lists(st.integers(), max_size=3),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+def _write(data: bytes | str, suffix: str) -> Path:
+    with tempfile.NamedTemporaryFile(suffix=suffix, delete=False) as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+    return Path(f.name)
+
+
+def _rejects(reader: Any, path: Path, error: type[Exception], *parts: str) -> str:
+    """Run ``reader(path)``; it must raise ``error`` naming the file and every part."""
+    try:
+        with pytest.raises(error) as info:
+            reader(path)
+    finally:
+        path.unlink()
+    text = str(info.value)
+    assert str(path) in text, f"message does not name the file: {text}"
+    for p in parts:
+        assert p in text, f"message does not name {p!r}: {text}"
+    return text
+
+
+# --- device model ----------------------------------------------------------------
+
+
+@FAST
+@given(field=st.sampled_from(sorted(MODEL_FIELDS)), value=not_a_number)
+def test_model_field_of_the_wrong_type_is_named(field: str, value: Any) -> None:
+    path = _write(json.dumps({**PHANTOM, field: value}), ".json")
+    _rejects(load_model, path, ValueError, f"field '{field}' must be a number")
+
+
+@FAST
+@given(field=st.sampled_from(sorted(MODEL_FIELDS)))
+def test_model_missing_field_is_named(field: str) -> None:
+    model = {k: v for k, v in PHANTOM.items() if k != field}
+    _rejects(load_model, _write(json.dumps(model), ".json"), ValueError, f"missing field '{field}'")
+
+
+@FAST
+@given(
+    field=st.sampled_from(sorted(MODEL_FIELDS)),
+    value=st.floats(max_value=0.0, allow_nan=False, allow_infinity=False),
+)
+def test_model_value_outside_its_physical_range_is_named(field: str, value: float) -> None:
+    """m and T must be > 0, the rest >= 0: a value at or below the bound is refused."""
+    name, rule = MODEL_FIELDS[field]
+    if rule == "non-negative" and value == 0.0:
+        value = -1e-3
+    path = _write(json.dumps({**PHANTOM, field: value}), ".json")
+    text = _rejects(load_model, path, ValueError, name)
+    assert "must be" in text
+
+
+@FAST
+@given(field=st.sampled_from(sorted(MODEL_FIELDS)), exponent=st.integers(309, 100000))
+def test_model_number_beyond_double_range_is_named(field: str, exponent: int) -> None:
+    """1e309 overflows a double: the reader must say so, not crash (found by the
+    device_model fuzzer, tests/fuzz/device_model/regressions/)."""
+    text = json.dumps({**PHANTOM, field: 1.5}).replace(
+        f'"{field}": 1.5', f'"{field}": 1e{exponent}'
+    )
+    _rejects(load_model, _write(text, ".json"), ValueError, "not valid JSON", "number overflow")
+
+
+@FAST
+@given(data=st.binary(max_size=300))
+def test_model_arbitrary_bytes_load_or_raise_value_error_naming_the_file(data: bytes) -> None:
+    path = _write(data, ".json")
+    try:
+        load_model(path)
+    except ValueError as exc:
+        assert str(path) in str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+# --- scene -----------------------------------------------------------------------
+
+
+@FAST
+@given(
+    key=st.sampled_from(["K", "B", "f0"]),
+    value=st.one_of(
+        st.text(alphabet=string.ascii_letters + string.digits + " ", max_size=5).map(
+            lambda t: f'"{t}"'
+        ),
+        st.just("[1, 2]"),
+        st.just("true"),
+    ),
+)
+def test_scene_environment_number_of_the_wrong_type_is_named(key: str, value: str) -> None:
+    text = SCENE.replace(f"\n{key} = ", f"\n{key} = {value}\n#", 1)
+    _rejects(load_scene, _write(text, ".toml"), SceneError, f"[environment].{key}")
+
+
+@FAST
+@given(n=st.integers(max_value=-1))
+def test_scene_negative_filter_order_is_named(n: int) -> None:
+    text = SCENE.replace("\nn = 1\n", f"\nn = {n}\n", 1)
+    _rejects(load_scene, _write(text, ".toml"), SceneError, "[environment].n", ">= 0")
+
+
+@FAST
+@given(data=st.binary(max_size=300))
+def test_scene_arbitrary_bytes_raise_scene_error_naming_the_file(data: bytes) -> None:
+    path = _write(data, ".toml")
+    try:
+        load_scene(path)
+    except SceneError as exc:
+        assert str(path) in str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+# --- gains envelope --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def envelope_json() -> dict[str, Any]:
+    from hapticrig.envelope import model_hash
+
+    return {
+        "schema": "hapticrig.gains_envelope/1",
+        "device_model": PHANTOM,
+        "model_hash": model_hash(PHANTOM),
+        "criterion": "uncoupled stability (Eq. 22)",
+        "margin": 0.8,
+        "regions": [
+            {
+                "name": "n1",
+                "n": 1,
+                "f0_Hz": [20.0, 100.0],
+                "B_Ns_per_m": [0.0, 1.0],
+                "K_N_per_m": [0.0, 300.0],
+                "margin": 0.8,
+            }
+        ],
+    }
+
+
+@FAST
+@given(
+    key=st.sampled_from(["f0_Hz", "B_Ns_per_m", "K_N_per_m"]),
+    value=st.one_of(
+        not_a_number.filter(lambda v: not (isinstance(v, list) and len(v) == 2)),
+        st.tuples(st.floats(1, 2), st.floats(-2, 0.5)).map(list),
+    ),
+)
+def test_envelope_bad_interval_is_named(
+    envelope_json: dict[str, Any], key: str, value: Any
+) -> None:
+    region = {**envelope_json["regions"][0], key: value}
+    path = _write(json.dumps({**envelope_json, "regions": [region]}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, f"regions[0]: '{key}' must be [low, high]")
+
+
+@FAST
+@given(field=st.sampled_from(sorted(MODEL_FIELDS)), value=st.floats(0.001, 10.0))
+def test_envelope_edited_model_breaks_the_hash(
+    envelope_json: dict[str, Any], field: str, value: float
+) -> None:
+    """Editing the device model inside the file without re-hashing is detected."""
+    if value == PHANTOM[field]:
+        value *= 2
+    model = {**PHANTOM, field: value}
+    path = _write(json.dumps({**envelope_json, "device_model": model}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, "model_hash", "does not match")
+
+
+@FAST
+@given(
+    doc=st.recursive(
+        st.none() | st.booleans() | st.integers() | st.text(max_size=4),
+        lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=6), c, max_size=3),
+        max_leaves=8,
+    )
+)
+def test_envelope_arbitrary_json_raises_envelope_error_naming_the_file(doc: Any) -> None:
+    _rejects(load_envelope, _write(json.dumps(doc), ".json"), EnvelopeError)
+
+
+@FAST
+@given(data=st.binary(max_size=200))
+def test_envelope_arbitrary_bytes_raise_envelope_error_naming_the_file(data: bytes) -> None:
+    _rejects(load_envelope, _write(data, ".json"), EnvelopeError)
+
+
+# --- log file --------------------------------------------------------------------
+
+
+def _log(header: Any, header_bytes: int = 512, first: str | None = None) -> bytes:
+    line = (first or f"HAPTICRIG-LOG 1 header_bytes={header_bytes} record_bytes=96") + "\n"
+    body = json.dumps(header).encode()
+    return line.encode() + body + b" " * max(header_bytes - len(line) - len(body), 0)
+
+
+@FAST
+@given(size=st.integers(min_value=-(10**6), max_value=10**12))
+def test_log_header_size_that_does_not_fit_the_file_is_named(size: int) -> None:
+    data = _log(
+        {"schema": "hapticrig.log/1"}, 512, f"HAPTICRIG-LOG 1 header_bytes={size} record_bytes=96"
+    )
+    path = _write(data, ".hrlog")
+    if 60 < size <= len(data):  # fits: a JSON body with trailing bytes or a valid header
+        try:
+            read_header(path)
+        except LogFormatError as exc:
+            assert str(path) in str(exc)
+        path.unlink()
+        return
+    _rejects(read_header, path, LogFormatError, "header")
+
+
+@FAST
+@given(item=st.text(alphabet="abc=_0123456789 -", max_size=12))
+def test_log_malformed_first_line_is_named(item: str) -> None:
+    data = _log({}, 256, f"HAPTICRIG-LOG 1 {item}")
+    path = _write(data, ".hrlog")
+    try:
+        read_header(path)
+    except LogFormatError as exc:
+        assert str(path) in str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+@FAST
+@given(
+    header=st.one_of(
+        st.lists(st.integers(), max_size=3),
+        st.integers(),
+        st.just({"record_bytes": "x"}),
+        st.just({"record_bytes": [96]}),
+        st.just({"record_bytes": 64}),
+    )
+)
+def test_log_header_that_is_not_a_log_header_is_named(header: Any) -> None:
+    _rejects(read_header, _write(_log(header), ".hrlog"), LogFormatError, "header")
+
+
+@FAST
+@given(data=st.binary(max_size=400))
+def test_log_arbitrary_bytes_raise_log_format_error_naming_the_file(data: bytes) -> None:
+    path = _write(b"HAPTICRIG-LOG 1 " + data, ".hrlog")
+    try:
+        read_header(path)
+    except LogFormatError as exc:
+        assert str(path) in str(exc)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+@FAST
+@given(
+    fields=st.one_of(
+        st.none(),
+        st.integers(),
+        st.just([{"name": "tick"}]),
+        st.just([{"name": "tick", "type": "<u8", "offset": "x"}]),
+        st.just([{"name": "tick", "type": "no-such-type", "offset": 0}]),
+    )
+)
+def test_log_load_with_bad_record_fields_is_named(fields: Any) -> None:
+    """The header's 'fields' describe the 96-byte records; without them no record can be
+    decoded, so ``load`` refuses the file instead of guessing a layout."""
+    from hapticrig.logfile import load
+
+    header = {"schema": "hapticrig.log/1", "record_bytes": 96}
+    if fields is not None:
+        header["fields"] = fields
+    path = _write(_log(header) + bytes(96), ".hrlog")
+    _rejects(load, path, LogFormatError, "'fields'")
