@@ -26,8 +26,22 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
-from .analysis.quantization import malicious_k_max, uncoupled_lc_k_max
-from .analysis.stability import uncoupled_k_max
+import numpy as np
+
+from .analysis.accuracy import effective_impedance
+from .analysis.control_law import lti_q, spring_damper_q
+from .analysis.passivity import sampled_data_passive
+from .analysis.plant import HumanImpedance
+from .analysis.quantization import (
+    l1_norm,
+    malicious_k_max,
+    no_malicious_limit_cycles,
+    no_uncoupled_limit_cycles,
+    predict_limit_cycle,
+    quantization_error_passive,
+    uncoupled_lc_k_max,
+)
+from .analysis.stability import law_stability, uncoupled_k_max
 from .experiments import (
     LimitCycleOptions,
     StabilityRampOptions,
@@ -44,6 +58,7 @@ __all__ = [
     "ScenePlan",
     "SceneRunResult",
     "plan_scene",
+    "predict_scene",
     "run_scene",
 ]
 
@@ -181,12 +196,14 @@ class SceneRunResult:
 
     plan: ScenePlan
     rows: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "device": self.plan.device,
             "left_out": [{"name": e.name, "reason": e.reason} for e in self.plan.left_out],
             "notes": list(self.plan.notes),
+            "predictions": self.predictions,
             "results": self.rows,
         }
 
@@ -199,6 +216,97 @@ def _clean(x: Any) -> Any:
     if isinstance(x, list | tuple):
         return [_clean(v) for v in x]
     return x
+
+
+def predict_scene(scene: Scene, model: Any) -> dict[str, dict[str, Any]]:
+    """The predictions the scene's ``[predictions]`` asks for, and only those.
+
+    Each is computed for the scene's ``[environment]`` (its K, B, f0, n, or its
+    general LTI law) on ``model``:
+
+    * ``passivity``: sampled-data passivity (13) and the damping it needs;
+    * ``uncoupled-stability``: closed-loop poles of the uncoupled loop (21),
+      gain margin, and for a spring-damper the boundary K_max;
+    * ``coupled-stability``: the same loop closed through the scene's human
+      impedance (Fig. 10); needs an interaction with a human;
+    * ``quantization``: (44/45) with ||Q||_l1, (52) and (53);
+    * ``limit-cycles``: the describing-function prediction (25)-(27) and the
+      onsets of (52) and (53);
+    * ``accuracy``: effective stiffness and damping (Sec. III-C) at 1 and 10 Hz
+      and the bandwidths.
+
+    Parameters
+    ----------
+    scene : Scene
+    model : DeviceModel
+        The device model (m [kg], b [Ns/m], c [N], delta [m], T [s], td [s]).
+    """
+    env = scene.environment
+    spring_damper = env.kind != "lti"
+    f0 = env.f0 if env.has_velocity_filter else None
+    n = env.n if env.has_velocity_filter else 0
+    if spring_damper:
+        q = spring_damper_q(env.K, env.B, f0, n, model.delay_samples(), model.T)
+    else:
+        q = lti_q(list(env.num), list(env.den), model.T)
+    out: dict[str, dict[str, Any]] = {}
+    for name in scene.predictions:
+        if name == "passivity":
+            p = sampled_data_passive(model, q)
+            out[name] = {
+                "sampled_data_passive": p.passive,
+                "required_damping_Ns_per_m": p.required_damping,
+            }
+        elif name == "uncoupled-stability":
+            st = law_stability(model, q)
+            d: dict[str, Any] = {"stable": st.stable, "gain_margin": st.gain_margin}
+            if spring_damper:
+                d["K_max_N_per_m"] = uncoupled_k_max(model, env.B, f0, n)
+            out[name] = d
+        elif name == "coupled-stability":
+            if not scene.interaction.has_human:
+                raise ValueError(
+                    f"{scene.source}: prediction 'coupled-stability' needs a human in "
+                    "[interaction] (type = 'human' or 'malicious' with m_h, b_h, k_h)"
+                )
+            hum = scene.interaction
+            st = law_stability(model, q, HumanImpedance(hum.m_h, hum.b_h, hum.k_h))
+            out[name] = {"stable": st.stable, "gain_margin": st.gain_margin}
+        elif name == "quantization":
+            out[name] = {
+                "quantization_error_passive": quantization_error_passive(model, q),
+                "l1_norm": l1_norm(q).upper,
+                "no_malicious_limit_cycles": no_malicious_limit_cycles(model, q),
+                "no_uncoupled_limit_cycles": no_uncoupled_limit_cycles(model, q),
+            }
+        elif name == "limit-cycles":
+            d = {"no_malicious_limit_cycles": no_malicious_limit_cycles(model, q)}
+            if spring_damper:
+                lc = predict_limit_cycle(model, env.K, env.B, f0, n)
+                d.update(
+                    describing_function_cycle=lc.exists,
+                    frequency_hz=lc.w_star / (2 * math.pi),
+                    amplitude_intervals=lc.amplitude_intervals,
+                    malicious_onset_K=malicious_k_max(model, env.B, f0, n),
+                    uncoupled_onset_K=uncoupled_lc_k_max(model, env.B, f0, n),
+                )
+            out[name] = d
+        elif name == "accuracy":
+            if not spring_damper:
+                raise ValueError(
+                    f"{scene.source}: prediction 'accuracy' (effective K and B) needs a "
+                    "spring-damper or wall environment"
+                )
+            w = 2 * math.pi * np.array([1.0, 10.0])
+            acc = effective_impedance(model, env.K, env.B, f0, n, w)
+            out[name] = {
+                "K_eff_1Hz": float(acc.K_eff[0]),
+                "K_eff_10Hz": float(acc.K_eff[1]),
+                "B_eff_1Hz": float(acc.B_eff[0]),
+                "stiffness_bandwidth_rad_s": acc.stiffness_bandwidth,
+                "damping_bandwidth_rad_s": acc.damping_bandwidth,
+            }
+    return _clean(out)
 
 
 def run_scene(
@@ -238,6 +346,10 @@ def run_scene(
         "uncoupled-limit-cycle: (53))",
         file=out,
     )
+    predictions = predict_scene(scene, model)
+    for name, values in predictions.items():
+        shown = ", ".join(f"{k} = {_fmt_value(v)}" for k, v in values.items())
+        print(f"predicted {name}: {shown}", file=out)
     rows: list[dict[str, Any]] = []
     with Progress(f"validate {scene.name}", total=len(plan.configs), enabled=progress) as bar:
         for cfg in plan.configs:
@@ -248,7 +360,11 @@ def run_scene(
             if on_result is not None:
                 on_result(row)
             bar.advance(note=f"{cfg.kind} B={cfg.B:g} f0={cfg.f0} n={cfg.n}")
-    return SceneRunResult(plan, rows)
+    return SceneRunResult(plan, rows, predictions)
+
+
+def _fmt_value(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
 def _run_config(

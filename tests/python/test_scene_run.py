@@ -103,3 +103,51 @@ def test_wall_scene_is_refused_by_the_spring_damper_experiments() -> None:
     scene = load_scene(ROOT / "rig" / "scenes" / "hid-wall.toml")
     with pytest.raises(ValueError, match="type = 'wall' cannot be run by them yet; use type = "):
         plan_scene(scene)
+
+
+def test_predictions_are_computed_only_when_asked_and_match_the_analysis() -> None:
+    import hapticrig as hr
+    from hapticrig.analysis import uncoupled_k_max
+    from hapticrig.scene_run import predict_scene
+
+    root = Path(__file__).resolve().parents[2]
+    model = hr.load_model("example")
+    table1 = hr.load_scene(root / "calibration/example/table1.toml")
+    pred = predict_scene(table1, model)
+    assert set(pred) == set(table1.predictions)
+    # Just inside the exact B1 boundary at the Table I node: stable, QE passive.
+    assert pred["uncoupled-stability"]["stable"] is True
+    assert pred["uncoupled-stability"]["K_max_N_per_m"] == pytest.approx(1062.06, rel=5e-4)
+    assert pred["quantization"]["quantization_error_passive"] is True
+    assert pred["quantization"]["l1_norm"] * model.delta < model.c
+    assert pred["passivity"]["sampled_data_passive"] is False
+    # At 1 Hz, far below sqrt(K/m), the rendered stiffness is the commanded one
+    # (Sec. III-C); the damping bandwidth is the filter's cut-off w0.
+    env = table1.environment
+    assert pred["accuracy"]["K_eff_1Hz"] == pytest.approx(env.K, rel=0.02)
+    assert pred["accuracy"]["damping_bandwidth_rad_s"] == pytest.approx(2 * 3.141592653589793 * 50)
+
+    fig20 = hr.load_scene(root / "calibration/phantom/fig20.toml")
+    only = predict_scene(fig20, hr.load_model("phantom"))
+    assert list(only) == ["uncoupled-stability"]
+    e = fig20.environment
+    assert only["uncoupled-stability"]["K_max_N_per_m"] == pytest.approx(
+        uncoupled_k_max(hr.load_model("phantom"), e.B, e.f0, e.n)
+    )
+
+
+def test_coupled_prediction_without_a_human_names_the_fix() -> None:
+    import hapticrig as hr
+    from hapticrig.scene import parse_scene
+    from hapticrig.scene_run import predict_scene
+
+    scene = parse_scene(
+        {
+            "device": {"uri": "sim://phantom"},
+            "environment": {"type": "spring-damper", "K": 100.0},
+            "predictions": {"want": ["coupled-stability"]},
+        },
+        source="c.toml",
+    )
+    with pytest.raises(ValueError, match=r"c.toml: prediction 'coupled-stability' needs a human"):
+        predict_scene(scene, hr.load_model("phantom"))
