@@ -132,7 +132,13 @@ void PlantOptions::Validate() const {
 }
 
 std::int64_t QuantizePosition(double x_m, double delta_m, double kappa) noexcept {
-  return static_cast<std::int64_t>(std::floor(x_m / delta_m + kappa));
+  // Saturate at the int64 range: a position that far out (or NaN, from a
+  // run that blew up) must not be an undefined float-to-integer conversion.
+  constexpr double kLimit = 9.2e18;  // just inside +-2^63
+  const double counts = std::floor(x_m / delta_m + kappa);
+  if (!(counts > -kLimit)) return std::numeric_limits<std::int64_t>::min();
+  if (counts >= kLimit) return std::numeric_limits<std::int64_t>::max();
+  return static_cast<std::int64_t>(counts);
 }
 
 Plant::Plant(const PlantParameters& params, const PlantOptions& options)

@@ -425,3 +425,20 @@ TEST(PlantValidation, BadInputNamesTheValue) {
 
 }  // namespace
 }  // namespace hapticrig
+
+namespace hapticrig {
+namespace {
+
+// Found by fuzz_device_uri: a huge (finite) human force drove x to ~1e127 m and
+// the count conversion was undefined. A counter saturates instead.
+TEST(QuantizePositionTest, SaturatesFarOutsideTheCounterRangeAndOnNaN) {
+  constexpr auto kMax = std::numeric_limits<std::int64_t>::max();
+  constexpr auto kMin = std::numeric_limits<std::int64_t>::min();
+  EXPECT_EQ(QuantizePosition(1e127, 52.5e-6, 0.5), kMax);
+  EXPECT_EQ(QuantizePosition(-1e127, 52.5e-6, 0.5), kMin);
+  EXPECT_EQ(QuantizePosition(std::nan(""), 52.5e-6, 0.5), kMin);
+  EXPECT_EQ(QuantizePosition(1.0, 1e-3, 0.5), 1000);
+}
+
+}  // namespace
+}  // namespace hapticrig

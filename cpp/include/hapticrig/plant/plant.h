@@ -98,6 +98,7 @@ struct PlantOptions {
 /// x̂ - x lies in [(κ-1)Δ, κΔ): κ = 0 truncates (x̂ <= x), κ = 1 rounds up,
 /// κ = 0.5 rounds to nearest; crossing the count boundary at x = (j - κ)Δ
 /// switches the error between κΔ and (κ-1)Δ as in the paper's Section V-C2.
+/// Counts saturate at the int64 range (NaN gives the minimum).
 std::int64_t QuantizePosition(double x_m, double delta_m, double kappa) noexcept;
 
 /// The sampled plant. Not thread-safe; the tick methods are noexcept and do
