@@ -24,6 +24,7 @@ namespace {
 
 using testing::EmulatedHidRig;
 using testing::EmulatedPlant;
+using testing::PlantBehindEncoder;
 
 // The emulated rig's device (40000 counts/m, 8 N clamp) on a light damped plant.
 DeviceModel RigModel() {
@@ -39,24 +40,8 @@ DeviceModel RigModel() {
   return m;
 }
 
-struct PlantHolder {
-  Plant plant;
-  explicit PlantHolder(const DeviceModel& model) : plant(Params(model)) {}
-  static PlantParameters Params(const DeviceModel& model) {
-    PlantParameters p = PlantParameters::FromModel(model);
-    p.x0_m = 0.005;
-    return p;
-  }
-  EmulatedPlant Emulated() {
-    EmulatedPlant e;
-    e.initial_counts = static_cast<std::int32_t>(plant.encoder_counts());
-    e.step = [this](double force_N) {
-      plant.SetCommand(force_N);
-      plant.Advance();
-      return static_cast<std::int32_t>(plant.encoder_counts());
-    };
-    return e;
-  }
+struct PlantHolder : PlantBehindEncoder {
+  explicit PlantHolder(const DeviceModel& model) : PlantBehindEncoder(model, 0.005) {}
 };
 
 SpringDamperParameters Law() {

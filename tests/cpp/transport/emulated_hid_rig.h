@@ -38,6 +38,8 @@
 #include <thread>
 #include <vector>
 
+#include "hapticrig/model/device_model.h"
+#include "hapticrig/plant/plant.h"
 #include "hapticrig_firmware.h"
 
 typedef struct _UMockdevTestbed UMockdevTestbed;
@@ -50,6 +52,34 @@ namespace hapticrig::testing {
 struct EmulatedPlant {
   std::int32_t initial_counts = 0;
   std::function<std::int32_t(double force_N)> step;
+};
+
+/// The same sampled plant as SimDevice, answering behind the emulated encoder,
+/// started at rest at x0 [m].
+class PlantBehindEncoder {
+ public:
+  PlantBehindEncoder(const DeviceModel& model, double x0_m) : plant(Params(model, x0_m)) {}
+
+  Plant plant;
+
+  /// The emulated rig's view of `plant` (valid while this object lives).
+  EmulatedPlant Emulated() {
+    EmulatedPlant e;
+    e.initial_counts = static_cast<std::int32_t>(plant.encoder_counts());
+    e.step = [this](double force_N) {
+      plant.SetCommand(force_N);
+      plant.Advance();
+      return static_cast<std::int32_t>(plant.encoder_counts());
+    };
+    return e;
+  }
+
+ private:
+  static PlantParameters Params(const DeviceModel& model, double x0_m) {
+    PlantParameters p = PlantParameters::FromModel(model);
+    p.x0_m = x0_m;
+    return p;
+  }
 };
 
 class EmulatedHidRig {

@@ -23,6 +23,7 @@ namespace {
 
 using testing::EmulatedHidRig;
 using testing::EmulatedPlant;
+using testing::PlantBehindEncoder;
 using Clock = std::chrono::steady_clock;
 
 // A light, damped device with Coulomb friction, 25 µm encoder and a
@@ -53,25 +54,8 @@ SpringDamperParameters TestLaw() {
   return p;
 }
 
-// The plant behind the emulated encoder: the same sampled plant as SimDevice.
-struct PlantHolder {
-  Plant plant;
-  explicit PlantHolder(const DeviceModel& model) : plant(Params(model)) {}
-  static PlantParameters Params(const DeviceModel& model) {
-    PlantParameters p = PlantParameters::FromModel(model);
-    p.x0_m = kX0;
-    return p;
-  }
-  EmulatedPlant Emulated() {
-    EmulatedPlant e;
-    e.initial_counts = static_cast<std::int32_t>(plant.encoder_counts());
-    e.step = [this](double force_N) {
-      plant.SetCommand(force_N);
-      plant.Advance();
-      return static_cast<std::int32_t>(plant.encoder_counts());
-    };
-    return e;
-  }
+struct PlantHolder : PlantBehindEncoder {
+  explicit PlantHolder(const DeviceModel& model) : PlantBehindEncoder(model, kX0) {}
 };
 
 // The rig's command quantization (1 mN units, 8 N clamp), applied on the sim

@@ -22,6 +22,7 @@ namespace hapticrig {
 namespace {
 
 using testing::EmulatedPlant;
+using testing::PlantBehindEncoder;
 using testing::EmulatedUsbRig;
 using Clock = std::chrono::steady_clock;
 
@@ -61,24 +62,8 @@ hr_description_report Description() {
   return d;
 }
 
-struct PlantHolder {
-  Plant plant;
-  explicit PlantHolder(const DeviceModel& model) : plant(Params(model)) {}
-  static PlantParameters Params(const DeviceModel& model) {
-    PlantParameters p = PlantParameters::FromModel(model);
-    p.x0_m = kX0;
-    return p;
-  }
-  EmulatedPlant Emulated() {
-    EmulatedPlant e;
-    e.initial_counts = static_cast<std::int32_t>(plant.encoder_counts());
-    e.step = [this](double force_N) {
-      plant.SetCommand(force_N);
-      plant.Advance();
-      return static_cast<std::int32_t>(plant.encoder_counts());
-    };
-    return e;
-  }
+struct PlantHolder : PlantBehindEncoder {
+  explicit PlantHolder(const DeviceModel& model) : PlantBehindEncoder(model, kX0) {}
 };
 
 class CommandQuantizer final : public ForceFilter {
