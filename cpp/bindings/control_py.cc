@@ -51,6 +51,7 @@ with an error naming it.)doc")
         return py::none();
       });
 
+  m.attr("MAX_FILTER_ORDER") = VelocityFilter::kMaxOrder;  // n in [0, MAX_FILTER_ORDER]
   py::class_<LinearLaw, ControlLaw>(m, "LinearLaw", "A linear time-invariant law F = -Q(z) x_hat.")
       .def(
           "impulse_response",

@@ -67,7 +67,7 @@ Construction validates; a bad field raises ValueError naming it.)doc")
       .def_static(
           "from_dict",
           [](py::object o, const std::string& source) {
-            return DeviceModel::FromJson(PyToJson(o), source);
+            return DeviceModel::FromJson(PyToJson(o, source), source);
           },
           py::arg("data"), py::arg("source") = "<dict>")
       .def_static("load", &DeviceModel::Load, py::arg("path"),

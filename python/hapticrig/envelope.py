@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -49,6 +50,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ._core import DeviceModel
 
 __all__ = [
     "SCHEMA",
@@ -86,16 +89,31 @@ def model_hash(model: Any) -> str:
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
 
-def _interval(region: dict[str, Any], key: str, where: str) -> tuple[float, float]:
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _interval(region: dict[str, Any], key: str, where: str, floor: float) -> tuple[float, float]:
+    """``region[key]`` as a finite ``[low, high]`` with ``floor <= low <= high``.
+
+    ``floor`` is exclusive for cut-off frequencies (``f0_Hz``), inclusive otherwise.
+    """
     value = region.get(key)
     if (
         not isinstance(value, list)
         or len(value) != 2
-        or not all(isinstance(x, int | float) for x in value)
+        or not all(_is_number(x) and math.isfinite(x) for x in value)
         or not value[0] <= value[1]
     ):
-        raise EnvelopeError(f"{where}: '{key}' must be [low, high] with low <= high, got {value!r}")
-    return float(value[0]), float(value[1])
+        raise EnvelopeError(
+            f"{where}: '{key}' must be [low, high] of finite numbers with low <= high, "
+            f"got {value!r}"
+        )
+    low = float(value[0])
+    if low < floor or (key == "f0_Hz" and low <= floor):
+        bound = f"> {floor:g}" if key == "f0_Hz" else f">= {floor:g}"
+        raise EnvelopeError(f"{where}: '{key}' low end must be {bound}, got {value!r}")
+    return low, float(value[1])
 
 
 def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -120,6 +138,10 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(data.get("device_model"), dict):
         raise EnvelopeError(f"{path}: 'device_model' must be the model dict")
     try:
+        DeviceModel.from_dict(data["device_model"])
+    except ValueError as exc:
+        raise EnvelopeError(f"{path}: device_model is not a valid device model: {exc}") from exc
+    try:
         expected_hash = model_hash(data["device_model"])
     except (TypeError, ValueError) as exc:
         raise EnvelopeError(
@@ -140,13 +162,31 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
         where = f"{path}: regions[{i}]"
         if not isinstance(r, dict):
             raise EnvelopeError(f"{where} must be an object, got {r!r}")
-        if not isinstance(r.get("n"), int) or r["n"] < 0:
-            raise EnvelopeError(f"{where}: 'n' must be an integer >= 0, got {r.get('n')!r}")
-        for key in ("f0_Hz", "B_Ns_per_m", "K_N_per_m"):
-            _interval(r, key, where)
+        n = r.get("n")
+        if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+            raise EnvelopeError(f"{where}: 'n' must be an integer >= 0, got {n!r}")
+        _interval(r, "f0_Hz", where, 0.0)
+        _interval(r, "B_Ns_per_m", where, 0.0)
+        _, k_hi = _interval(r, "K_N_per_m", where, 0.0)
         margin = r.get("margin", data.get("margin"))
-        if not isinstance(margin, int | float) or not 0 < margin <= 1:
-            raise EnvelopeError(f"{where}: 'margin' must be in (0, 1], got {margin!r}")
+        if not _is_number(margin) or not 0 < margin <= 1:
+            raise EnvelopeError(f"{where}: 'margin' must be a number in (0, 1], got {margin!r}")
+        limit = r.get("stability_limit_N_per_m")
+        if limit is not None:
+            if not _is_number(limit) or not math.isfinite(limit) or limit < 0:
+                raise EnvelopeError(
+                    f"{where}: 'stability_limit_N_per_m' must be a finite stiffness >= 0 "
+                    f"[N/m], got {limit!r}"
+                )
+            if k_hi > limit:
+                raise EnvelopeError(
+                    f"{where}: 'K_N_per_m' allows up to {_fmt(k_hi)} N/m, above the region's "
+                    f"own predicted stability limit {_fmt(limit)} N/m; rebuild the envelope "
+                    "with `hapticrig export-gains` instead of editing it"
+                )
+        name = r.get("name", "")
+        if not isinstance(name, str):
+            raise EnvelopeError(f"{where}: 'name' must be a string, got {name!r}")
     data["_path"] = str(path)
     return data
 
@@ -291,10 +331,23 @@ def build_envelope(
         raise ValueError(f"grid must be >= 2 points per axis to include the corners, got {grid}")
     regions = []
     for n, (f_lo, f_hi), (b_lo, b_hi) in cells:
+        # The same rules load_envelope applies: never write a file it would refuse.
+        if not all(math.isfinite(x) for x in (f_lo, f_hi, b_lo, b_hi)):
+            raise ValueError(f"cell bounds must be finite, got f0 {f_lo}..{f_hi}, B {b_lo}..{b_hi}")
+        if not 0 < f_lo <= f_hi:
+            raise ValueError(f"cell f0 range must have 0 < low <= high [Hz], got {f_lo}..{f_hi}")
+        if not 0 <= b_lo <= b_hi:
+            raise ValueError(f"cell B range must have 0 <= low <= high [Ns/m], got {b_lo}..{b_hi}")
         preds = []
         for f0 in np.linspace(f_lo, f_hi, grid):
             for B in np.linspace(b_lo, b_hi, grid):
                 kmax = float(k_max(model, float(B), float(f0), int(n)))
+                if not (math.isfinite(kmax) and kmax >= 0.0):
+                    raise ValueError(
+                        f"the predicted K_max at n = {n}, f0 = {_fmt(float(f0))} Hz, "
+                        f"B = {_fmt(float(B))} Ns/m is {kmax}: an envelope needs a finite "
+                        "stiffness limit everywhere in a cell"
+                    )
                 preds.append({"B_Ns_per_m": float(B), "f0_Hz": float(f0), "K_max_N_per_m": kmax})
         limit = min(p["K_max_N_per_m"] for p in preds)
         regions.append(

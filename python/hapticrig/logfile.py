@@ -31,6 +31,7 @@ __all__ = [
     "LogFile",
     "LogFormatError",
     "LogInfo",
+    "RECORD_BYTES",
     "export_csv",
     "export_mcap",
     "info",
@@ -84,9 +85,18 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(header, dict):
         raise LogFormatError(f"{path}: header must be a JSON object, got {type(header).__name__}")
     header["header_bytes"] = header_bytes
-    if header.get("record_bytes", record_bytes) != record_bytes:
+    header.setdefault("record_bytes", record_bytes)
+    if header["record_bytes"] != record_bytes:
         raise LogFormatError(f"{path}: record_bytes disagree between line 1 and header")
     return header
+
+
+RECORD_BYTES = 96
+# Field types a record may hold (little-endian scalars), and the fields the readers use.
+_FIELD_TYPES = frozenset(
+    ["<i8", "<u8", "<f8", "<i4", "<u4", "<f4", "<i2", "<u2", "|i1", "|u1", "i1", "u1"]
+)
+_REQUIRED_FIELDS = ("host_time_ns", "tick", "flags")
 
 
 def record_dtype(header: dict[str, Any]) -> np.dtype:
@@ -101,6 +111,64 @@ def record_dtype(header: dict[str, Any]) -> np.dtype:
         }
     )
     return dt
+
+
+def _check_layout(header: dict[str, Any], path: Path) -> None:
+    """Refuse a header whose record layout this reader cannot read (names the field)."""
+    record_bytes = header.get("record_bytes")
+    if record_bytes != RECORD_BYTES:
+        raise LogFormatError(
+            f"{path}: record_bytes = {record_bytes!r}, but hapticrig.log/1 records are "
+            f"{RECORD_BYTES} bytes; the file is corrupt or from another format version"
+        )
+    fields = header.get("fields")
+    if not isinstance(fields, list) or not fields:
+        raise LogFormatError(
+            f"{path}: header 'fields' must be a non-empty list of the record fields "
+            "(name, type, offset)"
+        )
+    for i, f in enumerate(fields):
+        where = f"{path}: header 'fields'[{i}]"
+        if not isinstance(f, dict):
+            raise LogFormatError(f"{where} must be an object with name, type, offset")
+        name, kind, offset = f.get("name"), f.get("type"), f.get("offset")
+        if not isinstance(name, str) or not name:
+            raise LogFormatError(f"{where}: 'name' must be a non-empty string, got {name!r}")
+        if kind not in _FIELD_TYPES:
+            raise LogFormatError(
+                f"{where} ('{name}'): type {kind!r} is not one of {', '.join(sorted(_FIELD_TYPES))}"
+            )
+        size = np.dtype(kind).itemsize
+        if (
+            not isinstance(offset, int)
+            or isinstance(offset, bool)
+            or not 0 <= offset <= RECORD_BYTES - size
+        ):
+            raise LogFormatError(
+                f"{where} ('{name}'): offset {offset!r} does not fit a {size}-byte field in a "
+                f"{RECORD_BYTES}-byte record"
+            )
+    names = [f["name"] for f in fields]
+    missing = [n for n in _REQUIRED_FIELDS if n not in names]
+    if missing:
+        raise LogFormatError(f"{path}: header 'fields' lacks {', '.join(missing)}")
+    if len(set(names)) != len(names):
+        raise LogFormatError(f"{path}: header 'fields' names a field twice")
+    flags = header.get("flags", {})
+    if not isinstance(flags, dict) or not all(
+        isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**32 for v in flags.values()
+    ):
+        raise LogFormatError(
+            f"{path}: header 'flags' must map flag names to 32-bit bit masks, got {flags!r}"
+        )
+    for key in ("loop", "summary"):
+        if header.get(key) is not None and not isinstance(header[key], dict):
+            raise LogFormatError(f"{path}: header '{key}' must be an object")
+    summary = header.get("summary") or {}
+    for key in ("overruns", "dropped"):
+        value = summary.get(key, 0)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise LogFormatError(f"{path}: summary '{key}' must be a count >= 0, got {value!r}")
 
 
 def verify_checksums(records: np.ndarray) -> np.ndarray:
@@ -159,6 +227,7 @@ def load(path: str | os.PathLike[str], *, check: bool = True) -> LogFile:
     """
     path = Path(path)
     header = read_header(path)
+    _check_layout(header, path)
     try:
         dt = record_dtype(header)
     except (KeyError, TypeError, ValueError) as exc:
@@ -224,12 +293,25 @@ def info(path: str | os.PathLike[str]) -> LogInfo:
         dropped: int | None = int(summary.get("dropped", 0))
         reason = summary.get("reason")
     else:
+        # Only intact records count (a corrupt one's tick index is garbage).
+        intact = np.ones(r.size, dtype=bool)
+        intact[log.corrupt] = False
         ticks = r["tick"].astype(np.int64)
+        keep = intact
         if (log.header.get("loop") or {}).get("clock") == "device":
             # Device clock: ticks without a fresh report repeat the next index.
-            no_sample = log.header["flags"]["read_timeout"] | log.header["flags"]["read_error"]
-            ticks = ticks[(r["flags"] & no_sample) == 0]
-        overruns = int(np.sum(np.diff(ticks) - 1)) + (int(ticks[0]) if ticks.size else 0)
+            flags = log.header.get("flags", {})
+            if "read_timeout" not in flags or "read_error" not in flags:
+                raise LogFormatError(
+                    f"{log.path}: header 'flags' lacks read_timeout/read_error, needed to "
+                    "count the overruns of a device-clocked run without a summary"
+                )
+            no_sample = flags["read_timeout"] | flags["read_error"]
+            keep = keep & ((r["flags"] & no_sample) == 0)
+        ticks = ticks[keep]
+        # Each gap in the (increasing) tick index is that many missed deadlines.
+        gaps = np.maximum(np.diff(ticks) - 1, 0)
+        overruns = int(np.sum(gaps)) + (max(int(ticks[0]), 0) if ticks.size else 0)
         dropped = None
         reason = None
     t = log.time_s

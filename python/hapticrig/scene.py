@@ -47,6 +47,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ._core import MAX_FILTER_ORDER
+
 __all__ = [
     "ENVIRONMENT_TYPES",
     "EXPERIMENT_TYPES",
@@ -359,8 +361,11 @@ def _environment(r: _Reader, env: Mapping[str, Any]) -> Environment:
     K = r.number(env, "environment", "K", unit="N/m")
     B = r.number(env, "environment", "B", unit="Ns/m", default=0.0)
     n = int(r.number(env, "environment", "n", unit="", default=0.0, integer=True))
-    if n < 0:
-        raise SceneError(f"{r.source}: [environment].n must be >= 0 (0: no filter), got {n}")
+    if not 0 <= n <= MAX_FILTER_ORDER:
+        raise SceneError(
+            f"{r.source}: [environment].n must be >= 0 (0: no filter) and at most "
+            f"{MAX_FILTER_ORDER} (the loop's filter cascade), got {n}"
+        )
     f0: float | None = None
     if "f0" in env:
         f0 = r.number(env, "environment", "f0", unit="Hz")
@@ -437,6 +442,11 @@ class _Reader:
         value = table[key]
         if not isinstance(value, str) or (not value and default is None):
             raise SceneError(f"{self.source}: [{where}].{key} must be a non-empty string")
+        if "\x00" in value:
+            raise SceneError(
+                f"{self.source}: [{where}].{key} contains a NUL character (\\u0000); "
+                "write the name or path without it"
+            )
         return value
 
     def choice(self, table: Mapping[str, Any], where: str, key: str, choices: Sequence[str]) -> str:
@@ -453,7 +463,7 @@ class _Reader:
             raise SceneError(
                 f"{self.source}: [{where}].{key} must be a finite number, got {value!r}"
             )
-        if integer and float(value) != int(value):
+        if integer and isinstance(value, float) and not value.is_integer():
             raise SceneError(
                 f"{self.source}: [{where}].{key} must be a whole number, got {value!r}"
             )

@@ -5,6 +5,7 @@ binding."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -107,3 +108,19 @@ def test_edited_or_malformed_files_are_rejected_naming_the_problem(
     bad.write_text(json.dumps(data))
     with pytest.raises(EnvelopeError, match="schema must be 'hapticrig.gains_envelope/1'"):
         load_envelope(bad)
+
+
+@pytest.mark.parametrize(
+    ("cell", "k_max", "message"),
+    [
+        ((1, (0.0, 100.0), (0.0, 0.5)), uncoupled_k_max, "0 < low <= high [Hz]"),
+        ((1, (50.0, 100.0), (-0.1, 0.5)), uncoupled_k_max, "0 <= low <= high [Ns/m]"),
+        ((1, (50.0, float("inf")), (0.0, 0.5)), uncoupled_k_max, "must be finite"),
+        ((1, (50.0, 100.0), (0.0, 0.5)), lambda *_: float("inf"), "finite stiffness limit"),
+    ],
+)
+def test_build_refuses_cells_the_loader_would_refuse(cell, k_max, message: str) -> None:
+    """An envelope written by build_envelope always loads: a cell with a cut-off <= 0,
+    negative damping or an unbounded prediction is refused when building."""
+    with pytest.raises(ValueError, match=re.escape(message)):
+        build_envelope(load_model("phantom"), [cell], k_max=k_max)

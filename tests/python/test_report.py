@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -38,7 +39,10 @@ def dump_dom(index: Path) -> str:
             "--dump-dom",
             index.as_uri(),
         ]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
+        # The browser only checks the page: when the suite runs against the ASan build
+        # (.ci/sanitize preloads libasan into Python), it must not inherit the preload.
+        env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True, env=env)
     return done.stdout
 
 

@@ -147,10 +147,25 @@ def test_scene_environment_number_of_the_wrong_type_is_named(key: str, value: st
 
 
 @FAST
-@given(n=st.integers(max_value=-1))
-def test_scene_negative_filter_order_is_named(n: int) -> None:
+@given(n=st.integers(-(2**63), -1) | st.integers(17, 2**63 - 1))
+def test_scene_filter_order_outside_the_loops_range_is_named(n: int) -> None:
+    """n counts first-order low-pass stages: 0..16 (the loop's VelocityFilter)."""
     text = SCENE.replace("\nn = 1\n", f"\nn = {n}\n", 1)
-    _rejects(load_scene, _write(text, ".toml"), SceneError, "[environment].n", ">= 0")
+    _rejects(load_scene, _write(text, ".toml"), SceneError, "[environment].n", ">= 0", "16")
+
+
+@FAST
+@given(
+    key=st.sampled_from(["uri", "name"]),
+    text=st.text(alphabet=string.ascii_letters + "/:.", max_size=6),
+)
+def test_scene_string_with_a_nul_character_is_named(key: str, text: str) -> None:
+    """A NUL in a name or path is refused (found by fuzzing: a model path with a NUL
+    made pathlib raise a bare ValueError)."""
+    table = "device" if key == "uri" else "scene"
+    old = 'uri = "sim://phantom?td=0.005"' if key == "uri" else 'name = "phantom-fig20"'
+    doc = SCENE.replace(old, f'{key} = "{text}\\u0000x.json"', 1)
+    _rejects(load_scene, _write(doc, ".toml"), SceneError, f"[{table}].{key}", "NUL")
 
 
 @FAST
@@ -218,6 +233,80 @@ def test_envelope_edited_model_breaks_the_hash(
     model = {**PHANTOM, field: value}
     path = _write(json.dumps({**envelope_json, "device_model": model}), ".json")
     _rejects(load_envelope, path, EnvelopeError, "model_hash", "does not match")
+
+
+@FAST
+@given(
+    key=st.sampled_from(["f0_Hz", "B_Ns_per_m", "K_N_per_m"]),
+    end=st.sampled_from([0, 1]),
+    value=st.sampled_from([float("inf"), float("-inf"), float("nan")]),
+)
+def test_envelope_non_finite_interval_end_is_named(
+    envelope_json: dict[str, Any], key: str, end: int, value: float
+) -> None:
+    """An envelope bounds every gain: [0, Infinity] (which Python's JSON reads) would
+    let any stiffness through, so non-finite ends are refused (found by the envelope
+    fuzzer's invariants, tests/fuzz/envelope)."""
+    region = dict(envelope_json["regions"][0])
+    interval = list(region[key])
+    interval[end] = value
+    region[key] = interval
+    path = _write(json.dumps({**envelope_json, "regions": [region]}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, f"'{key}'", "finite numbers")
+
+
+@FAST
+@given(
+    key=st.sampled_from(["f0_Hz", "B_Ns_per_m", "K_N_per_m"]),
+    low=st.floats(-1e6, 0.0, allow_nan=False),
+)
+def test_envelope_interval_below_its_physical_floor_is_named(
+    envelope_json: dict[str, Any], key: str, low: float
+) -> None:
+    """Cut-offs are > 0 Hz, damping and stiffness >= 0."""
+    if key != "f0_Hz" and low == 0.0:
+        low = -1e-3
+    region = {**envelope_json["regions"][0], key: [low, 10.0]}
+    path = _write(json.dumps({**envelope_json, "regions": [region]}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, f"'{key}' low end must be")
+
+
+@FAST
+@given(key=st.sampled_from(["n", "margin"]), value=st.booleans())
+def test_envelope_boolean_for_a_number_is_named(
+    envelope_json: dict[str, Any], key: str, value: bool
+) -> None:
+    """JSON true is not a filter order or a margin (Python would read it as 1)."""
+    region = {**envelope_json["regions"][0], key: value}
+    path = _write(json.dumps({**envelope_json, "regions": [region]}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, f"'{key}' must be")
+
+
+@FAST
+@given(excess=st.floats(1.0001, 100.0))
+def test_envelope_stiffness_above_its_own_stability_limit_is_named(
+    envelope_json: dict[str, Any], excess: float
+) -> None:
+    """A hand-edited K limit above the region's predicted stability limit is refused."""
+    region = {**envelope_json["regions"][0], "stability_limit_N_per_m": 300.0}
+    region["K_N_per_m"] = [0.0, 300.0 * excess]
+    path = _write(json.dumps({**envelope_json, "regions": [region]}), ".json")
+    _rejects(load_envelope, path, EnvelopeError, "stability limit 300 N/m")
+
+
+@FAST
+@given(field=st.sampled_from(sorted(MODEL_FIELDS)))
+def test_envelope_for_an_invalid_device_model_is_named(
+    envelope_json: dict[str, Any], field: str
+) -> None:
+    """A consistent hash does not make a model valid: the model validator still runs
+    (found by the envelope fuzzer: an unknown model schema was accepted)."""
+    from hapticrig.envelope import model_hash
+
+    model = {**PHANTOM, field: -1.0}
+    doc = {**envelope_json, "device_model": model, "model_hash": model_hash(model)}
+    name, _ = MODEL_FIELDS[field]
+    _rejects(load_envelope, _write(json.dumps(doc), ".json"), EnvelopeError, "device model", name)
 
 
 @FAST
@@ -323,3 +412,36 @@ def test_log_load_with_bad_record_fields_is_named(fields: Any) -> None:
         header["fields"] = fields
     path = _write(_log(header) + bytes(96), ".hrlog")
     _rejects(load, path, LogFormatError, "'fields'")
+
+
+@FAST
+@given(record_bytes=st.integers(0, 4096).filter(lambda b: b != 96))
+def test_log_record_size_other_than_the_schema_is_named(record_bytes: int) -> None:
+    """hapticrig.log/1 records are 96 bytes: another size is another format."""
+    from hapticrig.logfile import load
+
+    header = {"schema": "hapticrig.log/1", "record_bytes": record_bytes}
+    first = f"HAPTICRIG-LOG 1 header_bytes=512 record_bytes={record_bytes}"
+    _rejects(load, _write(_log(header, 512, first), ".hrlog"), LogFormatError, "96 bytes")
+
+
+@FAST
+@given(
+    field=st.sampled_from(["host_time_ns", "tick", "flags"]),
+    change=st.sampled_from(
+        [("type", "O"), ("type", "<f16"), ("offset", 96), ("offset", -8), ("offset", True)]
+    ),
+)
+def test_log_record_field_that_does_not_fit_the_record_is_named(
+    field: str, change: tuple[str, Any]
+) -> None:
+    """Object dtypes, unknown types and fields outside the 96 bytes are refused."""
+    from hapticrig.logfile import load
+
+    good = read_header(ROOT / "tests/fuzz/log_file/corpus/run-lockstep-clean.hrlog")
+    fields = [
+        dict(f, **({change[0]: change[1]} if f["name"] == field else {})) for f in good["fields"]
+    ]
+    header = {**good, "fields": fields}
+    path = _write(_log(header, 16384) + bytes(96), ".hrlog")
+    _rejects(load, path, LogFormatError, f"('{field}')")
