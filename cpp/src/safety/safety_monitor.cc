@@ -1,5 +1,6 @@
 #include "hapticrig/safety/safety_monitor.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -131,6 +132,8 @@ void SafetyMonitor::Reset() noexcept {
   detector_.Reset();
   have_x_ = false;
   x_prev_ = v_ = 0.0;
+  sequence_prev_ = 0;
+  device_time_prev_us_ = 0;
   braking_ = false;
   sample_fault_ = false;
   sample_message_[0] = '\0';
@@ -140,8 +143,21 @@ void SafetyMonitor::Reset() noexcept {
 double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
                              std::uint32_t* flags) noexcept {
   const double x = sample.position_m;
+  // Time since the previous sample (Δt_i in the header).
+  const double T = options_.period_s;
+  double dt_s = T;
+  if (have_x_) {
+    const auto d = static_cast<std::int32_t>(sample.sequence - sequence_prev_);
+    if (d > 1) dt_s = T * d;
+    if (sample.device_time_us > device_time_prev_us_) {
+      const double device_dt_s = static_cast<double>(sample.device_time_us -
+                                                     device_time_prev_us_) * 1e-6;
+      dt_s = std::max(T, std::min(dt_s, device_dt_s));
+    }
+  }
+  const auto periods = static_cast<unsigned>(std::lround(dt_s / T));
   if (!sample_fault_) {
-    const double max_step_m = options_.max_plausible_speed_m_s * options_.period_s;
+    const double max_step_m = options_.max_plausible_speed_m_s * dt_s;
     if (!std::isfinite(x)) {
       sample_fault_ = true;
       std::snprintf(sample_message_, sizeof(sample_message_),
@@ -150,10 +166,11 @@ double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
     } else if (have_x_ && max_step_m > 0.0 && std::fabs(x - x_prev_) > max_step_m) {
       sample_fault_ = true;
       std::snprintf(sample_message_, sizeof(sample_message_),
-                    "safety: the position jumped %.6g m in one %.3g ms sample (%.4g m/s, above "
-                    "the plausible %.4g m/s): encoder fault or counter overflow; force set to "
-                    "zero", x - x_prev_, options_.period_s * 1e3,
-                    std::fabs(x - x_prev_) / options_.period_s, options_.max_plausible_speed_m_s);
+                    "safety: the position jumped %.6g m in %.3g ms (%u period%s of %.3g ms; "
+                    "%.4g m/s, above the plausible %.4g m/s): encoder fault or counter "
+                    "overflow; force set to zero", x - x_prev_, dt_s * 1e3, periods,
+                    periods == 1 ? "" : "s", T * 1e3, std::fabs(x - x_prev_) / dt_s,
+                    options_.max_plausible_speed_m_s);
     }
   }
   if (sample_fault_) {
@@ -161,11 +178,13 @@ double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
     return 0.0;
   }
   if (have_x_) {
-    const double raw = (x - x_prev_) / options_.period_s;
+    const double raw = (x - x_prev_) / dt_s;
     v_ = alpha_ * v_ + (1.0 - alpha_) * raw;
   }
   have_x_ = true;
   x_prev_ = x;
+  sequence_prev_ = sample.sequence;
+  device_time_prev_us_ = sample.device_time_us;
 
   if (detector_.Update(law_force_N)) {
     *flags |= kFlagInstability;

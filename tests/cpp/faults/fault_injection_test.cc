@@ -9,9 +9,11 @@
 //  2. the run says what happened (StopReason and a message naming the fault);
 //  3. the log holds every tick up to and including the fault tick, each
 //     record intact (checksum) and in order.
-// The emulated-hidraw versions of the disconnect and the firmware watchdog are
-// tests/cpp/loop/hid_emulated_loop.cc (LoopOnEmulatedHid.Unplug...) and
-// tests/cpp/firmware/firmware_logic_test.cc (Firmware.WatchdogZeroesForce...).
+// The same faults injected on the device side of the emulated hidraw rig (real
+// hidapi, kernel file interface and rig protocol) are
+// tests/cpp/loop/hid_emulated_faults.cc (HidDeviceFaults.*); the disconnect
+// there is tests/cpp/loop/hid_emulated_loop.cc (LoopOnEmulatedHid.Unplug...),
+// the firmware watchdog tests/cpp/firmware/firmware_logic_test.cc.
 #include <signal.h>
 #include <sys/resource.h>
 #include <unistd.h>

@@ -15,6 +15,24 @@ if(HR_LOOP_UMOCKDEV_FOUND AND HR_LOOP_UMOCKDEV_WRAPPER AND TARGET hapticrig_firm
   add_test(NAME loop_hid_emulated
     COMMAND ${HR_LOOP_UMOCKDEV_WRAPPER} $<TARGET_FILE:loop_hid_emulated>)
   set_tests_properties(loop_hid_emulated PROPERTIES LABELS "loop" TIMEOUT 120)
+
+  # Faults injected on the device side of the emulated rig (issue 8).
+  add_executable(loop_hid_emulated_faults
+    ${CMAKE_CURRENT_SOURCE_DIR}/hid_emulated_faults.cc
+    ${CMAKE_CURRENT_SOURCE_DIR}/../transport/emulated_hid_rig.cc)
+  target_link_libraries(loop_hid_emulated_faults PRIVATE
+    hapticrig_core hapticrig_firmware_logic PkgConfig::HR_LOOP_UMOCKDEV PkgConfig::HIDAPI
+    GTest::gtest GTest::gtest_main)
+  target_compile_definitions(loop_hid_emulated_faults PRIVATE
+    HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME loop_hid_emulated_faults
+    COMMAND ${HR_LOOP_UMOCKDEV_WRAPPER} $<TARGET_FILE:loop_hid_emulated_faults>)
+  set_tests_properties(loop_hid_emulated_faults PROPERTIES LABELS "faults;loop" TIMEOUT 120)
+  if(HAPTICRIG_SANITIZE)
+    # The ASan runtime is not first in LD_PRELOAD under umockdev-wrapper; that is fine here.
+    set_tests_properties(loop_hid_emulated_faults PROPERTIES
+      ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
+  endif()
 else()
   message(STATUS "umockdev not found: the loop's emulated hidraw test is not built")
 endif()

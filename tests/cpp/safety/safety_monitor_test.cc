@@ -175,5 +175,62 @@ TEST(Safety, SpringBeyondTheStabilityLimitIsStoppedOnTheSimulatedPhantom) {
   EXPECT_EQ(stable.reason, StopReason::kCompleted) << stable.message;
 }
 
+TEST(Safety, PositionStepIsJudgedOverTheTimeItTook) {
+  // A 3 cm step is 30 m/s between consecutive 1 ms reports: above the
+  // plausible 20 m/s, a sample fault. The same step after 99 lost or drained
+  // reports (device sequence +100) took 100 ms: 0.3 m/s, a moving hand, and
+  // the brake's velocity estimate sees 0.3 m/s, not 30 m/s. (These samples
+  // carry no device time, so the sequence alone gives the span.)
+  auto at = [](double x, std::uint32_t sequence, std::int64_t device_time_us = 0) {
+    DeviceSample s = At(x);
+    s.sequence = sequence;
+    s.device_time_us = device_time_us;
+    return s;
+  };
+  std::uint32_t flags = 0;
+  SafetyMonitor consecutive(Options(0.0));
+  consecutive.Filter(at(0.0, 7), 0.0, &flags);
+  EXPECT_EQ(consecutive.Filter(at(0.03, 8), 1.0, &flags), 0.0);
+  EXPECT_TRUE(consecutive.sample_fault());
+  EXPECT_TRUE(flags & kFlagReadError);
+  EXPECT_NE(std::string(consecutive.trip_message()).find("0.03 m in 1 ms (1 period of 1 ms;"),
+            std::string::npos)
+      << consecutive.trip_message();
+
+  flags = 0;
+  SafetyMonitor gap(Options(0.0));
+  gap.Filter(at(0.0, 7), 0.0, &flags);
+  EXPECT_EQ(gap.Filter(at(0.03, 107), 1.0, &flags), 1.0);
+  EXPECT_FALSE(gap.tripped());
+  EXPECT_EQ(flags, 0u);
+  const double alpha = std::exp(-2.0 * M_PI * 30.0 * kT);  // the 30 Hz estimate filter
+  EXPECT_NEAR(gap.velocity_estimate_m_s(), (1.0 - alpha) * 0.3, 1e-12);
+
+  // Over the gap 20 m/s is still the limit: 3 m in 100 ms is 30 m/s.
+  SafetyMonitor far(Options(0.0));
+  far.Filter(at(0.0, 7), 0.0, &flags);
+  far.Filter(at(3.0, 107), 1.0, &flags);
+  EXPECT_TRUE(far.sample_fault());
+  EXPECT_NE(std::string(far.trip_message()).find("in 100 ms (100 periods of 1 ms;"),
+            std::string::npos)
+      << far.trip_message();
+
+  // With device times the span is their difference, at least T and at most
+  // what the sequence says: 100 reports in 100 ms pass; a sequence that
+  // jumps by 100 while the device clock moves 1 ms (a device reporting
+  // faster than the loop, or a bad sequence) is judged over 1 ms.
+  SafetyMonitor timed(Options(0.0));
+  timed.Filter(at(0.0, 7, 5000), 0.0, &flags);
+  timed.Filter(at(0.03, 107, 105000), 1.0, &flags);
+  EXPECT_FALSE(timed.tripped());
+  SafetyMonitor fast(Options(0.0));
+  fast.Filter(at(0.0, 7, 5000), 0.0, &flags);
+  fast.Filter(at(0.03, 107, 6000), 1.0, &flags);
+  EXPECT_TRUE(fast.sample_fault());
+  EXPECT_NE(std::string(fast.trip_message()).find("in 1 ms (1 period of 1 ms;"),
+            std::string::npos)
+      << fast.trip_message();
+}
+
 }  // namespace
 }  // namespace hapticrig

@@ -8,8 +8,9 @@
 #include <umockdev.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
-#include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <stdexcept>
 
@@ -72,12 +73,6 @@ gboolean OnIoctl(UMockdevIoctlBase* /*handler*/, UMockdevIoctlClient* client, gp
   return static_cast<EmulatedHidRig*>(self)->HandleIoctl(client) ? TRUE : FALSE;
 }
 
-std::uint64_t MonotonicUs() {
-  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
-                                        std::chrono::steady_clock::now().time_since_epoch())
-                                        .count());
-}
-
 }  // namespace
 
 hr_description_report EmulatedHidRig::DefaultDescription() {
@@ -91,6 +86,12 @@ hr_description_report EmulatedHidRig::DefaultDescription() {
   d.firmware_minor = 0;
   d.firmware_patch = 0;
   return d;
+}
+
+void EmulatedHidRig::Reseal(std::uint8_t* report) {
+  const std::uint16_t crc = hr_crc16(report, HR_REPORT_SIZE - 2);
+  report[HR_REPORT_SIZE - 2] = static_cast<std::uint8_t>(crc & 0xFF);
+  report[HR_REPORT_SIZE - 1] = static_cast<std::uint8_t>(crc >> 8);
 }
 
 EmulatedHidRig::EmulatedHidRig(Options options, EmulatedPlant plant)
@@ -126,6 +127,9 @@ EmulatedHidRig::EmulatedHidRig(Options options, EmulatedPlant plant)
     throw std::runtime_error("emulated rig: umockdev gave no device-side fd for " + devnode_);
   }
   fcntl(master_fd_, F_SETFL, fcntl(master_fd_, F_GETFL) | O_NONBLOCK);
+  if (const char* pts = ptsname(master_fd_)) {
+    queue_fd_ = open(pts, O_RDONLY | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  }
   handler_ = umockdev_ioctl_base_new();
   g_signal_connect(handler_, "handle-ioctl", G_CALLBACK(OnIoctl), this);
   if (!umockdev_testbed_attach_ioctl(testbed_, devnode_.c_str(), handler_, &error)) {
@@ -145,6 +149,7 @@ EmulatedHidRig::~EmulatedHidRig() {
   g_clear_error(&error);
   g_object_unref(handler_);
   g_object_unref(testbed_);
+  if (queue_fd_ >= 0) close(queue_fd_);
 }
 
 int EmulatedHidRig::HandleIoctl(void* client_ptr) {
@@ -211,6 +216,7 @@ int EmulatedHidRig::HandleIoctl(void* client_ptr) {
       std::lock_guard<std::mutex> lock(mu_);
       gone = unplugged_;
       hr_fw_make_description(&fw_, report);
+      if (options_.description_filter) options_.description_filter(report);
     }
     if (gone) {
       umockdev_ioctl_client_complete(client, -1, ENODEV);
@@ -235,8 +241,7 @@ void EmulatedHidRig::Start() {
       std::uint8_t report[HR_REPORT_SIZE];
       hr_fw_update_output(&fw_, 0, estop_);
       if (hr_fw_make_state(&fw_, 0, plant_.initial_counts, 0, 0, report) == HR_OK) {
-        ++stats_.states_sent;
-        WriteToHost(report, sizeof report, true);
+        SendState(report);
       }
     }
     thread_ = std::thread([this] { RunLockstep(); });
@@ -245,13 +250,30 @@ void EmulatedHidRig::Start() {
   }
 }
 
+// `data` holds one or more whole reports when is_state; those that did not go
+// out are counted not delivered.
 void EmulatedHidRig::WriteToHost(const std::uint8_t* data, std::size_t n, bool is_state) {
   if (unplugged_) {
-    if (is_state) ++stats_.states_not_delivered;
+    if (is_state) stats_.states_not_delivered += static_cast<std::uint32_t>(n / HR_REPORT_SIZE);
     return;
   }
+  int queued = 0;
+  if (is_state && queue_fd_ >= 0 && ioctl(queue_fd_, FIONREAD, &queued) == 0) {
+    // The node's queue (see the header): the oldest that fit go, newer ones are dropped.
+    constexpr int kQueueBytes = 32 * static_cast<int>(HR_REPORT_SIZE);
+    const std::size_t room =
+        queued < kQueueBytes ? static_cast<std::size_t>(kQueueBytes - queued) : 0;
+    const std::size_t fit = std::min(n, room / HR_REPORT_SIZE * HR_REPORT_SIZE);
+    stats_.states_not_delivered += static_cast<std::uint32_t>((n - fit) / HR_REPORT_SIZE);
+    n = fit;
+    if (n == 0) return;
+  }
   const ssize_t w = write(master_fd_, data, n);
-  if (w != static_cast<ssize_t>(n) && is_state) ++stats_.states_not_delivered;
+  if (w != static_cast<ssize_t>(n) && is_state) {
+    const std::size_t sent = w > 0 ? static_cast<std::size_t>(w) : 0;
+    stats_.states_not_delivered +=
+        static_cast<std::uint32_t>((n - sent + HR_REPORT_SIZE - 1) / HR_REPORT_SIZE);
+  }
 }
 
 // Reads what the host wrote; each complete 64-byte frame is one COMMAND
@@ -281,10 +303,45 @@ void EmulatedHidRig::StepAndSend(std::uint64_t now_us) {
   const std::int32_t counts = plant_.step(u * static_cast<double>(fw_.description.newtons_per_unit));
   ++stats_.ticks;
   std::uint8_t report[HR_REPORT_SIZE];
-  if (hr_fw_make_state(&fw_, now_us, counts, 0, 0, report) == HR_OK) {
-    ++stats_.states_sent;
-    WriteToHost(report, sizeof report, true);
+  if (hr_fw_make_state(&fw_, now_us, counts, 0, 0, report) == HR_OK) SendState(report);
+}
+
+// One STATE report the firmware made, through the fault filter. Caller holds mu_.
+void EmulatedHidRig::SendState(std::uint8_t* report) {
+  const std::uint32_t k = stats_.states_sent++;
+  const ReportFate fate =
+      options_.report_filter ? options_.report_filter(k, report) : ReportFate::kSend;
+  switch (fate) {
+    case ReportFate::kDrop:
+      ++stats_.states_dropped;
+      return;
+    case ReportFate::kHold: {
+      ++stats_.states_held;
+      std::array<std::uint8_t, HR_REPORT_SIZE> copy;
+      std::memcpy(copy.data(), report, HR_REPORT_SIZE);
+      held_.push_back(copy);
+      return;
+    }
+    case ReportFate::kSend:
+    case ReportFate::kSendTwice:
+      break;
   }
+  if (held_.empty() && fate == ReportFate::kSend) {
+    WriteToHost(report, HR_REPORT_SIZE, true);
+    return;
+  }
+  // The held-back reports, this one (twice for kSendTwice): one write, so the
+  // host finds them queued together, as after a burst on the bus.
+  std::vector<std::uint8_t> burst;
+  burst.reserve((held_.size() + 2) * HR_REPORT_SIZE);
+  for (const auto& h : held_) burst.insert(burst.end(), h.begin(), h.end());
+  held_.clear();
+  burst.insert(burst.end(), report, report + HR_REPORT_SIZE);
+  if (fate == ReportFate::kSendTwice) {
+    ++stats_.states_doubled;
+    burst.insert(burst.end(), report, report + HR_REPORT_SIZE);
+  }
+  WriteToHost(burst.data(), burst.size(), true);
 }
 
 void EmulatedHidRig::RunLockstep() {
@@ -301,7 +358,11 @@ void EmulatedHidRig::RunFreeRunning() {
   const std::uint64_t period_ns = options_.description.report_period_us * 1000ull;
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
-  const std::uint64_t t0_us = MonotonicUs();
+  // The device's clock is its timer: tick k is at k periods, as the MCU's
+  // timer interrupt counts them, also when this thread runs late and catches
+  // up (the plant advances one period per tick, so its samples stay stamped
+  // with the time they describe).
+  std::uint64_t tick = 0;
   while (!stop_) {
     next.tv_nsec += static_cast<long>(period_ns);
     while (next.tv_nsec >= 1000000000L) {
@@ -310,7 +371,7 @@ void EmulatedHidRig::RunFreeRunning() {
     }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
     std::lock_guard<std::mutex> lock(mu_);
-    const std::uint64_t now_us = MonotonicUs() - t0_us;
+    const std::uint64_t now_us = ++tick * options_.description.report_period_us;
     HandleCommandBytes(now_us);
     StepAndSend(now_us);
   }
@@ -357,6 +418,9 @@ EmulatedHidRig::Stats EmulatedHidRig::stats() const {
   s.output_units = fw_.output_units;
   s.watchdog_tripped = fw_.watchdog_tripped != 0;
   s.feature_reads = feature_reads_;
+  s.requested_units = fw_.requested_units;
+  s.command_enabled = fw_.enabled != 0;
+  s.last_host_sequence = fw_.last_host_sequence;
   return s;
 }
 

@@ -22,7 +22,9 @@
 ///    trajectory of the same plant driven directly.
 ///  - Clock::kFreeRunning: a device thread ticks every period on its own
 ///    clock, like the firmware's 1 kHz timer, processing whatever commands
-///    arrived (so the device watchdog and report loss are real).
+///    arrived (so the device watchdog and report loss are real). Device time
+///    is the tick count times the period (the timer's count), so STATE
+///    timestamps match the plant's time even when the thread runs late.
 ///
 /// Unplug() removes the device from the testbed (sysfs, /dev node, "remove"
 /// uevent) and hangs up the node as the kernel does on disconnect, so the
@@ -30,6 +32,25 @@
 /// device keeps ticking afterwards (a self-powered board whose cable was
 /// pulled), and a lockstep one can be advanced with AdvanceUnattended(): its
 /// watchdog then zeroes the force.
+///
+/// Device-side faults: Options::report_filter sees every STATE report the
+/// firmware produces, just before it goes into /dev/hidraw0, and may change
+/// its bytes (Reseal() recomputes the CRC after a change that should pass it),
+/// drop it, hold it back or send it twice (ReportFate). What the host receives
+/// is then exactly what a faulty device would send over the kernel interface;
+/// the firmware and the plant underneath keep running unchanged. With the
+/// lockstep clock a dropped or held report stalls the exchange (the device
+/// only advances on the next COMMAND), which is what a stalled device is.
+/// Options::description_filter does the same for the DESCRIPTION feature report.
+///
+/// The node's queue: the kernel's hidraw keeps up to 64 reports per reader
+/// and drops new ones while it is full. The pty behind the emulated node is a
+/// byte stream whose buffer (4095 bytes) would split a report when it fills,
+/// so the rig stops at 32 queued reports (leaving room for bytes still in the
+/// tty layer's flip buffer, which the queue count does not see) and drops new
+/// STATE reports whole, as hidraw does; they are counted in
+/// Stats::states_not_delivered.
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <functional>
@@ -85,13 +106,31 @@ class PlantBehindEncoder {
 class EmulatedHidRig {
  public:
   enum class Clock { kLockstep, kFreeRunning };
+  /// What becomes of one STATE report on its way to the host.
+  enum class ReportFate {
+    kSend,      ///< written to the node (with whatever changes the filter made)
+    kDrop,      ///< never written: the device stalls or the bus loses it
+    kHold,      ///< kept back, then written (in order) just before the next sent report
+    kSendTwice, ///< written twice, byte for byte (a replayed report)
+  };
+  /// Called on the device thread, under the rig's lock, for STATE report
+  /// number k (0 = the one sent at Start; k is also its sequence number as the
+  /// firmware made it) with its 64 bytes, which it may change in place. It
+  /// must not call back into the rig.
+  using ReportFilter = std::function<ReportFate(std::uint32_t k, std::uint8_t* report)>;
   struct Options {
     Clock clock = Clock::kLockstep;
     hr_description_report description = DefaultDescription();
     std::string manufacturer = "hapticrig";
     std::string product = "hapticrig haptic rig (emulated)";
+    ReportFilter report_filter;  ///< empty: every report is sent as made
+    /// Changes the DESCRIPTION feature report (64 bytes) in place before the
+    /// host gets it (a device describing itself wrongly); empty: as made.
+    std::function<void(std::uint8_t* report)> description_filter;
   };
   static hr_description_report DefaultDescription();
+  /// Recomputes the CRC of a 64-byte report (bytes 62..63 over 0..61).
+  static void Reseal(std::uint8_t* report);
 
   /// What the device side saw and did.
   struct Stats {
@@ -102,6 +141,12 @@ class EmulatedHidRig {
     bool watchdog_tripped = false;
     std::uint32_t ticks = 0;             ///< plant steps taken
     std::uint32_t feature_reads = 0;     ///< HIDIOCGFEATURE answered
+    std::uint32_t states_dropped = 0;    ///< withheld for good by the report filter
+    std::uint32_t states_held = 0;       ///< held back by the report filter (sent later)
+    std::uint32_t states_doubled = 0;    ///< sent twice by the report filter
+    std::int16_t requested_units = 0;    ///< force of the newest valid COMMAND [units]
+    bool command_enabled = false;        ///< ENABLE flag of the newest valid COMMAND
+    std::uint32_t last_host_sequence = 0;///< host sequence of the newest valid COMMAND
   };
 
   /// Requires umockdev_in_mock_environment(); throws std::runtime_error otherwise.
@@ -132,6 +177,7 @@ class EmulatedHidRig {
   void HandleCommandBytes(std::uint64_t now_us);
   void StepAndSend(std::uint64_t now_us);
   void WriteToHost(const std::uint8_t* data, std::size_t n, bool is_state);
+  void SendState(std::uint8_t* report);
 
   Options options_;
   EmulatedPlant plant_;
@@ -141,6 +187,7 @@ class EmulatedHidRig {
   std::string syspath_;
   std::string usb_syspath_;
   int master_fd_ = -1;
+  int queue_fd_ = -1;  // the pty's host end, opened only to ask how much is queued
   mutable std::mutex mu_;
   hr_fw fw_{};
   Stats stats_{};
@@ -149,6 +196,7 @@ class EmulatedHidRig {
   std::uint8_t frame_[HR_REPORT_SIZE] = {};
   std::size_t frame_have_ = 0;
   std::uint64_t lockstep_k_ = 0;
+  std::vector<std::array<std::uint8_t, HR_REPORT_SIZE>> held_;  // kHold reports, in order
   std::atomic<bool> stop_{false};
   std::thread thread_;
   std::atomic<std::uint32_t> feature_reads_{0};

@@ -14,15 +14,26 @@
 ///    for `saturated_windows` consecutive windows the law asked for more than
 ///    the force limit in both directions (an oscillation the saturation hides).
 ///    Once tripped the output is zero force for good and tripped() is true.
-/// 2. VelocityBrake: v̂_i = LPF_fc[(x̂_i - x̂_{i-1}) / T] (first order, cut-off
-///    velocity_cutoff_Hz). While |v̂| > velocity_limit_m_s (released below 80 %
-///    of it) the law's force is replaced by the braking force -B_brake v̂.
+/// 2. VelocityBrake: v̂_i = LPF_fc[(x̂_i - x̂_{i-1}) / Δt_i] (first order,
+///    cut-off velocity_cutoff_Hz). While |v̂| > velocity_limit_m_s (released
+///    below 80 % of it) the law's force is replaced by the braking force -B_brake v̂.
 /// 3. Saturation: |F| <= max_force_N (0: no limit).
 ///
 /// Before all three, the sample itself is checked: a non-finite x̂, or a step
-/// |x̂_i - x̂_{i-1}| > max_plausible_speed_m_s · T (an encoder glitch or counter
-/// overflow no hand can cause), latches a sample fault: zero force for good,
-/// kFlagReadError, sample_fault() and tripped() true.
+/// |x̂_i - x̂_{i-1}| > max_plausible_speed_m_s · Δt_i (an encoder glitch or
+/// counter overflow no hand can cause), latches a sample fault: zero force for
+/// good, kFlagReadError, sample_fault() and tripped() true.
+///
+/// Δt_i is the time between the two samples, T when they are consecutive
+/// reports. Reports skipped, drained as stale or lost between two ticks make
+/// it longer: with n_i the device sequence difference (serial-number
+/// arithmetic; 1 if it is not > 1) and d_i = t_i - t_{i-1} the difference of
+/// the device's sample times,
+///   Δt_i = n_i T                      if the device time did not advance,
+///   Δt_i = max(T, min(n_i T, d_i))    otherwise,
+/// so a sequence that jumps while the device clock does not gains nothing,
+/// and a device that reports faster than the loop ticks (n_i > 1 every tick,
+/// d_i = T) is still judged per loop period.
 ///
 /// Inputs: the sample (x̂ [m]) and the law force [N]; output: the force to
 /// write [N] and LogFlag bits. No allocation, no exception, no I/O.
@@ -120,6 +131,8 @@ class SafetyMonitor final : public ForceFilter {
   double alpha_;  // LPF coefficient e^{-2π fc T}
   bool have_x_ = false;
   double x_prev_ = 0.0, v_ = 0.0;
+  std::uint32_t sequence_prev_ = 0;
+  std::int64_t device_time_prev_us_ = 0;
   bool braking_ = false;
   bool sample_fault_ = false;
   char sample_message_[256] = {0};
