@@ -182,6 +182,7 @@ StopReason ReasonFor(IoStatus s) noexcept {
 nlohmann::json LoopSummary::ToJson() const {
   return {{"reason", ToString(reason)},
           {"message", message},
+          {"device_diagnostics", device_diagnostics},
           {"usable", usable},
           {"deadlines_planned", deadlines_planned},
           {"deadlines_elapsed", deadlines_elapsed},
@@ -202,19 +203,24 @@ nlohmann::json LoopSummary::ToJson() const {
 }
 
 std::string LoopSummary::Report() const {
+  // The message may carry the device's diagnostics: it goes first, unbounded.
+  std::string out = std::string("run ") + ToString(reason) + ": " + message + "\n";
   char line[512];
   std::snprintf(line, sizeof(line),
-                "run %s: %s\n  ticks %llu (%llu with a fresh sample) of %llu deadlines "
+                "  ticks %llu (%llu with a fresh sample) of %llu deadlines "
                 "(overruns %llu, late %llu, read timeouts %llu, rejected reports %llu), %.3f s; "
                 "saturated %llu, braking %llu, log ring dropped %llu; force zeroed: %s\n",
-                ToString(reason), message.c_str(), (unsigned long long)ticks,
-                (unsigned long long)samples,
+                (unsigned long long)ticks, (unsigned long long)samples,
                 (unsigned long long)deadlines_elapsed, (unsigned long long)overruns,
                 (unsigned long long)late_ticks, (unsigned long long)read_timeouts,
                 (unsigned long long)protocol_errors, elapsed_s,
                 (unsigned long long)saturated_ticks, (unsigned long long)brake_ticks,
                 (unsigned long long)log_ring_dropped, force_zeroed ? "yes" : "NO");
-  return std::string(line) + statistics.Report();
+  out += line;
+  if (!device_diagnostics.empty() && message.find(device_diagnostics) == std::string::npos) {
+    out += "  device: " + device_diagnostics + "\n";
+  }
+  return out + statistics.Report();
 }
 
 RealtimeLoop::RealtimeLoop(Device& device, ControlLaw& law, const LoopOptions& options,
@@ -459,6 +465,14 @@ LoopSummary RealtimeLoop::Run() {
   sum.deadlines_elapsed = k;
   sum.reason = reason;
   sum.message = message;
+  sum.device_diagnostics = device_.Diagnostics();
+  // A stop the device caused says what the transport saw (e.g. every report
+  // rejected as a duplicate behind a watchdog stop).
+  const bool device_stop = reason == StopReason::kWatchdog || reason == StopReason::kDeviceError ||
+                           reason == StopReason::kDisconnected;
+  if (device_stop && !sum.device_diagnostics.empty()) {
+    sum.message += "; device: " + sum.device_diagnostics;
+  }
   sum.usable = reason == StopReason::kCompleted || reason == StopReason::kStopRequested ||
                reason == StopReason::kInterrupted;
   sum.saturated_ticks = monitor.saturated_ticks();

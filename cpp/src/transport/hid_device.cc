@@ -234,6 +234,10 @@ IoStatus HidDevice::SendCommand(double force_N, bool enable) noexcept {
 
 IoStatus HidDevice::DoWrite(double force_N) noexcept { return SendCommand(force_N, enable_); }
 
+std::string HidDevice::Diagnostics() const {
+  return FormatDiagnostics(last_error_.data(), link_.get());
+}
+
 DeviceInfo HidDevice::Info() const {
   DeviceInfo info;
   info.uri = uri_;

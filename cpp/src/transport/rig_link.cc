@@ -29,6 +29,15 @@ std::string FormatCounters(const RigLinkCounters& c) {
   return s;
 }
 
+std::string FormatDiagnostics(const char* last_error, const RigLink* link) {
+  std::string s = last_error;
+  if (link != nullptr) {
+    if (!s.empty()) s += "; ";
+    s += FormatCounters(link->counters());
+  }
+  return s;
+}
+
 std::string FormatLatency(const LatencyStats& s) {
   if (s.count == 0) return "round trip: no command was echoed";
   char buf[256];

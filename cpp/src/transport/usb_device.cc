@@ -383,6 +383,10 @@ void UsbDevice::Teardown() noexcept {
   }
 }
 
+std::string UsbDevice::Diagnostics() const {
+  return FormatDiagnostics(last_error_.data(), link_.get());
+}
+
 DeviceInfo UsbDevice::Info() const {
   DeviceInfo info;
   info.uri = uri_;

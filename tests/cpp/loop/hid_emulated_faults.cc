@@ -69,6 +69,8 @@ namespace hapticrig {
 namespace {
 
 using testing::EmulatedHidRig;
+using testing::EmulatedRigModel;
+using testing::EmulatedRigTestLaw;
 using testing::PlantBehindEncoder;
 using Fate = EmulatedHidRig::ReportFate;
 
@@ -79,29 +81,6 @@ constexpr std::uint32_t kFault = 70;
 constexpr double kCountsPerM = 40000.0;  // EmulatedHidRig::DefaultDescription
 
 // The emulated rig's device (40000 counts/m, 8 N clamp) on a light damped plant.
-DeviceModel RigModel() {
-  DeviceModel m;
-  m.m_kg = 0.1;
-  m.b_Ns_per_m = 0.5;
-  m.c_N = 0.02;
-  m.delta_m = 1.0 / kCountsPerM;
-  m.T_s = 0.001;
-  m.td_s = 0.001;
-  m.max_force_N = 8.0;
-  m.name = "emulated";
-  return m;
-}
-
-SpringDamperParameters Law() {
-  SpringDamperParameters p;
-  p.K_N_per_m = 200.0;
-  p.B_Ns_per_m = 1.0;
-  p.f0_Hz = 100.0;
-  p.n = 1;
-  p.T_s = 0.001;
-  return p;
-}
-
 // ---- editing STATE reports on the device side --------------------------------
 
 // Changes fields of a well-formed STATE report and re-encodes it (valid CRC).
@@ -179,7 +158,7 @@ std::vector<LogRecord> ReadRecords(const std::string& path) {
 }
 
 Outcome RunOnRig(const std::string& name, const RigRun& setup) {
-  PlantBehindEncoder plant(RigModel(), 0.005);
+  PlantBehindEncoder plant(EmulatedRigModel(), 0.005);
   EmulatedHidRig::Options ro;
   ro.clock = setup.clock;
   ro.report_filter = setup.filter;
@@ -188,7 +167,7 @@ Outcome RunOnRig(const std::string& name, const RigRun& setup) {
   ho.read_timeout_ms = setup.read_timeout_ms;
   ho.watchdog_timeout_ms = setup.device_watchdog_ms;
   HidDevice dev(kUri, ho);
-  SpringDamperLaw law(Law());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopOptions o;
   o.clock = ClockSource::kDevice;
   o.duration_s = setup.duration_s;
@@ -523,6 +502,9 @@ TEST(HidDeviceFaults, DeviceStuckRepeatingOneReportTripsTheWatchdog) {
   EXPECT_EQ(r.log[LastFreshBefore(r, kNever)].sequence, start.at - 1);
   EXPECT_GT(r.link.rejected[HR_ERR_DUPLICATE], 0u);
   EXPECT_NE(FormatCounters(r.link).find("duplicate sequence: "), std::string::npos);
+  // The stop message says why no fresh sample came (Device::Diagnostics).
+  EXPECT_NE(r.summary.message.find("; device: "), std::string::npos) << r.summary.message;
+  EXPECT_NE(r.summary.message.find("duplicate sequence: "), std::string::npos);
 }
 
 TEST(HidDeviceFaults, SequenceGoingBackIsOutOfOrderAndNeverReachesTheLaw) {
@@ -546,6 +528,8 @@ TEST(HidDeviceFaults, SequenceGoingBackIsOutOfOrderAndNeverReachesTheLaw) {
   EXPECT_EQ(r.log[LastFreshBefore(r, kNever)].sequence, start.at - 1);
   EXPECT_GT(r.link.rejected[HR_ERR_OUT_OF_ORDER], 0u);
   EXPECT_NE(FormatCounters(r.link).find("out-of-order sequence: "), std::string::npos);
+  EXPECT_NE(r.summary.message.find("out-of-order sequence: "), std::string::npos)
+      << r.summary.message;
 }
 
 // ---- content faults (lockstep device clock) -----------------------------------
@@ -751,6 +735,10 @@ TEST(HidDeviceFaults, PersistentlyMalformedReportsStopTheLoopWithForceZeroFromTh
       << r.device_error;
   EXPECT_EQ(r.link.rejected[HR_ERR_CHECKSUM], 4u);
   EXPECT_EQ(r.summary.protocol_errors, 4u);
+  // The stop message names the rejection, and the log's summary keeps it.
+  EXPECT_NE(r.summary.message.find("checksum mismatch: 4"), std::string::npos)
+      << r.summary.message;
+  EXPECT_EQ(r.log_summary.value("message", ""), r.summary.message);
   ASSERT_EQ(r.log.size(), kFault + 4u);
   for (std::size_t i = kFault; i < r.log.size(); ++i) {
     EXPECT_TRUE(r.log[i].flags & kFlagReadError) << "record " << i;
@@ -777,7 +765,7 @@ TEST(HidDeviceFaults, DescriptionWithNonFiniteOrOutOfRangeFieldsIsRefusedBeforeA
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
-    PlantBehindEncoder plant(RigModel(), 0.005);
+    PlantBehindEncoder plant(EmulatedRigModel(), 0.005);
     EmulatedHidRig::Options ro;
     ro.description_filter = [&c](std::uint8_t* p) {
       c.apply(p);
@@ -785,7 +773,7 @@ TEST(HidDeviceFaults, DescriptionWithNonFiniteOrOutOfRangeFieldsIsRefusedBeforeA
     };
     EmulatedHidRig rig(ro, plant.Emulated());
     HidDevice dev(kUri);
-    SpringDamperLaw law(Law());
+    SpringDamperLaw law(EmulatedRigTestLaw());
     LoopOptions o;
     o.clock = ClockSource::kDevice;
     o.handle_signals = false;

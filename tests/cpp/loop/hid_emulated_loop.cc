@@ -24,35 +24,14 @@ namespace {
 
 using testing::EmulatedHidRig;
 using testing::EmulatedPlant;
+using testing::EmulatedRigModel;
+using testing::EmulatedRigTestLaw;
 using testing::PlantBehindEncoder;
 
 // The emulated rig's device (40000 counts/m, 8 N clamp) on a light damped plant.
-DeviceModel RigModel() {
-  DeviceModel m;
-  m.m_kg = 0.1;
-  m.b_Ns_per_m = 0.5;
-  m.c_N = 0.02;
-  m.delta_m = 25e-6;
-  m.T_s = 0.001;
-  m.td_s = 0.001;
-  m.max_force_N = 8.0;
-  m.name = "emulated";
-  return m;
-}
-
 struct PlantHolder : PlantBehindEncoder {
   explicit PlantHolder(const DeviceModel& model) : PlantBehindEncoder(model, 0.005) {}
 };
-
-SpringDamperParameters Law() {
-  SpringDamperParameters p;
-  p.K_N_per_m = 200.0;
-  p.B_Ns_per_m = 1.0;
-  p.f0_Hz = 100.0;
-  p.n = 1;
-  p.T_s = 0.001;
-  return p;
-}
 
 std::vector<LogRecord> ReadRecords(const std::string& path) {
   const std::size_t header = ReadLogHeader(path)["header_bytes"].get<std::size_t>();
@@ -73,7 +52,7 @@ std::string TempPath(const char* name) {
 // (10000, or more when the reports just before the 10000th were lost: the
 // loop stops at the first report at or past it).
 TEST(LoopOnEmulatedHid, TenSecondDeviceClockedRunLogsEveryTick) {
-  PlantHolder holder(RigModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig::Options ro;
   ro.clock = EmulatedHidRig::Clock::kFreeRunning;
   EmulatedHidRig rig(ro, holder.Emulated());
@@ -81,7 +60,7 @@ TEST(LoopOnEmulatedHid, TenSecondDeviceClockedRunLogsEveryTick) {
   ho.read_timeout_ms = 20;
   ho.watchdog_timeout_ms = 1000;  // this shared 2-core machine stalls for 100s of ms
   HidDevice dev("hid://1209:4852/EMU0001", ho);
-  SpringDamperLaw law(Law());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopOptions o;
   o.clock = ClockSource::kDevice;
   o.duration_s = 10.0;
@@ -123,7 +102,7 @@ TEST(LoopOnEmulatedHid, TenSecondDeviceClockedRunLogsEveryTick) {
 // Acceptance: the cable comes out mid-run: the loop stops on the
 // disconnection with force zero commanded and the log complete up to it.
 TEST(LoopOnEmulatedHid, UnplugEndsWithZeroForceAndACompleteLog) {
-  PlantHolder holder(RigModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig::Options ro;
   ro.clock = EmulatedHidRig::Clock::kFreeRunning;
   EmulatedHidRig rig(ro, holder.Emulated());
@@ -131,7 +110,7 @@ TEST(LoopOnEmulatedHid, UnplugEndsWithZeroForceAndACompleteLog) {
   ho.read_timeout_ms = 20;
   ho.watchdog_timeout_ms = 200;
   HidDevice dev("hid://1209:4852/EMU0001", ho);
-  SpringDamperLaw law(Law());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopOptions o;
   o.clock = ClockSource::kDevice;
   o.duration_s = 5.0;

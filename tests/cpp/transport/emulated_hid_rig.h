@@ -59,6 +59,7 @@
 #include <thread>
 #include <vector>
 
+#include "hapticrig/control/spring_damper_law.h"
 #include "hapticrig/model/device_model.h"
 #include "hapticrig/plant/plant.h"
 #include "hapticrig_firmware.h"
@@ -67,6 +68,35 @@ typedef struct _UMockdevTestbed UMockdevTestbed;
 typedef struct _UMockdevIoctlBase UMockdevIoctlBase;
 
 namespace hapticrig::testing {
+
+/// The device the emulated rigs present (EmulatedHidRig::DefaultDescription and
+/// the vendor-class rig: 40,000 counts/m, so Δ = 25 µm, ±8 N, 1 kHz) with a
+/// light handle behind it: m = 0.1 kg, b = 0.5 Ns/m, c = 0.02 N, td = 1 ms.
+inline DeviceModel EmulatedRigModel() {
+  DeviceModel m;
+  m.m_kg = 0.1;
+  m.b_Ns_per_m = 0.5;
+  m.c_N = 0.02;
+  m.delta_m = 25e-6;
+  m.T_s = 0.001;
+  m.td_s = 0.001;
+  m.max_force_N = 8.0;
+  m.name = "emulated";
+  m.Validate();
+  return m;
+}
+
+/// The spring-damper the emulated-rig tests render (Eq. 15): K = 200 N/m,
+/// B = 1 Ns/m through one 100 Hz low-pass, T = 1 ms.
+inline SpringDamperParameters EmulatedRigTestLaw() {
+  SpringDamperParameters p;
+  p.K_N_per_m = 200.0;
+  p.B_Ns_per_m = 1.0;
+  p.f0_Hz = 100.0;
+  p.n = 1;
+  p.T_s = 0.001;
+  return p;
+}
 
 /// The physics behind the emulated encoder: `step(F)` holds force F [N] for one
 /// report period and returns the new encoder count.

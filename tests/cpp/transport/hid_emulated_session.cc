@@ -23,36 +23,15 @@ namespace {
 
 using testing::EmulatedHidRig;
 using testing::EmulatedPlant;
+using testing::EmulatedRigModel;
+using testing::EmulatedRigTestLaw;
 using testing::PlantBehindEncoder;
 using Clock = std::chrono::steady_clock;
 
 // A light, damped device with Coulomb friction, 25 µm encoder and a
 // one-sample actuator delay; the emulated rig's description matches it
 // (40000 counts/m, 1 mN per command unit, 8 N clamp).
-DeviceModel TestModel() {
-  DeviceModel m;
-  m.m_kg = 0.1;
-  m.b_Ns_per_m = 0.5;
-  m.c_N = 0.02;
-  m.delta_m = 25e-6;
-  m.T_s = 0.001;
-  m.td_s = 0.001;
-  m.max_force_N = 8.0;
-  m.name = "emulated";
-  m.Validate();
-  return m;
-}
 constexpr double kX0 = 0.005;  // initial displacement [m]
-
-SpringDamperParameters TestLaw() {
-  SpringDamperParameters p;
-  p.K_N_per_m = 200.0;
-  p.B_Ns_per_m = 1.0;
-  p.f0_Hz = 100.0;
-  p.n = 1;
-  p.T_s = 0.001;
-  return p;
-}
 
 struct PlantHolder : PlantBehindEncoder {
   explicit PlantHolder(const DeviceModel& model) : PlantBehindEncoder(model, kX0) {}
@@ -74,7 +53,7 @@ class CommandQuantizer final : public ForceFilter {
 void SleepUntil(Clock::time_point t) { std::this_thread::sleep_until(t); }
 
 TEST(HidEmulated, EnumerationFindsTheRigWithItsSerialAndStrings) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   const auto rigs = EnumerateHidRigs();
   ASSERT_EQ(rigs.size(), 1u);
@@ -90,7 +69,7 @@ TEST(HidEmulated, EnumerationFindsTheRigWithItsSerialAndStrings) {
 
 // What `hapticrig devices` prints comes from this listing.
 TEST(HidEmulated, ListAttachedRigsDescribesTheEmulatedRig) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   std::vector<std::string> problems;
   const auto rigs = ListAttachedRigs(&problems);
@@ -109,7 +88,7 @@ TEST(HidEmulated, ListAttachedRigsDescribesTheEmulatedRig) {
 }
 
 TEST(HidEmulated, ConfigureReadsTheDescriptionFeatureReport) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDevice dev("hid://1209:4852/EMU0001");
   dev.Configure();
@@ -126,7 +105,7 @@ TEST(HidEmulated, ConfigureReadsTheDescriptionFeatureReport) {
 }
 
 TEST(HidEmulated, SerialThatIsNotAttachedIsAClearError) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDevice dev("hid://1209:4852/NOPE");
   try {
@@ -146,14 +125,14 @@ TEST(HidEmulated, SerialThatIsNotAttachedIsAClearError) {
 // same one-sample delay, same 1 mN command quantization), so encoder counts
 // and law forces must agree exactly, sample for sample.
 TEST(HidEmulated, TwoSecondSessionMatchesTheSimTransportSampleForSample) {
-  const DeviceModel model = TestModel();
+  const DeviceModel model = EmulatedRigModel();
   constexpr int kTicks = 2000;
 
   // Reference: the sim transport in lockstep.
   SimDeviceOptions sim_options;
   sim_options.x0_m = kX0;
   SimDevice sim(model, sim_options);
-  SpringDamperLaw sim_law(TestLaw());
+  SpringDamperLaw sim_law(EmulatedRigTestLaw());
   CommandQuantizer quantizer(EmulatedHidRig::DefaultDescription());
   LoopCore sim_loop(sim, sim_law, &quantizer);
   sim.Configure();
@@ -167,7 +146,7 @@ TEST(HidEmulated, TwoSecondSessionMatchesTheSimTransportSampleForSample) {
   HidDeviceOptions options;
   options.read_timeout_ms = 20;
   HidDevice dev("hid://1209:4852/EMU0001", options);
-  SpringDamperLaw law(TestLaw());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopCore loop(dev, law);
   dev.Configure();
   dev.Activate();
@@ -252,13 +231,13 @@ TEST(HidEmulated, TwoSecondSessionMatchesTheSimTransportSampleForSample) {
 // and a clear message, and the board (self-powered, still running) zeroes its
 // output by its watchdog once no command arrives.
 TEST(HidEmulated, UnplugMidRunEndsWithZeroForceAndAMessage) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDeviceOptions options;
   options.read_timeout_ms = 20;
   options.watchdog_timeout_ms = 50;
   HidDevice dev("hid://1209:4852/EMU0001", options);
-  SpringDamperLaw law(TestLaw());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopCore loop(dev, law);
   dev.Configure();
   dev.Activate();
@@ -316,7 +295,7 @@ TEST(HidEmulated, UnplugMidRunEndsWithZeroForceAndAMessage) {
 // A free-running device (its own 1 kHz clock, like the firmware's timer):
 // a host that stops commanding trips the device watchdog, and Read says so.
 TEST(HidEmulated, LateHostTripsTheDeviceWatchdog) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig::Options rig_options;
   rig_options.clock = EmulatedHidRig::Clock::kFreeRunning;
   EmulatedHidRig rig(rig_options, holder.Emulated());
@@ -356,7 +335,7 @@ TEST(HidEmulated, LateHostTripsTheDeviceWatchdog) {
 // echo, so the figure is the transport's own round trip (hidapi write ->
 // emulated node -> firmware logic + plant step -> hidapi read).
 TEST(HidEmulated, RoundTripLatencyIsMeasuredAndPrinted) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDeviceOptions options;
   options.read_timeout_ms = 100;
@@ -400,7 +379,7 @@ std::vector<std::uint8_t> Encoded(const hr_state_report& s) {
 // rejected with their reason and counted, stale ones are not used, nothing
 // crashes, and the session carries on.
 TEST(HidEmulated, MalformedDuplicateAndOutOfOrderReportsAreRejectedAndCounted) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDeviceOptions options;
   options.read_timeout_ms = 100;
@@ -466,7 +445,7 @@ TEST(HidEmulated, MalformedDuplicateAndOutOfOrderReportsAreRejectedAndCounted) {
 }
 
 TEST(HidEmulated, EmergencyStopIsAFaultAndZeroesTheForce) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedHidRig rig({}, holder.Emulated());
   HidDeviceOptions options;
   options.read_timeout_ms = 100;

@@ -22,34 +22,13 @@ namespace hapticrig {
 namespace {
 
 using testing::EmulatedPlant;
+using testing::EmulatedRigModel;
+using testing::EmulatedRigTestLaw;
 using testing::PlantBehindEncoder;
 using testing::EmulatedUsbRig;
 using Clock = std::chrono::steady_clock;
 
-DeviceModel TestModel() {
-  DeviceModel m;
-  m.m_kg = 0.1;
-  m.b_Ns_per_m = 0.5;
-  m.c_N = 0.02;
-  m.delta_m = 25e-6;
-  m.T_s = 0.001;
-  m.td_s = 0.001;
-  m.max_force_N = 8.0;
-  m.name = "emulated";
-  m.Validate();
-  return m;
-}
 constexpr double kX0 = 0.005;
-
-SpringDamperParameters TestLaw() {
-  SpringDamperParameters p;
-  p.K_N_per_m = 200.0;
-  p.B_Ns_per_m = 1.0;
-  p.f0_Hz = 100.0;
-  p.n = 1;
-  p.T_s = 0.001;
-  return p;
-}
 
 hr_description_report Description() {
   hr_description_report d{};
@@ -78,7 +57,7 @@ class CommandQuantizer final : public ForceFilter {
 };
 
 TEST(UsbEmulated, EnumerationReadsTheSerialString) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedUsbRig rig(Description(), holder.Emulated());
   const auto rigs = EnumerateUsbRigs();
   ASSERT_EQ(rigs.size(), 1u);
@@ -90,7 +69,7 @@ TEST(UsbEmulated, EnumerationReadsTheSerialString) {
 }
 
 TEST(UsbEmulated, ConfigureReadsTheDescriptionByControlRequest) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedUsbRig rig(Description(), holder.Emulated());
   UsbDevice dev("usb://1209:4853/USB0001");
   dev.Configure();
@@ -106,12 +85,12 @@ TEST(UsbEmulated, ConfigureReadsTheDescriptionByControlRequest) {
 // 1 s at 1 kHz through libusb's asynchronous interrupt transfers; the same
 // scene on the sim transport in lockstep gives the same trajectory.
 TEST(UsbEmulated, OneSecondSessionMatchesTheSimTransportSampleForSample) {
-  const DeviceModel model = TestModel();
+  const DeviceModel model = EmulatedRigModel();
   constexpr int kTicks = 1000;
   SimDeviceOptions sim_options;
   sim_options.x0_m = kX0;
   SimDevice sim(model, sim_options);
-  SpringDamperLaw sim_law(TestLaw());
+  SpringDamperLaw sim_law(EmulatedRigTestLaw());
   CommandQuantizer quantizer(Description());
   LoopCore sim_loop(sim, sim_law, &quantizer);
   sim.Configure();
@@ -124,7 +103,7 @@ TEST(UsbEmulated, OneSecondSessionMatchesTheSimTransportSampleForSample) {
   UsbDeviceOptions options;
   options.read_timeout_ms = 20;
   UsbDevice dev("usb://1209:4853/USB0001", options);
-  SpringDamperLaw law(TestLaw());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopCore loop(dev, law);
   dev.Configure();
   dev.Activate();
@@ -182,7 +161,7 @@ TEST(UsbEmulated, OneSecondSessionMatchesTheSimTransportSampleForSample) {
 
 // Ping-pong round trip through libusb's asynchronous transfers.
 TEST(UsbEmulated, RoundTripLatencyIsMeasuredAndPrinted) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedUsbRig rig(Description(), holder.Emulated());
   UsbDeviceOptions options;
   options.read_timeout_ms = 100;
@@ -207,12 +186,12 @@ TEST(UsbEmulated, RoundTripLatencyIsMeasuredAndPrinted) {
 }
 
 TEST(UsbEmulated, UnplugEndsTheLoopWithZeroForceAndAMessage) {
-  PlantHolder holder(TestModel());
+  PlantHolder holder(EmulatedRigModel());
   EmulatedUsbRig rig(Description(), holder.Emulated());
   UsbDeviceOptions options;
   options.read_timeout_ms = 20;
   UsbDevice dev("usb://1209:4853/USB0001", options);
-  SpringDamperLaw law(TestLaw());
+  SpringDamperLaw law(EmulatedRigTestLaw());
   LoopCore loop(dev, law);
   dev.Configure();
   dev.Activate();

@@ -84,6 +84,10 @@ class Device {
   void SafeStop() noexcept;
 
   virtual DeviceInfo Info() const = 0;
+  /// What the transport knows beyond the last IoStatus (e.g. why reports were
+  /// rejected, the last error), one line for the end-of-run summary; "" when
+  /// there is nothing to add. May allocate: never called inside the tick.
+  virtual std::string Diagnostics() const { return {}; }
 
  protected:
   Device() = default;

@@ -93,6 +93,7 @@ struct LoopOptions {
 struct LoopSummary {
   StopReason reason = StopReason::kCompleted;
   std::string message;                 ///< one sentence on why the run ended
+  std::string device_diagnostics;      ///< Device::Diagnostics() at the stop ("" if none)
   bool usable = false;                 ///< completed, or stopped on request, with force zeroed
   std::uint64_t deadlines_planned = 0; ///< N
   std::uint64_t deadlines_elapsed = 0; ///< deadlines (reports) that passed before the stop

@@ -66,6 +66,8 @@ class HidDevice final : public Device {
   ~HidDevice() override;
 
   DeviceInfo Info() const override;
+  /// last_error() (if any) and the link counters (FormatCounters).
+  std::string Diagnostics() const override;
   const RigLinkCounters& counters() const noexcept { return link_->counters(); }
   LatencyStats latency() const noexcept { return link_->latency(); }
   const hr_description_report& description() const { return link_->description(); }

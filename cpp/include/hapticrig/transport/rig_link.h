@@ -52,6 +52,10 @@ struct LatencyStats {
 /// One line, e.g. "sent 2000 commands, received 2001 reports (2001 accepted,
 /// 0 rejected), 0 lost, 0 stale".
 std::string FormatCounters(const RigLinkCounters& c);
+class RigLink;
+/// `last_error` (may be empty) then, when there is a link, its counters: the
+/// Device::Diagnostics() line of the rig transports.
+std::string FormatDiagnostics(const char* last_error, const RigLink* link);
 /// "round trip over 1999 commands: min 41 us, p50 60 us, p99 120 us, max 300 us".
 std::string FormatLatency(const LatencyStats& s);
 

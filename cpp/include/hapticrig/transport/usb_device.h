@@ -94,6 +94,8 @@ class UsbDevice final : public Device {
   ~UsbDevice() override;
 
   DeviceInfo Info() const override;
+  /// last_error() (if any) and the link counters (FormatCounters).
+  std::string Diagnostics() const override;
   const RigLinkCounters& counters() const { return link_->counters(); }
   LatencyStats latency() const { return link_->latency(); }
   std::uint64_t frames_dropped_overflow() const noexcept { return queue_.dropped_overflow(); }
