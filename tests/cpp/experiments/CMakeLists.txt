@@ -21,9 +21,27 @@ if(HR_EXP_UMOCKDEV_FOUND AND HR_EXP_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
     COMMAND ${HR_EXP_UMOCKDEV_WRAPPER} ${Python_EXECUTABLE} -m pytest -q -s -p no:cacheprovider
             ${CMAKE_CURRENT_SOURCE_DIR}/hid_experiments.py
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set(_hr_exp_env
+    "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${CMAKE_BINARY_DIR}/python"
+    "HAPTICRIG_EMULATED_RIG_LIB=$<TARGET_FILE:hr_emulated_rig_c>")
+  if(HAPTICRIG_SANITIZE)
+    # The interpreter is not built with ASan: preload its runtime (and libstdc++,
+    # so ASan can intercept C++ throws) as .ci/sanitize does for the Python suite;
+    # umockdev-wrapper puts its own library first. No leak check: CPython keeps
+    # objects alive at exit by design.
+    foreach(_lib libasan.so libstdc++.so)
+      execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=${_lib}
+                      OUTPUT_VARIABLE _path OUTPUT_STRIP_TRAILING_WHITESPACE)
+      list(APPEND _hr_exp_preload ${_path})
+    endforeach()
+    string(REPLACE ";" ":" _hr_exp_preload "${_hr_exp_preload}")  # umockdev-wrapper splits on spaces
+    list(APPEND _hr_exp_env "LD_PRELOAD=${_hr_exp_preload}"
+      "ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=0:halt_on_error=1")
+  else()
+    list(APPEND _hr_exp_env "ASAN_OPTIONS=verify_asan_link_order=0")
+  endif()
   set_tests_properties(experiments_hid_emulated PROPERTIES LABELS "experiments" TIMEOUT 300
-    ENVIRONMENT
-    "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${CMAKE_BINARY_DIR}/python;HAPTICRIG_EMULATED_RIG_LIB=$<TARGET_FILE:hr_emulated_rig_c>;ASAN_OPTIONS=verify_asan_link_order=0")
+    ENVIRONMENT "${_hr_exp_env}")
 else()
   message(STATUS "umockdev or the Python module not built: the hid:// experiment test is off")
 endif()
