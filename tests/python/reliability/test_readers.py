@@ -58,6 +58,17 @@ def _write(data: bytes | str, suffix: str) -> Path:
     return Path(f.name)
 
 
+def _accepts_or_names_the_file(reader: Any, path: Path, error: type[Exception]) -> None:
+    """Run ``reader(path)``: it may accept the file, or refuse it with ``error`` naming
+    the file; any other exception fails the test."""
+    try:
+        reader(path)
+    except error as exc:
+        assert str(path) in str(exc), f"message does not name the file: {exc}"
+    finally:
+        path.unlink(missing_ok=True)
+
+
 def _rejects(reader: Any, path: Path, error: type[Exception], *parts: str) -> str:
     """Run ``reader(path)``; it must raise ``error`` naming the file and every part."""
     try:
@@ -119,12 +130,7 @@ def test_model_number_beyond_double_range_is_named(field: str, exponent: int) ->
 @given(data=st.binary(max_size=300))
 def test_model_arbitrary_bytes_load_or_raise_value_error_naming_the_file(data: bytes) -> None:
     path = _write(data, ".json")
-    try:
-        load_model(path)
-    except ValueError as exc:
-        assert str(path) in str(exc)
-    finally:
-        path.unlink(missing_ok=True)
+    _accepts_or_names_the_file(load_model, path, ValueError)
 
 
 # --- scene -----------------------------------------------------------------------
@@ -172,12 +178,7 @@ def test_scene_string_with_a_nul_character_is_named(key: str, text: str) -> None
 @given(data=st.binary(max_size=300))
 def test_scene_arbitrary_bytes_raise_scene_error_naming_the_file(data: bytes) -> None:
     path = _write(data, ".toml")
-    try:
-        load_scene(path)
-    except SceneError as exc:
-        assert str(path) in str(exc)
-    finally:
-        path.unlink(missing_ok=True)
+    _accepts_or_names_the_file(load_scene, path, SceneError)
 
 
 # --- gains envelope --------------------------------------------------------------
@@ -344,11 +345,7 @@ def test_log_header_size_that_does_not_fit_the_file_is_named(size: int) -> None:
     )
     path = _write(data, ".hrlog")
     if 60 < size <= len(data):  # fits: a JSON body with trailing bytes or a valid header
-        try:
-            read_header(path)
-        except LogFormatError as exc:
-            assert str(path) in str(exc)
-        path.unlink()
+        _accepts_or_names_the_file(read_header, path, LogFormatError)
         return
     _rejects(read_header, path, LogFormatError, "header")
 
@@ -358,12 +355,7 @@ def test_log_header_size_that_does_not_fit_the_file_is_named(size: int) -> None:
 def test_log_malformed_first_line_is_named(item: str) -> None:
     data = _log({}, 256, f"HAPTICRIG-LOG 1 {item}")
     path = _write(data, ".hrlog")
-    try:
-        read_header(path)
-    except LogFormatError as exc:
-        assert str(path) in str(exc)
-    finally:
-        path.unlink(missing_ok=True)
+    _accepts_or_names_the_file(read_header, path, LogFormatError)
 
 
 @FAST
@@ -384,12 +376,7 @@ def test_log_header_that_is_not_a_log_header_is_named(header: Any) -> None:
 @given(data=st.binary(max_size=400))
 def test_log_arbitrary_bytes_raise_log_format_error_naming_the_file(data: bytes) -> None:
     path = _write(b"HAPTICRIG-LOG 1 " + data, ".hrlog")
-    try:
-        read_header(path)
-    except LogFormatError as exc:
-        assert str(path) in str(exc)
-    finally:
-        path.unlink(missing_ok=True)
+    _accepts_or_names_the_file(read_header, path, LogFormatError)
 
 
 @FAST
