@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ..analysis.regions import REGION_NAMES
+from ..gains_formats import FORMATS, framework_limits, write_gains
 
 __all__ = ["register"]
 
@@ -16,6 +17,9 @@ EPILOG = """examples:
   hapticrig export-gains --model phantom --td 0.005 --region B1 --margin 0.7 --out gains.json
   # the model a simulated device reports (so `hapticrig run --gains` accepts that device)
   hapticrig export-gains --model "sim://phantom?td=0.005" --region B2 --out gains.json
+  # the same limits for CHAI3D (C++ snippet) and ROS 2 / ros2_control (parameter file)
+  hapticrig export-gains --model phantom --region B1 --format chai3d --out hapticrig_gains.h
+  hapticrig export-gains --model phantom --region B1 --format ros2 --out hapticrig_gains.yaml
   # then the loop refuses gains outside it unless --unsafe:
   hapticrig run --device "sim://phantom?td=0.005" --gains gains.json --K 400 --B 5.26 \\
       --f0 60 --n 2 --clock lockstep
@@ -54,7 +58,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--orders", type=int, nargs="+", default=[1, 2, 3], help="filter orders (default 1 2 3)"
     )
-    p.add_argument("--out", required=True, help="envelope file to write (gains.json)")
+    p.add_argument("--out", required=True, help="file to write (gains.json, gains.h, gains.yaml)")
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="json",
+        help="json: the envelope `hapticrig run --gains` enforces (default); chai3d: a C++ "
+        "snippet setting m_specifications.m_maxLinearStiffness/m_maxLinearDamping; ros2: a "
+        "ROS 2 parameter file (ros2_control joint_limits + the envelope's limits)",
+    )
     p.add_argument("--json", action="store_true", help="print the recommended gains as JSON")
     p.set_defaults(func=_run)
 
@@ -76,7 +88,6 @@ def _load(spec: str, td: float | None):
 
 def _run(args: argparse.Namespace) -> int:
     from ..demo import export_region_envelope
-    from ..envelope import save_envelope
 
     region = args.region.upper()
     if region not in REGION_NAMES or region.startswith("C"):
@@ -94,10 +105,17 @@ def _run(args: argparse.Namespace) -> int:
         orders=args.orders,
         provenance={"model_source": args.model},
     )
-    save_envelope(env, args.out)
+    write_gains(env, args.out, args.format)
     rec = env["recommended"]
     if args.json:
         print(json.dumps(rec, indent=2))
+    elif args.format != "json":
+        lim = framework_limits(env)
+        print(
+            f"wrote {args.out} ({args.format}): K <= {lim.K_max_N_per_m:.4g} N/m with "
+            f"B <= {lim.B_max_Ns_per_m:.4g} Ns/m, filter n = {lim.n}, f0 = {lim.f0_Hz:.4g} Hz "
+            f"(region {region}, margin {args.margin:g}, model {env['model_hash'][:19]})"
+        )
     else:
         print(
             f"wrote {args.out}: {len(env['regions'])} regions of {region}, margin {args.margin:g}, "

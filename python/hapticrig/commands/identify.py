@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 
 from ..identify import identify, make_excitation_options
+from ..live import add_live_arguments, live_view
 
 __all__ = ["register"]
 
@@ -81,6 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", default=None, help="model name (default: the --out directory)")
     p.add_argument("--model-objective", choices=("l2", "l1"), default="l2")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    add_live_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -113,13 +115,14 @@ def _run(args: argparse.Namespace) -> int:
         log_dir = args.out.parent / "identify-logs"
     with tempfile.TemporaryDirectory(prefix="hapticrig-identify-") as tmp:
         try:
-            report = identify(
-                args.device,
-                objective=args.objective,
-                excitation_options=eo,
-                fit_options=fit,
-                log_dir=log_dir if log_dir is not None else tmp,
-            )
+            with live_view(args, log_dir or tmp, directory=True) as logs:
+                report = identify(
+                    args.device,
+                    objective=args.objective,
+                    excitation_options=eo,
+                    fit_options=fit,
+                    log_dir=logs,
+                )
         except RuntimeError as e:  # the loop stopped the run (force zeroed) or a log failed
             print(f"hapticrig identify: {e}", file=sys.stderr)
             return 1

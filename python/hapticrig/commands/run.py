@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from ..live import add_live_arguments, live_view
 from ..runner import LoopSettings, run_spring_damper
 
 __all__ = ["register"]
@@ -16,6 +17,8 @@ EPILOG = """examples:
       --duration 5 --log run.hrlog --gains gains.json
   hapticrig run --device hid://1209:4852 --clock device --K 300 --B 0.2 --f0 50 --n 1 \\
       --duration 30 --log rig.hrlog --fifo 80 --mlock --cpu 1
+  # watch it in Foxglove (ws://localhost:8765, layout rig/foxglove/hapticrig-live.json)
+  hapticrig run --K 500 --B 0.5 --f0 100 --n 2 --duration 60 --live --live-wait 30
 
 exit status: 0 completed, 1 stopped by a safety interlock, the device or the
 watchdog, 2 bad arguments or gains refused by the envelope, 130 interrupted.
@@ -81,6 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--fifo", type=int, default=0, help="SCHED_FIFO priority 1..99 (default off)")
     r.add_argument("--mlock", action="store_true", help="lock memory (mlockall)")
     r.add_argument("--cpu", type=int, default=-1, help="pin the loop to this CPU")
+    add_live_arguments(p)
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
     p.set_defaults(func=_run)
 
@@ -95,20 +99,21 @@ def _run(args: argparse.Namespace) -> int:
         lock_memory=args.mlock,
         cpu=args.cpu,
     )
-    result = run_spring_damper(
-        args.device,
-        args.K,
-        args.B,
-        args.f0,
-        args.n,
-        duration_s=args.duration,
-        log_path=args.log,
-        rate_hz=args.rate,
-        clock=args.clock,
-        gains=args.gains,
-        unsafe=args.unsafe,
-        settings=settings,
-    )
+    with live_view(args, args.log) as log_path:
+        result = run_spring_damper(
+            args.device,
+            args.K,
+            args.B,
+            args.f0,
+            args.n,
+            duration_s=args.duration,
+            log_path=log_path,
+            rate_hz=args.rate,
+            clock=args.clock,
+            gains=args.gains,
+            unsafe=args.unsafe,
+            settings=settings,
+        )
     if args.json:
         print(json.dumps(result.summary, indent=2))
     else:

@@ -28,6 +28,7 @@ from ..experiments.device_trials import (
     scripted_user_refusal,
 )
 from ..experiments.trials import device_model, device_uri, with_query
+from ..live import add_live_arguments, with_live_view
 
 __all__ = ["register"]
 
@@ -141,8 +142,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run the vibration detector (the scripted users are simulated only)",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
+    add_live_arguments(p)
     p.add_argument("--plot", default=None, metavar="PNG", help="save a figure like Fig. 20/21")
-    p.set_defaults(func=_run)
+    p.set_defaults(func=with_live_view(_run))
 
 
 def _device(args: argparse.Namespace) -> str:
