@@ -36,7 +36,7 @@ also drops the oldest queued message of a client whose socket is full
 
 Unpaced runs: a lockstep ``sim://`` run finishes faster than a viewer connects.
 ``--live-wait S`` holds the run (before the device is opened) until a client
-subscribes to ``/hapticrig/tick``, or S seconds pass; with ``--clock host`` a
+subscribes to a channel, or S seconds pass; with ``--clock host`` a
 ``sim://`` run is paced in real time and is watched as it happens; a lockstep run
 (``identify`` and ``validate`` on ``sim://``) is streamed as fast as it is
 written, its excess dropped and counted as above. After the run the stream sends
@@ -72,6 +72,7 @@ __all__ = [
     "TICK_TOPIC",
     "LiveOptions",
     "LiveStream",
+    "LiveViewError",
     "add_live_arguments",
     "live_options",
     "live_view",
@@ -108,8 +109,9 @@ class LiveOptions:
         Rate of ``/hapticrig/tick`` [Hz] (200): every ``round(loop rate / rate_hz)``-th
         tick; 0 sends every tick.
     wait_s : float
-        Hold the run until a client subscribes to ``/hapticrig/tick``, at most this
-        long [s] (0: do not wait).
+        Hold the run until a client subscribes to one of the channels, at most this
+        long [s] (0: do not wait). (``/hapticrig/tick`` is advertised once the log's
+        header is on disk, so a client subscribes to it as soon as it appears.)
     max_lag_s : float
         Largest backlog the stream publishes in one poll, in seconds of stream at
         ``rate_hz`` (0.25); older samples are dropped and counted.
@@ -160,17 +162,20 @@ def _number(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
+class LiveViewError(ValueError):
+    """The live view cannot start (the port is taken, the Foxglove SDK is missing)."""
+
+
 class _Listener:
-    """Foxglove server listener: notes when a client subscribes to the tick channel."""
+    """Foxglove server listener: notes when a client first subscribes to a channel."""
 
     def __init__(self) -> None:
         self.subscribed = threading.Event()
         self.subscriptions = 0
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        if channel.topic == TICK_TOPIC:
-            self.subscriptions += 1
-            self.subscribed.set()
+        self.subscriptions += 1
+        self.subscribed.set()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         pass
@@ -210,7 +215,7 @@ class LiveStream:
         try:
             import foxglove
         except ImportError as exc:
-            raise ImportError(
+            raise LiveViewError(
                 "--live needs the Foxglove SDK: pip install 'hapticrig[live]' "
                 "(or pip install foxglove-sdk)"
             ) from exc
@@ -232,7 +237,7 @@ class LiveStream:
                 context=self._context,
             )
         except Exception as exc:  # the SDK raises its own error type for a busy port
-            raise OSError(
+            raise LiveViewError(
                 f"cannot serve the live view on {self.options.host}:{self.options.port}: {exc}; "
                 "pass another --live-port (0 picks a free one)"
             ) from exc
@@ -258,7 +263,7 @@ class LiveStream:
         self._thread.start()
 
     def wait_for_subscriber(self, timeout_s: float) -> bool:
-        """Block until a client subscribes to ``/hapticrig/tick`` or ``timeout_s`` passes."""
+        """Block until a client subscribes to a channel or ``timeout_s`` passes [s]."""
         return self._listener.subscribed.wait(timeout_s)
 
     def event(self, message: str, level: int = 2, *, unix_ns: int | None = None) -> None:
