@@ -13,10 +13,11 @@ one of two framework files derived from it:
   the envelope under ``hapticrig.envelope`` (the limits, the filter they assume and
   every region as parallel arrays, since ROS parameters hold no list of maps).
 
-Both state the limits of one rectangle: every stiffness ``0 <= K <= K_max`` with
-every damping ``0 <= B <= B_max`` is inside the envelope at the recommended filter
-(order ``n``, cut-off ``f0``): ``B_max`` is the recommended damping and ``K_max`` the
-smallest stiffness limit the envelope gives over ``[0, B_max]`` (see
+Both set the envelope's recommended gains as the maxima: stiffness ``K_max`` (the
+largest K the envelope allows at the recommended damping and filter) and damping
+``B_max`` (the recommended damping), and list the damping bands of that filter
+with the stiffness each allows (a region such as B1 allows less stiffness, or
+none, at low damping, so K_max holds at B_max, not at every smaller B; see
 :func:`framework_limits`). A framework's own velocity filter differs (CHAI3D
 differentiates the position over a 15 ms window, ``m_linearVelocityWindowSize``);
 the limits hold only for the filter named in the file, which therefore says so.
@@ -25,7 +26,6 @@ the limits hold only for the filter named in the file, which therefore says so.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,14 +47,15 @@ FORMATS = ("json", "chai3d", "ros2")
 
 @dataclass(frozen=True)
 class FrameworkLimits:
-    """The stiffness/damping rectangle a framework may use, and what it assumes.
+    """The maxima a framework may use, the filter they assume, and the damping bands.
 
     Attributes
     ----------
     K_max_N_per_m : float
-        Largest stiffness allowed for every damping in ``[0, B_max]`` [N/m].
+        Largest stiffness the envelope allows at ``B_max`` and the filter [N/m] (the
+        recommended K).
     B_max_Ns_per_m : float
-        Largest damping (the recommended one) [Ns/m].
+        The recommended damping [Ns/m].
     n : int
         Order of the velocity low-pass filter the limits assume (0: no filter).
     f0_Hz : float
@@ -65,8 +66,9 @@ class FrameworkLimits:
         Loop delay the limits assume [s].
     max_force_N : float
         The model's force limit [N] (0: none known).
-    recommended_K_N_per_m : float
-        The envelope's recommended (stiffest) stiffness at ``B_max`` [N/m].
+    bands : tuple of (float, float, float)
+        ``(B_low, B_high, K_limit)`` [Ns/m, Ns/m, N/m] of every region at this filter,
+        sorted by damping: the stiffness allowed for a damping in the band.
     region : str
         Stability/quantization region the envelope was exported for.
     margin : float
@@ -82,7 +84,7 @@ class FrameworkLimits:
     T_s: float
     td_s: float
     max_force_N: float
-    recommended_K_N_per_m: float
+    bands: tuple[tuple[float, float, float], ...]
     region: str
     margin: float
     model_name: str
@@ -94,12 +96,11 @@ class FrameworkLimits:
 
 
 def framework_limits(envelope: dict[str, Any]) -> FrameworkLimits:
-    """The rectangle ``[0, K_max] x [0, B_max]`` inside ``envelope`` at its recommended filter.
+    """The maxima ``K_max`` at ``B_max`` of ``envelope``'s recommended gains, and its bands.
 
-    ``B_max`` is the recommended damping. The envelope's stiffness limit is piecewise
-    constant in B (it changes only at region edges), so its minimum over
-    ``[0, B_max]`` is taken at every region edge in the interval and between each
-    pair of them; that minimum is ``K_max``.
+    ``K_max`` is the stiffness limit :func:`hapticrig.envelope.check_gains` gives at
+    the recommended damping and filter, so ``(K_max, B_max, f0, n)`` is inside and
+    any stiffer K at that damping is refused.
 
     Parameters
     ----------
@@ -110,8 +111,7 @@ def framework_limits(envelope: dict[str, Any]) -> FrameworkLimits:
     Raises
     ------
     ValueError
-        If the envelope has no recommended gains, or some damping in ``[0, B_max]``
-        is outside it at the recommended filter.
+        If the envelope has no recommended gains, or they are outside it.
     """
     rec = envelope.get("recommended")
     if not isinstance(rec, dict):
@@ -122,32 +122,29 @@ def framework_limits(envelope: dict[str, Any]) -> FrameworkLimits:
     n = int(rec["n"])
     f0 = float(rec["f0_Hz"])
     b_max = float(rec["B_Ns_per_m"])
-    points = {0.0, b_max}
-    for r in envelope["regions"]:
-        if r["n"] == n and r["f0_Hz"][0] <= f0 <= r["f0_Hz"][1]:
-            points.update(b for b in r["B_Ns_per_m"] if 0.0 <= b <= b_max)
-    edges = sorted(points)
-    probes = edges + [0.5 * (a + b) for a, b in zip(edges, edges[1:], strict=False)]
-    k_max = math.inf
-    for b in probes:
-        limit = check_gains(envelope, 0.0, b, f0, n).limit_K_N_per_m
-        if limit is None:
-            raise ValueError(
-                f"B = {b:.6g} Ns/m at n = {n}, f0 = {f0:.6g} Hz is outside the envelope, so "
-                f"no stiffness is allowed for every damping in [0, {b_max:.6g}] Ns/m; export "
-                "B edges down to 0 (hapticrig.demo.export_region_envelope B_edges_Ns_per_m)"
-            )
-        k_max = min(k_max, limit)
+    check = check_gains(envelope, 0.0, b_max, f0, n)
+    if check.limit_K_N_per_m is None:
+        raise ValueError(
+            f"the recommended gains (B = {b_max:.6g} Ns/m, f0 = {f0:.6g} Hz, n = {n}) are "
+            f"outside the envelope: {'; '.join(check.violations)}; re-export it"
+        )
+    bands = tuple(
+        sorted(
+            (float(r["B_Ns_per_m"][0]), float(r["B_Ns_per_m"][1]), float(r["K_N_per_m"][1]))
+            for r in envelope["regions"]
+            if r["n"] == n and r["f0_Hz"][0] <= f0 <= r["f0_Hz"][1]
+        )
+    )
     model = envelope["device_model"]
     return FrameworkLimits(
-        K_max_N_per_m=float(k_max),
+        K_max_N_per_m=float(check.limit_K_N_per_m),
         B_max_Ns_per_m=b_max,
         n=n,
         f0_Hz=f0,
         T_s=float(model.get("T_s", 0.0)),
         td_s=float(model.get("td_s", 0.0)),
         max_force_N=float(model.get("max_force_N", 0.0)),
-        recommended_K_N_per_m=float(rec["K_N_per_m"]),
+        bands=bands,
         region=str(rec.get("region", "")),
         margin=float(envelope.get("margin", 0.0)),
         model_name=str(model.get("name", "")),
@@ -197,10 +194,10 @@ def chai3d_snippet(envelope: dict[str, Any]) -> str:
         "// term rendered with another filter has another stability limit: render B with the",
         "// filter above, or re-export the envelope for the filter you use.",
         "//",
-        f"// Every K in [0, {lim.K_max_N_per_m:.6g}] N/m with every B in "
-        f"[0, {lim.B_max_Ns_per_m:.6g}] Ns/m is inside",
-        f"// the envelope (stiffest gains: K = {lim.recommended_K_N_per_m:.6g} N/m at "
-        f"B = {lim.B_max_Ns_per_m:.6g} Ns/m).",
+        f"// K_max = {lim.K_max_N_per_m:.6g} N/m is the envelope's limit at B_max = "
+        f"{lim.B_max_Ns_per_m:.6g} Ns/m; other",
+        "// dampings at this filter allow (B band [Ns/m] -> largest K [N/m]):",
+        *(f"//   [{lo:.6g}, {hi:.6g}] -> {k:.6g}" for lo, hi, k in lim.bands),
         "// Paste into the constructor of your cGenericHapticDevice subclass, after its own",
         "// specification (m_specifications is a protected cHapticDeviceInfo member); tools",
         "// then scale material stiffness by getSpecifications().m_maxLinearStiffness.",
@@ -247,7 +244,8 @@ def ros2_parameters(envelope: dict[str, Any], *, joint: str = "x") -> str:
         *(f"# {line}" for line in _provenance_lines(lim)),
         "# Filter the limits assume (paper Eq. 15, F = -[K + B H(z)^n D(z)] x_hat):",
         f"#   {_filter_text(lim)}.",
-        "# Every K in [0, max_stiffness] with every B in [0, max_damping] is inside the envelope.",
+        "# max_stiffness is the envelope's limit at max_damping; bands lists the stiffness",
+        "# other dampings allow at this filter (a lower damping may allow less).",
         "# Load with: ros2 run PKG NODE --ros-args --params-file FILE (or a launch file's",
         "# parameters=[FILE]); '/**' applies it to every node; joint_limits is read by",
         "# ros2_control's joint_limits::get_joint_limits(joint, node, limits).",
@@ -266,11 +264,14 @@ def ros2_parameters(envelope: dict[str, Any], *, joint: str = "x") -> str:
         f"        margin: {_num(lim.margin)}",
         f"        max_stiffness_N_per_m: {_num(lim.K_max_N_per_m)}",
         f"        max_damping_Ns_per_m: {_num(lim.B_max_Ns_per_m)}",
-        f"        recommended_stiffness_N_per_m: {_num(lim.recommended_K_N_per_m)}",
         f"        filter_order: {lim.n}",
         f"        filter_cutoff_Hz: {_num(lim.f0_Hz)}",
         f"        sample_period_s: {_num(lim.T_s)}",
         f"        delay_s: {_num(lim.td_s)}",
+        "        bands:  # at this filter: damping band -> largest stiffness, parallel arrays",
+        f"          B_min_Ns_per_m: {_yaml_list([b[0] for b in lim.bands])}",
+        f"          B_max_Ns_per_m: {_yaml_list([b[1] for b in lim.bands])}",
+        f"          K_max_N_per_m: {_yaml_list([b[2] for b in lim.bands])}",
         "        regions:  # one entry per region, parallel arrays",
         f"          n: {_yaml_list([int(r['n']) for r in regions])}",
         f"          f0_min_Hz: {_yaml_list([float(r['f0_Hz'][0]) for r in regions])}",

@@ -31,8 +31,12 @@ def _export(tmp: Path, fmt: str) -> Path:
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory) -> dict[str, Path]:
+    """json and ros2 through the command line (each export takes seconds), chai3d from
+    the json envelope (the export is deterministic, so the numbers are the same)."""
     tmp = tmp_path_factory.mktemp("formats")
-    return {fmt: _export(tmp, fmt) for fmt in ("json", "chai3d", "ros2")}
+    out = {fmt: _export(tmp, fmt) for fmt in ("json", "ros2")}
+    out["chai3d"] = write_gains(load_envelope(out["json"]), tmp / "gains.h", "chai3d")
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -48,22 +52,27 @@ def test_json_format_is_the_envelope_the_loop_enforces(files, envelope) -> None:
     assert check_gains(envelope, rec["K_N_per_m"], rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]).inside
 
 
-def test_limits_are_a_rectangle_inside_the_envelope_and_tight(envelope) -> None:
-    """Every K <= K_max with every B <= B_max is allowed at the filter; K_max is the least
-    limit over [0, B_max] (a little more stiffness is refused at some damping there)."""
+def test_maxima_are_the_envelope_limit_at_the_recommended_damping_and_filter(envelope) -> None:
+    """K_max at B_max (the recommended gains) is inside the envelope and 0.1 % more is
+    refused; each damping band of the filter allows its own stiffness and no more; and
+    B1 allows less stiffness at low damping than at B_max, which is why the bands are
+    listed beside the maxima."""
     lim = framework_limits(envelope)
-    assert lim.n == 2 and lim.f0_Hz == envelope["recommended"]["f0_Hz"]
-    assert lim.B_max_Ns_per_m == envelope["recommended"]["B_Ns_per_m"]
-    assert 0 < lim.K_max_N_per_m <= lim.recommended_K_N_per_m
-    dampings = [lim.B_max_Ns_per_m * i / 50 for i in range(51)]
-    for B in dampings:
-        assert check_gains(envelope, lim.K_max_N_per_m, B, lim.f0_Hz, lim.n).inside, B
-    refused = [
-        B
-        for B in dampings
-        if not check_gains(envelope, lim.K_max_N_per_m * 1.001, B, lim.f0_Hz, lim.n).inside
-    ]
-    assert refused, "K_max is not the binding limit anywhere in [0, B_max]"
+    rec = envelope["recommended"]
+    assert (lim.n, lim.f0_Hz, lim.B_max_Ns_per_m) == (2, rec["f0_Hz"], rec["B_Ns_per_m"])
+    assert lim.K_max_N_per_m == rec["K_N_per_m"] > 0
+    assert check_gains(envelope, lim.K_max_N_per_m, lim.B_max_Ns_per_m, lim.f0_Hz, 2).inside
+    assert not check_gains(
+        envelope, 1.001 * lim.K_max_N_per_m, lim.B_max_Ns_per_m, lim.f0_Hz, 2
+    ).inside
+    assert lim.bands and all(lo <= hi for lo, hi, _ in lim.bands)
+    for lo, hi, _ in lim.bands:
+        mid = 0.5 * (lo + hi)
+        k = max(kk for a, b, kk in lim.bands if a <= mid <= b)  # the most permissive decides
+        assert check_gains(envelope, k, mid, lim.f0_Hz, 2).inside
+        assert not check_gains(envelope, 1.001 * k + 1e-9, mid, lim.f0_Hz, 2).inside
+    low = [k for lo, hi, k in lim.bands if hi <= 1.0]
+    assert low and max(low) < lim.K_max_N_per_m
 
 
 def _spec_value(text: str, member: str) -> float:
@@ -80,6 +89,10 @@ def test_chai3d_snippet_sets_stiffness_and_damping_and_states_the_filter(files, 
     assert _spec_value(text, "m_maxLinearDamping") == lim.B_max_Ns_per_m
     comments = "\n".join(line for line in text.splitlines() if line.startswith("//"))
     assert f"{lim.n} first-order low-pass filters at f0 = {lim.f0_Hz:.6g} Hz" in comments
+    bands = re.findall(r"^//   \[(\S+), (\S+)\] -> (\S+)$", comments, flags=re.M)
+    assert [tuple(map(float, b)) for b in bands] == [
+        tuple(float(f"{x:.6g}") for x in b) for b in lim.bands
+    ]
     assert "m_linearVelocityWindowSize" in comments  # CHAI3D's own filter differs
     assert envelope["model_hash"] in comments and "region B1" in comments
 
@@ -119,6 +132,7 @@ def test_ros2_parameter_file_parses_and_holds_the_limits_and_regions(files, enve
     assert e["sample_period_s"] == envelope["device_model"]["T_s"]
     assert e["delay_s"] == 0.005
     assert e["model_hash"] == envelope["model_hash"]
+    assert list(zip(*e["bands"].values(), strict=True)) == list(lim.bands)
     regions = envelope["regions"]
     r = e["regions"]
     assert r["n"] == [g["n"] for g in regions]
@@ -150,14 +164,14 @@ def test_framework_formats_refuse_what_they_cannot_write(envelope, tmp_path) -> 
         write_gains(envelope, tmp_path / "g", "urdf")
     with pytest.raises(ValueError, match="joint name 'a: b' must be a plain YAML key"):
         ros2_parameters(envelope, joint="a: b")
-    # a damping range that does not reach down to B = 0 at the filter: no rectangle
-    holes = dict(envelope, regions=[r for r in envelope["regions"] if r["B_Ns_per_m"][0] > 0])
-    holes["recommended"] = dict(envelope["recommended"])
-    with pytest.raises(ValueError, match=r"B = 0 Ns/m at n = 2, f0 = .* is outside the envelope"):
-        framework_limits(holes)
+    # recommended gains the envelope does not hold (edited by hand): refused, naming them
+    wrong = dict(envelope, recommended=dict(envelope["recommended"], n=7))
+    with pytest.raises(ValueError, match=r"the recommended gains \(B = .* n = 7\) are outside"):
+        framework_limits(wrong)
 
 
 def test_export_gains_refuses_an_unknown_format(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["export-gains", "--model", "phantom", "--format", "urdf", "--out", "x"])
-    assert "invalid choice: 'urdf' (choose from json, chai3d, ros2)" in capsys.readouterr().err
+    err = capsys.readouterr().err.replace("'", "")
+    assert "--format: invalid choice: urdf (choose from json, chai3d, ros2)" in err

@@ -35,6 +35,7 @@ from hapticrig.live import (  # noqa: E402
     LiveViewError,
 )
 from hapticrig.logfile import load  # noqa: E402
+from hapticrig.model import calibration_dir  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -219,7 +220,7 @@ def test_a_stream_behind_the_loop_drops_the_oldest_samples_and_counts_them(tmp_p
     log = tmp_path / "lockstep.hrlog"
     _core.run_spring_damper(
         "sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=2.0, clock="lockstep",
-        log_path=str(log),
+        log_path=str(log), calibration_dir=str(calibration_dir()),
     )  # fmt: skip
     n = load(log).records.size
     stream = LiveStream(log, LiveOptions(port=0, rate_hz=0, max_lag_s=0.01))
@@ -255,7 +256,7 @@ def test_shipped_layout_plots_channels_the_live_view_serves(tmp_path) -> None:
     log = tmp_path / "l.hrlog"
     _core.run_spring_damper(
         "sim://phantom", 100.0, 0.0, 100.0, 1, duration_s=0.01, clock="lockstep",
-        log_path=str(log),
+        log_path=str(log), calibration_dir=str(calibration_dir()),
     )  # fmt: skip
     header = load(log).header
     fields = {
@@ -263,8 +264,14 @@ def test_shipped_layout_plots_channels_the_live_view_serves(tmp_path) -> None:
         | {"t_s"}
         | {f"flag.{k}" for k in header["flags"]},
         STATS_TOPIC: {
-            "period_mean_s", "period_jitter_s", "period_max_s", "overruns",
-            "overruns_in_window", "stream_dropped", "compute_mean_s", "compute_max_s",
+            "period_mean_s",
+            "period_jitter_s",
+            "period_max_s",
+            "overruns",
+            "overruns_in_window",
+            "stream_dropped",
+            "compute_mean_s",
+            "compute_max_s",
             "stream_lag_s",
         },  # fmt: skip
         GAINS_TOPIC: {"K_N_per_m", "envelope_limit_K_N_per_m"},
