@@ -2,8 +2,8 @@
 
 The stream never touches the real-time thread: it tails the crash-safe log file
 the loop's writer thread already produces (:mod:`hapticrig.logfile`; the writer
-flushes every ``flush_interval_s``, 10 ms by default) on a thread of its own, and
-serves what it reads over the Foxglove WebSocket protocol with the Foxglove SDK
+flushes every ``flush_interval_s``, 10 ms by default) on a thread of its own, at
+nice + 10 (as are the SDK's server threads, started from it), and serves what it reads over the Foxglove WebSocket protocol with the Foxglove SDK
 (``foxglove-sdk``; subprotocol ``foxglove.sdk.v1``). Foxglove (desktop or web)
 connects to ``ws://localhost:8765``; ``rig/foxglove/hapticrig-live.json`` is a
 layout with the plots.
@@ -116,7 +116,7 @@ class LiveOptions:
         Largest backlog the stream publishes in one poll, in seconds of stream at
         ``rate_hz`` (0.25); older samples are dropped and counted.
     poll_s : float
-        Period at which the log file is read [s] (0.005).
+        Period at which the log file is read [s] (0.01, the writer's flush period).
     """
 
     port: int = 8765
@@ -124,7 +124,7 @@ class LiveOptions:
     rate_hz: float = 200.0
     wait_s: float = 0.0
     max_lag_s: float = 0.25
-    poll_s: float = 0.005
+    poll_s: float = 0.01
 
     def __post_init__(self) -> None:
         if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
@@ -171,11 +171,17 @@ class _Listener:
 
     def __init__(self) -> None:
         self.subscribed = threading.Event()
+        self.events_subscribed = threading.Event()
+        self.tick_subscribed = threading.Event()
         self.subscriptions = 0
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         self.subscriptions += 1
         self.subscribed.set()
+        if channel.topic == EVENTS_TOPIC:
+            self.events_subscribed.set()
+        if channel.topic == TICK_TOPIC:
+            self.tick_subscribed.set()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         pass
@@ -226,30 +232,24 @@ class LiveStream:
         self.dropped = 0
         self.corrupt = 0
         self._fg = foxglove
-        self._context = foxglove.Context()
+        self._name = name
         self._listener = _Listener()
-        try:
-            self._server = foxglove.start_server(
-                name=name,
-                host=self.options.host,
-                port=self.options.port,
-                server_listener=self._listener,
-                context=self._context,
-            )
-        except Exception as exc:  # the SDK raises its own error type for a busy port
-            raise LiveViewError(
-                f"cannot serve the live view on {self.options.host}:{self.options.port}: {exc}; "
-                "pass another --live-port (0 picks a free one)"
-            ) from exc
-        self.port = int(self._server.port)
-        self._events = self._channel(EVENTS_TOPIC, _LOG_SCHEMA, "foxglove.Log")
-        self._stats = self._channel(STATS_TOPIC, None, "hapticrig.LoopStats")
-        self._gains = self._channel(GAINS_TOPIC, None, "hapticrig.Gains")
         self._tick: Any = None
+        self._server: Any = None
         self._stop = threading.Event()
+        self._go = threading.Event()
+        self._ready = threading.Event()
+        self._start_error: BaseException | None = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="hapticrig-live", daemon=True)
-        self._started = False
+        self._thread = threading.Thread(target=self._main, name="hapticrig-live", daemon=True)
+        self._thread.start()
+        self._ready.wait()
+        if self._start_error is not None:
+            raise LiveViewError(
+                f"cannot serve the live view on {self.options.host}:{self.options.port}: "
+                f"{self._start_error}; pass another --live-port (0 picks a free one)"
+            ) from self._start_error
+        self.port = int(self._server.port)
 
     # -- public ---------------------------------------------------------------------
     @property
@@ -258,13 +258,19 @@ class LiveStream:
         return f"ws://{self.options.host}:{self.port}"
 
     def start(self) -> None:
-        """Start the tailing thread (returns at once)."""
-        self._started = True
-        self._thread.start()
+        """Start following the log (returns at once)."""
+        self._go.set()
 
     def wait_for_subscriber(self, timeout_s: float) -> bool:
-        """Block until a client subscribes to a channel or ``timeout_s`` passes [s]."""
-        return self._listener.subscribed.wait(timeout_s)
+        """Block until a client subscribes to a channel or ``timeout_s`` passes [s].
+
+        A client subscribes to several channels one after the other: after the first,
+        this waits up to 0.5 s more for ``/hapticrig/events``, so the events of the
+        run's start reach a client that asked for them."""
+        if not self._listener.subscribed.wait(timeout_s):
+            return False
+        self._listener.events_subscribed.wait(0.5)
+        return True
 
     def event(self, message: str, level: int = 2, *, unix_ns: int | None = None) -> None:
         """Publish one ``foxglove.Log`` message on ``/hapticrig/events``."""
@@ -290,8 +296,8 @@ class LiveStream:
             Pause before the server stops, so queued messages reach the clients [s].
         """
         self._stop.set()
-        if self._started:
-            self._thread.join(drain_timeout_s)
+        self._go.set()
+        self._thread.join(drain_timeout_s)
         time.sleep(linger_s)
         self._server.stop()
         if self._error is not None:
@@ -314,6 +320,29 @@ class LiveStream:
         if self.source in done or not self.source.exists():
             return None
         return self.source
+
+    def _main(self) -> None:
+        """The stream's thread: nice + 10, then the server (whose threads inherit it)."""
+        _lower_priority()
+        try:
+            self._context = self._fg.Context()
+            self._server = self._fg.start_server(
+                name=self._name,
+                host=self.options.host,
+                port=self.options.port,
+                server_listener=self._listener,
+                context=self._context,
+            )
+            self._events = self._channel(EVENTS_TOPIC, _LOG_SCHEMA, "foxglove.Log")
+            self._stats = self._channel(STATS_TOPIC, None, "hapticrig.LoopStats")
+            self._gains = self._channel(GAINS_TOPIC, None, "hapticrig.Gains")
+        except Exception as exc:  # noqa: BLE001 -- the SDK raises its own type for a busy port
+            self._start_error = exc
+            return
+        finally:
+            self._ready.set()
+        self._go.wait()
+        self._run()
 
     def _run(self) -> None:
         try:
@@ -366,6 +395,9 @@ class LiveStream:
         flags = {k: int(v) for k, v in (header.get("flags") or {}).items()}
         if self._tick is None:
             self._tick = self._channel(TICK_TOPIC, _tick_schema(header), "hapticrig.Tick")
+            if self._listener.subscriptions:
+                # a client is watching: give it a moment to subscribe to the new channel
+                self._listener.tick_subscribed.wait(2.0)
         gains = _gains_message(header)
         self.event(
             f"log {path.name}: {gains['summary']}, loop {rate:g} Hz "
@@ -480,6 +512,18 @@ class LiveStream:
         t = origin + (stats.last_host_ns or 0) if origin else time.time_ns()
         self._stats.log(msg, log_time=t)
         self._gains.log(gains, log_time=t)
+
+
+def _lower_priority() -> None:
+    """Lower the calling thread's priority (Linux: the thread, not the process) by nice 10.
+
+    Threads inherit it, so the SDK's server threads started from here run below the
+    loop too; the loop's own thread keeps its priority (or its SCHED_FIFO)."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + 10))
+    except (AttributeError, OSError):  # not Linux: the stream runs at normal priority
+        pass
 
 
 def _tick_schema(header: dict[str, Any]) -> dict[str, Any]:

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 websockets = pytest.importorskip("websockets")
@@ -141,7 +142,11 @@ def test_live_run_streams_the_logged_ticks_stats_gains_and_end(tmp_path) -> None
     by_tick = {int(t): i for i, t in enumerate(records["tick"])}
     origin = int(lf.header["time_origin"]["unix_ns"])
     ticks = got.get(TICK_TOPIC, [])
-    assert len(ticks) >= 50, f"only {len(ticks)} tick messages of ~150"  # 1.5 s at 100 Hz
+    # every 10th tick was sent or, if the stream fell behind (it runs at the lowest
+    # priority), counted as dropped; the client got what was sent
+    sent, dropped = map(int, re.search(r"live view: sent (\d+), dropped (\d+)", err).groups())
+    assert sent + dropped == np.count_nonzero(records["tick"] % 10 == 0)
+    assert len(ticks) == sent >= 10, {k: len(v) for k, v in got.items()}
     for log_time, msg in ticks:
         assert msg["tick"] % 10 == 0
         r = records[by_tick[msg["tick"]]]
@@ -170,7 +175,6 @@ def test_live_run_streams_the_logged_ticks_stats_gains_and_end(tmp_path) -> None
     events = [m["message"] for _, m in got.get(EVENTS_TOPIC, [])]
     assert any(e.startswith("log run.hrlog: K = 300 N/m") for e in events), events
     assert any("run ended (run.hrlog): completed" in e for e in events), events
-    assert f"sent {len(ticks)}" in err or "live view: sent" in err
 
 
 def test_live_publishes_a_refused_run_as_an_error_event(tmp_path) -> None:
