@@ -3,8 +3,9 @@
 The stream never touches the real-time thread: it tails the crash-safe log file
 the loop's writer thread already produces (:mod:`hapticrig.logfile`; the writer
 flushes every ``flush_interval_s``, 10 ms by default) on a thread of its own, at
-nice + 10 (as are the SDK's server threads, started from it), and serves what it reads over the Foxglove WebSocket protocol with the Foxglove SDK
-(``foxglove-sdk``; subprotocol ``foxglove.sdk.v1``). Foxglove (desktop or web)
+nice + 10 (as are the SDK's server threads, started from it), and serves what it
+reads over the Foxglove WebSocket protocol with the Foxglove SDK (``foxglove-sdk``;
+subprotocol ``foxglove.sdk.v1``). Foxglove (desktop or web)
 connects to ``ws://localhost:8765``; ``rig/foxglove/hapticrig-live.json`` is a
 layout with the plots.
 
@@ -207,6 +208,9 @@ class LiveStream:
         Decimated samples not published because the stream was behind.
     corrupt : int
         Records skipped for a bad checksum.
+    cpu_s : float
+        CPU time of the stream's thread once it has finished [s] (the SDK's own
+        threads not included).
     port : int
         The port the server listens on.
     """
@@ -231,6 +235,7 @@ class LiveStream:
         self.sent = 0
         self.dropped = 0
         self.corrupt = 0
+        self.cpu_s = 0.0
         self._fg = foxglove
         self._name = name
         self._listener = _Listener()
@@ -343,6 +348,7 @@ class LiveStream:
             self._ready.set()
         self._go.wait()
         self._run()
+        self.cpu_s = time.thread_time()
 
     def _run(self) -> None:
         try:
@@ -697,7 +703,8 @@ def live_view(
         finally:
             stream.close()
             print(
-                f"hapticrig: live view: sent {stream.sent}, dropped {stream.dropped}",
+                f"hapticrig: live view: sent {stream.sent}, dropped {stream.dropped} "
+                f"(stream thread CPU {stream.cpu_s:.3f} s)",
                 file=sys.stderr,
             )
 

@@ -10,7 +10,8 @@ Runs ``hapticrig run`` on ``sim://phantom`` with the host clock at 1 kHz for
 
 and prints, from each run's log: overruns (deadlines without a tick), the tick
 lateness against its absolute deadline (``host_time - tick * T``: p50, p99, max)
-and the period's standard deviation, plus the stream's sent / dropped counts.
+and the period's standard deviation, plus the stream's sent / dropped counts and
+the CPU time of its thread (the SDK's server threads not included).
 
     .venv/bin/python tests/bench/bench_live.py [--duration 10] [--rounds 1]
 """
@@ -100,7 +101,7 @@ def run_once(duration_s: float, live: str | None, folder: Path) -> dict[str, flo
     t = r["host_time_ns"].astype(np.int64) * 1e-9
     lateness = t - r["tick"].astype(np.float64) * period
     lateness -= lateness.min()
-    m = re.search(r"live view: sent (\d+), dropped (\d+)", tail)
+    m = re.search(r"live view: sent (\d+), dropped (\d+) \(stream thread CPU (\S+) s\)", tail)
     return {
         "overruns": float(lf.summary["overruns"]),
         "late_p50_us": float(np.percentile(lateness, 50) * 1e6),
@@ -110,6 +111,7 @@ def run_once(duration_s: float, live: str | None, folder: Path) -> dict[str, flo
         "sent": float(m.group(1)) if m else 0.0,
         "dropped": float(m.group(2)) if m else 0.0,
         "client_messages": float(counts["messages"]),
+        "stream_cpu_s": float(m.group(3)) if m else 0.0,
     }
 
 
@@ -125,7 +127,7 @@ def main() -> None:
     )
     head = (
         f"{'case':<16} {'overruns':>8} {'late p50':>9} {'p99':>9} {'max':>10} "
-        f"{'period sd':>10} {'sent':>7} {'dropped':>8} {'client':>7}"
+        f"{'period sd':>10} {'sent':>7} {'dropped':>8} {'client':>7} {'stream CPU':>10}"
     )
     print(head)
     with tempfile.TemporaryDirectory() as tmp:
@@ -136,7 +138,7 @@ def main() -> None:
                     f"{name:<16} {s['overruns']:>8.0f} {s['late_p50_us']:>7.1f}us "
                     f"{s['late_p99_us']:>7.1f}us {s['late_max_us']:>8.1f}us "
                     f"{s['period_std_us']:>8.1f}us {s['sent']:>7.0f} {s['dropped']:>8.0f} "
-                    f"{s['client_messages']:>7.0f}",
+                    f"{s['client_messages']:>7.0f} {s['stream_cpu_s']:>9.3f}s",
                     flush=True,
                 )
 
