@@ -488,11 +488,13 @@ class LiveStream:
     ) -> int:
         f = records["flags"].astype(np.uint32)
         before = np.concatenate(([np.uint32(previous)], f[:-1]))
+        rose = f & ~before  # the bits that turned on at each record
+        any_rose = int(np.bitwise_or.reduce(rose))
         for name, level in _EVENT_FLAGS.items():
             bit = flags.get(name)
-            if bit is None:
+            if bit is None or not any_rose & bit:
                 continue
-            rising = np.flatnonzero(((f & bit) != 0) & ((before & bit) == 0))
+            rising = np.flatnonzero(rose & bit)
             if rising.size:
                 first = records[rising[0]]
                 t_s = int(first["host_time_ns"]) * 1e-9

@@ -16,6 +16,7 @@ import re
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -239,6 +240,37 @@ def test_a_stream_behind_the_loop_drops_the_oldest_samples_and_counts_them(tmp_p
     assert stream.sent == 10
     assert stream.sent + stream.dropped == n == 2000
     assert stream.corrupt == 0
+
+
+def test_a_directory_of_trial_logs_is_streamed_log_by_log_with_flag_events(tmp_path) -> None:
+    """Two lockstep trials in a directory (as identify and validate write them): each
+    log is announced, its records streamed, its end reported; a force clipped at
+    0.1 N from the first tick (K x0 = 0.6 N) raises one 'saturated' event at tick 0."""
+    for name, max_force in (("trial-1.hrlog", 0.0), ("trial-2.hrlog", 0.1)):
+        _core.run_spring_damper(
+            "sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=0.2, clock="lockstep",
+            log_path=str(tmp_path / name), calibration_dir=str(calibration_dir()),
+            max_force_N=max_force,
+        )  # fmt: skip
+        time.sleep(0.01)  # distinct modification times: the order they were written
+    stream = LiveStream(tmp_path, LiveOptions(port=0, rate_hz=0, max_lag_s=10))
+    result: dict = {}
+    client = threading.Thread(
+        target=lambda: result.update(_connect_and_watch(f"ws://127.0.0.1:{stream.port}", 30))
+    )
+    client.start()
+    assert stream.wait_for_subscriber(10)
+    stream.start()
+    stream.close()
+    client.join(30)
+    events = [m["message"] for _, m in result.get(EVENTS_TOPIC, [])]
+    started = [e.split(":")[0] for e in events if e.startswith("log ")]
+    assert started == ["log trial-1.hrlog", "log trial-2.hrlog"], events
+    ended = [e for e in events if e.startswith("run ended")]
+    assert len(ended) == 2 and all("completed" in e for e in ended), events
+    saturated = [e for e in events if e.startswith("saturated")]
+    assert len(saturated) == 1 and re.fullmatch(r"saturated at t = \S+ s, tick 0", saturated[0])
+    assert stream.sent + stream.dropped == 400 and stream.dropped == 0
 
 
 def test_live_options_name_the_bad_value() -> None:
