@@ -38,7 +38,9 @@ from .envelope import (  # noqa: E402
     check_gains,
     load_envelope,
 )
+from .gains_formats import framework_limits, write_gains  # noqa: E402
 from .identify import IdentificationReport, identify  # noqa: E402
+from .live import LiveStream  # noqa: E402
 from .logfile import info as log_info  # noqa: E402
 from .logfile import load as load_log  # noqa: E402
 from .model import calibration_dir, load_model, model_names  # noqa: E402
@@ -53,6 +55,7 @@ __all__ = [
     "GainsOutsideEnvelope",
     "HumanCoupling",
     "IdentificationReport",
+    "LiveStream",
     "LoopSettings",
     "LtiLaw",
     "RunResult",
@@ -69,6 +72,7 @@ __all__ = [
     "classify",
     "describing_function",
     "experiments",
+    "framework_limits",
     "identify",
     "load_envelope",
     "load_log",
@@ -86,5 +90,6 @@ __all__ = [
     "spring_damper_q",
     "stiffest",
     "uncoupled_k_max",
+    "write_gains",
 ]
 __version__ = "0.1.0"
