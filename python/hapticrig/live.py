@@ -117,7 +117,7 @@ class LiveOptions:
         Largest backlog the stream publishes in one poll, in seconds of stream at
         ``rate_hz`` (0.25); older samples are dropped and counted.
     poll_s : float
-        Period at which the log file is read [s] (0.01, the writer's flush period).
+        Period at which the log file is read [s] (0.02, twice the writer's flush period).
     """
 
     port: int = 8765
@@ -125,7 +125,7 @@ class LiveOptions:
     rate_hz: float = 200.0
     wait_s: float = 0.0
     max_lag_s: float = 0.25
-    poll_s: float = 0.01
+    poll_s: float = 0.02
 
     def __post_init__(self) -> None:
         if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
