@@ -847,6 +847,7 @@ def write_report(
     results: dict[str, Any] | None = None,
     model: DeviceModel | None = None,
     gains: dict[str, Any] | None = None,
+    extra_sections: Sequence[Any] = (),
 ) -> Path:
     """Write the HTML report; returns the path of ``index.html``.
 
@@ -861,6 +862,8 @@ def write_report(
         Identified model (default: the results' one).
     gains : dict, optional
         A loaded envelope (default: the results' ``gains.json`` beside it, if any).
+    extra_sections : sequence of hapticrig.report.Section
+        Appended after the rest (e.g. a sweep's atlas, ``hapticrig report --sweep``).
 
     Raises
     ------
@@ -869,7 +872,7 @@ def write_report(
     """
     from .report import Figure, Report, Section, Table
 
-    if results is None and model is None and gains is None:
+    if results is None and model is None and gains is None and not extra_sections:
         raise ValueError(
             "report needs --results, --model or --gains (e.g. --results "
             "hapticrig-demo/results.json)"
@@ -1128,4 +1131,6 @@ def write_report(
                 ],
             )
         )
+    for extra in extra_sections:  # hapticrig report --sweep (issue 17)
+        report.add(extra)
     return report.write(out)

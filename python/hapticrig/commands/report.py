@@ -12,6 +12,8 @@ EPILOG = """examples:
   hapticrig report --out hapticrig-demo/report --results hapticrig-demo/results.json
   # a model and an exported envelope only (K-B regions with the gains marked)
   hapticrig report --out report --model calibration/phantom/model.json --gains gains.json
+  # a design sweep's atlas (alone or beside the rest)
+  hapticrig report --out report --sweep atlas-run
 """
 
 
@@ -32,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, metavar="FILE", help="model file or shipped name")
     p.add_argument("--gains", default=None, metavar="FILE", help="envelope file (gains.json)")
     p.add_argument("--results", default=None, metavar="FILE", help="demo results.json")
+    p.add_argument(
+        "--sweep", default=None, metavar="DIR", help="a `hapticrig sweep --out` directory (atlas)"
+    )
     p.set_defaults(func=_run)
 
 
@@ -40,17 +45,22 @@ def _run(args: argparse.Namespace) -> int:
     from ..envelope import load_envelope
     from ..model import load_model
 
-    if args.model is None and args.gains is None and args.results is None:
+    if args.model is None and args.gains is None and args.results is None and not args.sweep:
         raise ValueError(
             "nothing to report: give --results FILE (e.g. hapticrig-demo/results.json), "
-            "--model FILE or --gains FILE"
+            "--model FILE, --gains FILE or --sweep DIR"
         )
+    extra = []
+    if args.sweep is not None:
+        from ..sweep import report_section
+
+        extra.append(report_section(args.sweep))
     results = None
     if args.results is not None:
         results = load_results(args.results)
         results["_dir"] = str(Path(args.results).resolve().parent)
     model = load_model(args.model) if args.model is not None else None
     gains = load_envelope(args.gains) if args.gains is not None else None
-    index = write_report(args.out, results=results, model=model, gains=gains)
+    index = write_report(args.out, results=results, model=model, gains=gains, extra_sections=extra)
     print(index)
     return 0

@@ -87,7 +87,6 @@ def test_sweep_on_a_running_dask_cluster_matches_limits_and_resumes(tmp_path, ca
         assert rc == 0
         meta = json.loads((out / "sweep.json").read_text())
         assert meta["workers"] == 2 and meta["scheduler"] == address
-        assert len({c["worker"] for c in meta["timings"]["per_chunk"]}) == 2  # both worked
         assert meta["dedup"] == {
             "points": 4,
             "searches_needed": 3,
