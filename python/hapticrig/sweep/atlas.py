@@ -2,8 +2,8 @@
 
 For every region the atlas picks, among the swept axes, the two along which
 log K_max spreads most (the mean, over the other axes, of the range of
-log10 K_max along the axis), draws K_max over them with the remaining axes at
-their middle value, and adds contour lines at round stiffnesses
+log10 K_max along the axis), draws K_max over them with the remaining axes held
+at the value with the most finite results (the middle one on a tie), and adds contour lines at round stiffnesses
 (1, 2, 3, 5 x 10^k N/m).
 """
 
@@ -82,6 +82,16 @@ def atlas_axes(spec: SweepSpec, K: np.ndarray) -> list[int]:
     return sorted(i for _, _, i in spread[:2])
 
 
+def _fixed_index(good: np.ndarray, axis: int) -> int:
+    """Index at which a non-plotted axis is held: the one with the most finite K_max
+    (failed or empty points draw nothing), nearest the middle on a tie."""
+    n = good.shape[axis]
+    counts = np.moveaxis(good, axis, 0).reshape(n, -1).sum(axis=1)
+    mid = n // 2
+    best = [i for i in range(n) if counts[i] == counts.max()]
+    return min(best, key=lambda i: (abs(i - mid), i))
+
+
 def _scale(ax: Any, which: str, axis: Axis) -> None:
     if axis.log:
         (ax.set_xscale if which == "x" else ax.set_yscale)("log")
@@ -123,14 +133,14 @@ def plot_atlas(
             continue
         sl: list[Any] = []
         fixed = []
+        good_all = (K > 0) & np.isfinite(K)
         for i, a in enumerate(spec.axes):
             if i in idx:
                 sl.append(slice(None))
             else:
-                mid = len(a.values) // 2
-                sl.append(mid)
+                sl.append(_fixed_index(good_all, i))
                 if len(a.values) > 1:
-                    fixed.append(f"{a.name} = {a.values[mid]:.3g}")
+                    fixed.append(f"{a.name} = {a.values[sl[-1]]:.3g}")
         Z = K[tuple(sl)]
         fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
         good = Z[(Z > 0) & np.isfinite(Z)]
@@ -169,6 +179,8 @@ def plot_atlas(
             ax.set_ylabel(_LABELS[ay.name])
             _scale(ax, "x", ax_)
             _scale(ax, "y", ay)
+        if not good.size:
+            ax.text(0.5, 0.5, "no finite K_max in this slice", ha="center", transform=ax.transAxes)
         title = f"{region}: stiffest K_max"
         if fixed:
             title += "\n(" + ", ".join(fixed) + ")"
