@@ -3,8 +3,8 @@
 For every region the atlas picks, among the swept axes, the two along which
 log K_max spreads most (the mean, over the other axes, of the range of
 log10 K_max along the axis), draws K_max over them with the remaining axes held
-at the value with the most finite results (the middle one on a tie), and adds contour lines at round stiffnesses
-(1, 2, 3, 5 x 10^k N/m).
+at the value with the most finite results (the middle one on a tie), and adds
+contour lines at round stiffnesses (1, 2, 3, 5 x 10^k N/m).
 """
 
 from __future__ import annotations
@@ -168,13 +168,22 @@ def plot_atlas(
                     cmap="viridis",
                 )
                 fig.colorbar(mesh, ax=ax, label="K_max [N/m]")
-                levels = round_levels(good.min(), good.max())
+                # contours of log10 K: straight on the log axes the atlas uses
+                logz = np.ma.log10(Zm)
+                levels = [v for v in round_levels(good.min(), good.max()) if v != target]
                 if levels and min(Z.shape) > 1:
-                    cs = ax.contour(X, Y, Zm, levels=levels, colors="white", linewidths=0.8)
-                    ax.clabel(cs, fmt=lambda v: f"{v:g}", fontsize=8)
+                    cs = ax.contour(
+                        X, Y, logz, levels=np.log10(levels), colors="white", linewidths=0.8
+                    )
+                    ax.clabel(cs, fmt=lambda v: f"{10**v:.0f}", fontsize=8)
                 if target is not None and good.min() < target < good.max() and min(Z.shape) > 1:
-                    ct = ax.contour(X, Y, Zm, levels=[target], colors="red", linewidths=2.0)
-                    ax.clabel(ct, fmt=lambda v: f"{v:g} N/m", fontsize=9)
+                    ct = ax.contour(
+                        X, Y, logz, levels=[math.log10(target)], colors="red", linewidths=2.0
+                    )
+                    ax.clabel(ct, fmt=lambda v: f"{10**v:.0f} N/m", fontsize=9)
+            ax.set_facecolor("0.85")
+            if np.any(~((Z > 0) & np.isfinite(Z))):
+                fixed.append("grey: K_max = 0 or failed")
             ax.set_xlabel(_LABELS[ax_.name])
             ax.set_ylabel(_LABELS[ay.name])
             _scale(ax, "x", ax_)
