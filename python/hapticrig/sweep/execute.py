@@ -556,15 +556,11 @@ def run_sweep(
     n_rows, all_meta = _merge(out, len(tasks))
     table = None
     if n_rows:
+        import pyarrow.compute as pc
+
         table = read_results(out)
-        err = table.column("error").to_pylist()
-        pts = table.column("point").to_pylist()
-        regs = table.column("region").to_pylist()
-        failures = [
-            {"point": p, "region": r, "error": e}
-            for p, r, e in zip(pts, regs, err, strict=True)
-            if e is not None
-        ]
+        bad = table.filter(pc.is_valid(table.column("error")))
+        failures = bad.select(["point", "region", "error"]).to_pylist()
     if atlas and table is not None:
         from .atlas import plot_atlas
 

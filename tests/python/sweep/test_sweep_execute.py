@@ -181,3 +181,18 @@ def test_command_line_errors_name_the_value(tmp_path, capsys):
     assert rc == 2 and "give one of them" in capsys.readouterr().err
     assert cli.main(["sweep", str(tmp_path / "none.toml"), "--out", "o"]) == 2
     assert "none.toml' does not exist" in capsys.readouterr().err
+
+
+def test_an_unreachable_scheduler_is_named_with_the_fix(tmp_path):
+    """Nothing listens on the address: the error names it and how to start a cluster."""
+    import socket
+
+    with socket.socket() as s:  # a free port on loopback, closed again: nobody listens
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec = load_spec(_write(tmp_path, SPEC))
+    address = f"tcp://127.0.0.1:{port}"
+    with pytest.raises(ValueError) as err:
+        run_sweep(spec, tmp_path / "o", scheduler=address, progress=False, timeout_s=2.0)
+    assert f"cannot reach the Dask scheduler at '{address}'" in str(err.value)
+    assert "`dask scheduler`" in str(err.value)
