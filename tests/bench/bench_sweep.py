@@ -108,29 +108,37 @@ def main() -> None:
         busy = t["task_compute_sum_s"]
         rows[n] = {
             "points_per_s": s.n_points / wall,
-            "point_s": busy / s.n_points,
+            "cpu_point_s": t["task_cpu_sum_s"] / s.n_points,
+            "wall_point_s": busy / s.n_points,
             "overhead_per_chunk_s": max(0.0, n * wall - busy) / s.chunks_run,
             "wall_s": wall,
             "chunks": s.chunks_run,
         }
     print(
-        f"\n{'workers':>8}{'wall s':>9}{'points/s':>10}{'CPU s/point':>13}{'overhead/chunk s':>18}"
+        f"\n{'workers':>8}{'wall s':>9}{'points/s':>10}{'CPU s/point':>13}"
+        f"{'in-task s/point':>17}{'overhead/chunk s':>18}"
     )
     for n, r in rows.items():
         print(
-            f"{n:>8}{r['wall_s']:>9.2f}{r['points_per_s']:>10.2f}{r['point_s']:>13.3f}"
-            f"{r['overhead_per_chunk_s']:>18.4f}"
+            f"{n:>8}{r['wall_s']:>9.2f}{r['points_per_s']:>10.2f}{r['cpu_point_s']:>13.3f}"
+            f"{r['wall_point_s']:>17.3f}{r['overhead_per_chunk_s']:>18.4f}"
         )
+    print(
+        "(in-task s/point above CPU s/point is time the worker waited for a core; "
+        "overhead/chunk = (workers x wall - in-task time) / chunks: scheduling, the "
+        "client's parquet writes and idle tail)"
+    )
     speedup = rows[2]["points_per_s"] / rows[1]["points_per_s"]
     print(f"speed-up 1 -> 2 workers: {speedup:.2f}x (the machine's 2 cores are shared)")
-    t_point = rows[1]["point_s"]
+    t_point = rows[1]["cpu_point_s"]
     print(
         f"\nscheduler round trip of an empty task (1 worker, 200 tasks): {1e3 * roundtrip:.2f} ms"
     )
-    ovh = max(roundtrip, rows[2]["overhead_per_chunk_s"])
+    ovh = max(roundtrip, rows[1]["overhead_per_chunk_s"])
     need = math.ceil(ovh / (0.05 * t_point))
     print(
-        f"overhead per chunk {1e3 * ovh:.1f} ms vs {1e3 * t_point:.0f} ms per point: "
+        f"overhead per chunk (1 worker) {1e3 * ovh:.1f} ms vs {1e3 * t_point:.0f} ms CPU "
+        "per point: "
         f"{need} point(s) per chunk keep it under 5 % "
         f"(at {args.chunk}: {100 * ovh / (args.chunk * t_point):.1f} %)"
     )

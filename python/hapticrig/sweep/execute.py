@@ -166,13 +166,14 @@ def compute_chunk(task: ChunkTask) -> dict[str, Any]:
     -------
     dict
         ``rows`` (dict of column lists, one row per (point, region)), ``compute_s``
-        (CPU-side wall time of the task [s]), ``searches`` (stiffest calls made),
-        ``worker`` (host:pid).
+        (wall time inside the task [s]), ``cpu_s`` (its process CPU time [s]),
+        ``searches`` (stiffest calls made), ``worker`` (host:pid).
     """
     from .._core import DeviceModel
     from ..analysis import stiffest
 
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     c = task.compute
     cols: dict[str, list[Any]] = {k: [] for k in COLUMNS}
     if c.validate:
@@ -256,6 +257,7 @@ def compute_chunk(task: ChunkTask) -> dict[str, Any]:
         "index": task.index,
         "rows": cols,
         "compute_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - cpu0,
         "searches": searches,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
@@ -340,7 +342,7 @@ def _write_chunk(out: Path, result: dict[str, Any]) -> None:
             arrays[name] = pa.array(values, type=pa.string())
     meta = {
         b"hapticrig.sweep": json.dumps(
-            {k: result[k] for k in ("index", "compute_s", "searches", "worker")}
+            {k: result[k] for k in ("index", "compute_s", "cpu_s", "searches", "worker")}
         ).encode()
     }
     table = pa.table(arrays).replace_schema_metadata(meta)
@@ -600,6 +602,7 @@ def run_sweep(
             "compute_wall_s": t_compute,
             "task_compute_sum_s": compute_sum,
             "task_compute_mean_s": compute_sum / len(run_meta) if run_meta else None,
+            "task_cpu_sum_s": sum(m["cpu_s"] for m in run_meta),
             # busy fraction of the workers while chunks ran; 1 - it bounds the
             # scheduling overhead from above (it also counts the tail's idle workers)
             "worker_busy_fraction": (
