@@ -545,7 +545,7 @@ def run_sweep(
                         continue
                     _write_chunk(out, res)
                     run_meta.append(
-                        {k: res[k] for k in ("index", "compute_s", "searches", "worker")}
+                        {k: res[k] for k in ("index", "compute_s", "cpu_s", "searches", "worker")}
                     )
                     if on_chunk is not None:
                         on_chunk(res)
