@@ -158,6 +158,13 @@ search = "paper"
     assert set(meta["versions"]) >= {"hapticrig", "dask", "distributed", "pyarrow"}
     _check_against_limits(capsys, [good], load_spec(spec_path))
     assert (out / "atlas" / "K_max_B1.png").stat().st_size > 0
+    # hapticrig report --sweep puts the atlas and the sweep's figures in the page
+    assert cli.main(["report", "--out", str(tmp_path / "rep"), "--sweep", str(out)]) == 0
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert "Design sweep atlas" in page and "2 design points, 2 distinct normalized" in page
+    assert "1 failed rows" in page and page.count("<img") == 1
+    assert cli.main(["report", "--out", str(tmp_path / "rep2"), "--sweep", str(tmp_path)]) == 2
+    assert "is not a sweep directory (no sweep.json)" in capsys.readouterr().err
 
 
 def test_an_output_directory_of_another_spec_is_refused(tmp_path, capsys):
