@@ -603,6 +603,11 @@ def run_sweep(
             "task_compute_sum_s": compute_sum,
             "task_compute_mean_s": compute_sum / len(run_meta) if run_meta else None,
             "task_cpu_sum_s": sum(m["cpu_s"] for m in run_meta),
+            # (workers x wall - time inside tasks) per chunk: scheduling, transfers, the
+            # client's parquet writes and the idle tail; bench_sweep.py separates them
+            "overhead_per_chunk_s": (
+                max(0.0, t_compute * n_workers - compute_sum) / len(run_meta) if run_meta else None
+            ),
             # busy fraction of the workers while chunks ran; 1 - it bounds the
             # scheduling overhead from above (it also counts the tail's idle workers)
             "worker_busy_fraction": (
