@@ -267,9 +267,10 @@ def compute_chunk(task: ChunkTask) -> dict[str, Any]:
 def _auto_chunk(n_designs: int, workers: int, validate: bool) -> int:
     """Designs per chunk: >= 4 chunks per worker, yet enough work per task.
 
-    A search takes 0.05-1 s and a Dask task costs a few ms of scheduling, so 4
-    designs per task already keep the overhead under 5 % (``bench_sweep.py``
-    measures both); chunks are capped at 64 designs (256 points validated) so an
+    A search takes 0.1-15 s of CPU (paper grid to continuous, ``bench_sweep.py``)
+    and a Dask task 10-20 ms of scheduling and transfer, so 4 designs per task keep
+    the overhead near 1 % or below; chunks are capped at 64 designs (16 when
+    validating, which adds a stability ramp per point and region) so an
     interrupted sweep loses little.
     """
     per_worker = math.ceil(n_designs / (4 * max(workers, 1)))

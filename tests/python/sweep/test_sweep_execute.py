@@ -203,3 +203,11 @@ def test_an_unreachable_scheduler_is_named_with_the_fix(tmp_path):
         run_sweep(spec, tmp_path / "o", scheduler=address, progress=False, timeout_s=2.0)
     assert f"cannot reach the Dask scheduler at '{address}'" in str(err.value)
     assert "`dask scheduler`" in str(err.value)
+
+
+def test_help_shows_examples_and_the_spec(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    assert "--scheduler tcp://HOST:8786" in text and "Rerunning with the same --out resumes" in text
+    assert "[normalized]" in text and 'search = "continuous"' in text
