@@ -620,7 +620,23 @@ def run_sweep(
         "failures": failures[:1000],
         "n_failures": len(failures),
     }
-    (out / "sweep.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    previous = []
+    if (out / "sweep.json").is_file():  # a resumed sweep keeps the record of earlier runs
+        try:
+            old = json.loads((out / "sweep.json").read_text())
+            earlier = {k: v for k, v in old.get("timings", {}).items() if k != "per_chunk"}
+            earlier.update(
+                workers=old.get("workers"),
+                scheduler=old.get("scheduler"),
+                chunks_run=old.get("chunks", {}).get("run"),
+            )
+            previous = [*old.get("previous_runs", []), earlier]
+        except (json.JSONDecodeError, AttributeError):
+            previous = []
+    summary["previous_runs"] = previous
+    tmp = out / f"sweep.json.tmp{os.getpid()}"
+    tmp.write_text(json.dumps(summary, indent=2, default=_json_default))
+    os.replace(tmp, out / "sweep.json")
     return SweepSummary(
         out=out,
         n_points=int(design.size),

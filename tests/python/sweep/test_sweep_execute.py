@@ -120,6 +120,9 @@ def test_sweep_on_a_running_dask_cluster_matches_limits_and_resumes(tmp_path, ca
         # everything done: a third run starts no task at all
         s = run_sweep(spec, part, scheduler=address, progress=False, atlas=False)
         assert (s.chunks_skipped, s.chunks_run) == (3, 0)
+        meta = json.loads((part / "sweep.json").read_text())
+        assert [r["chunks_run"] for r in meta["previous_runs"]] == [2]
+        assert meta["searches_done_total"] == 3  # every chunk's record is kept with it
 
 
 def test_local_default_cluster_records_a_failing_point_and_goes_on(tmp_path, capsys):
