@@ -264,17 +264,22 @@ def compute_chunk(task: ChunkTask) -> dict[str, Any]:
 
 
 # -- plan -------------------------------------------------------------------------------
-def _auto_chunk(n_designs: int, workers: int, validate: bool) -> int:
+def _auto_chunk(n_designs: int, workers: int, compute: ComputeSettings) -> int:
     """Designs per chunk: >= 4 chunks per worker, yet enough work per task.
 
     A search takes 0.1-15 s of CPU (paper grid to continuous, ``bench_sweep.py``)
-    and a Dask task 10-20 ms of scheduling and transfer, so 4 designs per task keep
-    the overhead near 1 % or below; chunks are capped at 64 designs (16 when
+    and a Dask task 10-20 ms of scheduling and transfer, so even one design per
+    task keeps the overhead near 1 % or below; chunks are capped at about a
+    minute of work (64 designs on the paper grid, 8 continuous, 16 when
     validating, which adds a stability ramp per point and region) so an
     interrupted sweep loses little.
     """
     per_worker = math.ceil(n_designs / (4 * max(workers, 1)))
-    return int(min(max(per_worker, min(4, n_designs)), 16 if validate else 64))
+    if compute.validate:
+        cap = 16
+    else:
+        cap = 64 if compute.search == "paper" else 8
+    return int(min(max(per_worker, min(4, n_designs)), cap))
 
 
 def chunk_plan(
@@ -418,7 +423,7 @@ def _plan_state(out: Path, spec: SweepSpec, workers_hint: int, n_designs: int) -
                 f"this one {digest}); use another --out, or delete '{out}' to start over"
             )
         return plan
-    cd = spec.compute.chunk_designs or _auto_chunk(n_designs, workers_hint, spec.compute.validate)
+    cd = spec.compute.chunk_designs or _auto_chunk(n_designs, workers_hint, spec.compute)
     plan = {"spec_sha256": digest, "chunk_designs": int(cd)}
     plan_path.write_text(json.dumps(plan, indent=2))
     return plan

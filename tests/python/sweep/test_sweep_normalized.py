@@ -112,3 +112,16 @@ def test_normalized_axes_are_searched_once_per_design_and_rescaled():
         K_direct = direct[0] * p["m"] / p["T"] ** 2
         assert math.isclose(rows["K_max"][i], K_direct, rel_tol=1e-9)
         assert rows["binding"][i] == direct[4] and rows["n"][i] == direct[3]
+
+
+def test_default_chunks_give_each_worker_work_and_stay_short():
+    """Without chunk_designs, a sweep is cut into >= 4 chunks per worker when it has
+    the designs for it, and a chunk holds at most about a minute of searches."""
+    from hapticrig.sweep.execute import _auto_chunk
+
+    paper = ComputeSettings(search="paper")
+    assert _auto_chunk(540, 2, paper) == 64  # capped: 64 x ~0.4 s
+    assert _auto_chunk(540, 2, ComputeSettings()) == 8  # continuous: 8 x ~12 s
+    assert _auto_chunk(540, 2, paper._replace(validate=True)) == 16
+    assert _auto_chunk(80, 2, paper) == 10  # 8 chunks for 2 workers
+    assert _auto_chunk(3, 2, paper) == 3
