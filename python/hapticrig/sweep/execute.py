@@ -452,7 +452,7 @@ def _open_client(scheduler: str | None, workers: int | None, timeout_s: float):
         threads_per_worker=1,
         processes=True,
         dashboard_address=None,
-        silence_logs=logging.WARNING,
+        silence_logs=logging.ERROR,
     )
     return Client(cluster), cluster
 
