@@ -95,6 +95,11 @@ def _fixed_index(good: np.ndarray, axis: int) -> int:
 def _scale(ax: Any, which: str, axis: Axis) -> None:
     if axis.log:
         (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+        return
+    from matplotlib.ticker import MaxNLocator
+
+    (ax.xaxis if which == "x" else ax.yaxis).set_major_locator(MaxNLocator(6))
+    ax.ticklabel_format(axis=which, style="sci", scilimits=(-2, 3))
 
 
 def plot_atlas(
