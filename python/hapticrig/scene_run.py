@@ -29,7 +29,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from .analysis.accuracy import effective_impedance
-from .analysis.control_law import lti_q, spring_damper_q
+from .analysis.transfer_function import lti_q, spring_damper_q
 from .analysis.passivity import sampled_data_passive
 from .analysis.plant import HumanImpedance
 from .analysis.quantization import (

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hapticrig.analysis.control_law import lti_q, spring_damper_q
+from hapticrig.analysis.transfer_function import lti_q, spring_damper_q
 from hapticrig.control import ControlLaw, LtiLaw, SpringDamperLaw, VirtualWall
 
 

@@ -21,7 +21,7 @@ from .boundaries import (
     plot_region_envelope,
     region_envelope,
 )
-from .control_law import LTIQ, SpringDamperQ, lti_q, spring_damper_q
+from .transfer_function import LTIQ, SpringDamperQ, lti_q, spring_damper_q
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
 from .passivity import (
     PassivityResult,

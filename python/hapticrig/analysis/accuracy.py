@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as v
-from .control_law import spring_damper_q
+from .transfer_function import spring_damper_q
 
 __all__ = ["EffectiveImpedance", "effective_impedance"]
 

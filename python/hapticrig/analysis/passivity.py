@@ -25,7 +25,7 @@ import numpy as np
 from scipy import optimize
 
 from . import _validate as v
-from .control_law import LTIQ, SpringDamperQ, spring_damper_q
+from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
 
 __all__ = [
     "PassivityResult",

@@ -25,7 +25,7 @@ import numpy as np
 from scipy import linalg
 
 from . import _validate as v
-from .control_law import LTIQ, SpringDamperQ, spring_damper_q
+from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
 
 __all__ = [
     "BAF_CONVENTIONS",

@@ -19,7 +19,7 @@ import math
 from typing import Any, NamedTuple
 
 from . import _validate as v
-from .control_law import spring_damper_q
+from .transfer_function import spring_damper_q
 from .passivity import DEFAULT_N_THETA, passivity_k_interval, sampled_data_passive
 from .quantization import BAF_CONVENTIONS, baf_factor
 from .stability import uncoupled_k_max, uncoupled_stability

@@ -31,7 +31,7 @@ import numpy as np
 from scipy import optimize
 
 from . import _validate as v
-from .control_law import spring_damper_q
+from .transfer_function import spring_damper_q
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid, passivity_function
 from .quantization import baf_factor

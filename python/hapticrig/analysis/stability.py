@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as v
-from .control_law import LTIQ, spring_damper_q
+from .transfer_function import LTIQ, spring_damper_q
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
 from .plant import DiscretePlant, HumanImpedance, zoh_plant
 

@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import linalg, signal
 
-from ..analysis.control_law import spring_damper_q
+from ..analysis.transfer_function import spring_damper_q
 from ..analysis.quantization import coulomb_equivalent_damping
 from ..analysis.stability import uncoupled_k_max
 
