@@ -16,13 +16,18 @@ intersection region is a finite union of K-intervals, computed exactly here.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
 
 from . import _validate as v
 from .transfer_function import spring_damper_q
 from .passivity import DEFAULT_N_THETA, passivity_k_interval, sampled_data_passive
 from .quantization import BAF_CONVENTIONS, baf_factor
 from .stability import uncoupled_k_max, uncoupled_stability
+
+if TYPE_CHECKING:
+    from .batch import ClassificationArrays
 
 __all__ = [
     "REGION_NAMES",
@@ -100,7 +105,7 @@ def classify(
     *,
     baf_convention: str = "abs",
     n_theta: int = DEFAULT_N_THETA,
-) -> Classification:
+) -> Classification | ClassificationArrays:
     """Classify (K [N/m], B [Ns/m], f0 [Hz], n) for a device model.
 
     Parameters
@@ -116,7 +121,20 @@ def classify(
         Reading of Inequalities (52)/(53); see :mod:`hapticrig.analysis.quantization`.
     n_theta : int
         Frequency grid of the passivity supremum (refined around maxima).
+
+    Returns
+    -------
+    Classification
+        For scalar arguments. When any of K, B, f0, n is an array, the
+        configurations are classified together by
+        :func:`hapticrig.analysis.batch.classify_many` and a
+        :class:`~hapticrig.analysis.batch.ClassificationArrays` is returned.
     """
+    if any(np.ndim(x) > 0 for x in (K, B, f0, n)):
+        from .batch import classify_many
+
+        nt = None if n_theta == DEFAULT_N_THETA else n_theta
+        return classify_many(model, K, B, f0, n, baf_convention=baf_convention, n_theta=nt)
     _m, b, c, delta, T, k = v.model_params(model)
     q = spring_damper_q(K, B, f0, n, k, T)
     frac, use_abs = baf_factor(baf_convention)

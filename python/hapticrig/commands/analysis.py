@@ -189,14 +189,17 @@ def _num(row: dict[str, Any], key: str, where: str) -> float | None:
 
 
 def _classify_batch(args: argparse.Namespace, base: DeviceModel) -> int:
-    from ..analysis import classify
+    import numpy as np
+
+    from ..analysis.batch import classify_many
 
     rows = _rows(args.batch)
     unknown = sorted({k for r in rows for k in r} - set(_BATCH_FIELDS))
     if unknown:
         raise ValueError(f"{args.batch}: unknown fields {unknown}; expected {list(_BATCH_FIELDS)}")
     models: dict[tuple, DeviceModel] = {}
-    out = sys.stdout
+    groups: dict[tuple, list[int]] = {}
+    parsed: list[tuple[dict[str, float], float, float, float | None, int]] = []
     for i, row in enumerate(rows, 1):
         where = f"{args.batch}: row {i}"
         dev = {}
@@ -214,15 +217,27 @@ def _classify_batch(args: argparse.Namespace, base: DeviceModel) -> int:
             raise ValueError(f"{where}: field 'K' (virtual stiffness, N/m) is required")
         B = _num(row, "B", where) or 0.0
         nval = _num(row, "n", where)
-        f0, n = _filter_args(_num(row, "f0", where), None if nval is None else int(nval))
         if nval is not None and nval != int(nval):
             raise ValueError(f"{where}: filter order n must be an integer, got {nval}")
-        try:
-            res = classify(models[key], K, B, f0, n, baf_convention=args.baf_convention)
-        except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from None
-        rec = {**dev, "K": K, "B": B, "f0": f0, "n": n, **res.to_dict()}
-        out.write(json.dumps(rec) + "\n")
+        f0, n = _filter_args(_num(row, "f0", where), None if nval is None else int(nval))
+        groups.setdefault(key, []).append(i - 1)
+        parsed.append((dev, K, B, f0, n))
+    records: list[str | None] = [None] * len(rows)
+    for key, members in groups.items():
+        Ks = np.array([parsed[j][1] for j in members])
+        Bs = np.array([parsed[j][2] for j in members])
+        fs = np.array([np.nan if parsed[j][3] is None else parsed[j][3] for j in members])
+        ns = np.array([parsed[j][4] for j in members])
+        labels = [f"{args.batch}: row {j + 1}" for j in members]
+        res = classify_many(
+            models[key], Ks, Bs, fs, ns, baf_convention=args.baf_convention, labels=labels
+        )
+        for r, j in enumerate(members):
+            dev, K, B, f0, n = parsed[j]
+            records[j] = json.dumps({**dev, "K": K, "B": B, "f0": f0, "n": n, **res.row(r)})
+    out = sys.stdout
+    for rec in records:
+        out.write(f"{rec}\n")
     return 0
 
 

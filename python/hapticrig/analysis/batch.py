@@ -1,0 +1,646 @@
+"""Vectorized classification: many spring-damper configurations of one device at once.
+
+:func:`classify_many` gives, for arrays of (K, B, f0, n), the same answers as
+:func:`hapticrig.analysis.classify` applied one configuration at a time (that
+per-configuration path stays the reference), computed in batches across
+configurations:
+
+* uncoupled stability (21): the bilinear-domain polynomials P~ = P1 + B P2 and R~
+  of :mod:`hapticrig.analysis.stability` are built for all rows at once with the
+  same factor order and balancing; the crossing polynomial's roots come from the
+  same companion matrices ``numpy.roots`` builds (batched LAPACK calls), each
+  crossing is polished by the same secant steps, and the "stable at this K"
+  decisions use a batched Routh-Hurwitz array; a row whose Routh array has a
+  pivot too close to zero to trust is decided by the companion eigenvalues
+  instead, exactly as the reference does;
+* sampled-data passivity (13): Pi(theta) = (T/2) K sin((k+1/2) theta)/sin(theta/2)
+  - B Re{e^{-j(k+1) theta} H(e^{j theta})^n}, the same function as
+  :func:`~hapticrig.analysis.passivity.passivity_function` written without the
+  cancelling factor, on a coarser frequency grid (uniform plus logarithmic near
+  theta = 0) whose largest local maxima are refined by golden-section search;
+* ||Q||_l1 and Q(-1) (44, 52, 53) are closed forms evaluated on arrays.
+
+A row the batch cannot decide with confidence (a degenerate polynomial, a
+boundary that fails its root check, a degree above ``MAX_BATCH_DEGREE``) is
+handed to the per-configuration path, which answers it or raises
+:class:`~hapticrig.analysis.errors.BoundaryPrecisionError`; that error is
+re-raised naming the row, so no batch row is silently wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from . import _validate as v
+from .errors import BoundaryPrecisionError
+from .plant import zoh_plant
+from .quantization import baf_factor
+
+__all__ = ["ClassificationArrays", "classify_many"]
+
+#: Rows whose characteristic polynomial has a higher degree go to the scalar path.
+MAX_BATCH_DEGREE = 24
+#: Rows per vectorized chunk (bounds the memory of the frequency grids).
+CHUNK_ROWS = 4096
+#: A Routh pivot below this fraction of its row's scale is not trusted.
+ROUTH_REL = 1e-9
+_GOLDEN_STEPS = 40
+_N_CANDIDATES = 4
+
+
+class ClassificationArrays(NamedTuple):
+    """:class:`~hapticrig.analysis.Classification` with one array entry per configuration.
+
+    The fields and their units are those of ``Classification``; ``stability_region``
+    is an array of "A"/"B"/"C" strings and ``quantization_region`` of ints 1-4.
+    ``fallback`` marks the rows answered by the per-configuration path.
+    """
+
+    sampled_data_passive: np.ndarray
+    uncoupled_stable: np.ndarray
+    quantization_error_passive: np.ndarray
+    no_malicious_limit_cycles: np.ndarray
+    no_uncoupled_limit_cycles: np.ndarray
+    stability_region: np.ndarray
+    quantization_region: np.ndarray
+    gain_margin: np.ndarray
+    l1_norm: np.ndarray
+    baf_sum: np.ndarray
+    w_star: np.ndarray
+    k_max_uncoupled: np.ndarray
+    passivity_required_damping: np.ndarray
+    baf_convention: str
+    fallback: np.ndarray
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return int(self.l1_norm.size)
+
+    def row(self, i: int) -> dict[str, Any]:
+        """Row ``i`` as the JSON-ready dict of ``Classification.to_dict`` (non-finite -> None)."""
+        out: dict[str, Any] = {}
+        for key in _FIELDS:
+            val = getattr(self, key)
+            if key == "baf_convention":
+                out[key] = val
+                continue
+            x = val[i]
+            if isinstance(x, np.bool_):
+                x = bool(x)
+            elif isinstance(x, np.integer):
+                x = int(x)
+            elif isinstance(x, np.floating):
+                x = float(x)
+                x = x if math.isfinite(x) else None
+            elif isinstance(x, np.str_):
+                x = str(x)
+            out[key] = x
+        return out
+
+
+_FIELDS = (
+    "sampled_data_passive",
+    "uncoupled_stable",
+    "quantization_error_passive",
+    "no_malicious_limit_cycles",
+    "no_uncoupled_limit_cycles",
+    "stability_region",
+    "quantization_region",
+    "gain_margin",
+    "l1_norm",
+    "baf_sum",
+    "w_star",
+    "k_max_uncoupled",
+    "passivity_required_damping",
+    "baf_convention",
+)
+
+
+# -- inputs -----------------------------------------------------------------------------------
+def _inputs(K, B, f0, n, where) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Broadcast and validate; errors name the first offending row and the fix."""
+    Ka = np.asarray(K, dtype=float)
+    Ba = np.asarray(B, dtype=float)
+    na_raw = np.asarray(n)
+    f0a = np.asarray(np.where(np.equal(f0, None), np.nan, f0), dtype=float)
+    try:
+        Ka, Ba, f0a, na_raw = np.broadcast_arrays(Ka, Ba, f0a, na_raw)
+    except ValueError:
+        raise ValueError(
+            f"K, B, f0 and n must have one shape or broadcast to one, got shapes "
+            f"{np.shape(K)}, {np.shape(B)}, {np.shape(f0)}, {np.shape(n)}"
+        ) from None
+    Ka, Ba, f0a = (np.ravel(x).astype(float) for x in (Ka, Ba, f0a))
+    nf = np.ravel(na_raw).astype(float)
+    for arr, name, unit in ((Ka, "virtual stiffness K", "N/m"), (Ba, "virtual damping B", "Ns/m")):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"{where(i)}: {name} must be a finite number, got {arr[i]} {unit}")
+    badn = np.flatnonzero(~np.isfinite(nf) | (nf != np.round(nf)) | (nf < 0))
+    if badn.size:
+        i = int(badn[0])
+        raise ValueError(
+            f"{where(i)}: filter order n must be an integer >= 0 (0 = no filter), got {nf[i]!r}"
+        )
+    na = nf.astype(int)
+    need = (na > 0) & ~np.isfinite(f0a)
+    if np.any(need):
+        i = int(np.flatnonzero(need)[0])
+        raise ValueError(
+            f"{where(i)}: cut-off frequency f0 is required for filter order n = {na[i]}; "
+            "give f0 in Hz, or n = 0 for no filter"
+        )
+    badf = (na > 0) & ~(f0a > 0)
+    if np.any(badf):
+        i = int(np.flatnonzero(badf)[0])
+        raise ValueError(
+            f"{where(i)}: cut-off frequency f0 must be positive, got {f0a[i]} Hz "
+            "(use n = 0 for no filter)"
+        )
+    f0a = np.where(na > 0, f0a, np.nan)
+    return Ka, Ba, f0a, na
+
+
+# -- the bilinear-domain loop polynomials, all rows of one (device, n) ------------------------
+def _scaled(d: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    return -d / T, 1.0 + d / 2.0
+
+
+def _unscaled(d, T: float) -> tuple[Any, Any]:
+    return -d, T * (2.0 + d) / 2.0
+
+
+def _bprod(factors: list[tuple[Any, Any]], s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched :func:`stability._balanced_prod`: rows (M, len+1) ascending, log-scales (M,)."""
+    M = s0.size
+    out = np.zeros((M, len(factors) + 1), dtype=complex)
+    out[:, 0] = 1.0
+    log_scale = np.zeros(M)
+    for i, (f0, f1) in enumerate(factors):
+        g0 = np.broadcast_to(np.asarray(f0, dtype=complex), (M,))
+        g1 = np.asarray(f1, dtype=complex) * s0
+        nrm = np.maximum(np.abs(g0), np.abs(g1))
+        log_scale += np.log(nrm)
+        g0, g1 = g0 / nrm, g1 / nrm
+        prev = out[:, : i + 1].copy()
+        out[:, : i + 1] = prev * g0[:, None]
+        out[:, 1 : i + 2] += prev * g1[:, None]
+    return out, log_scale
+
+
+class _BatchLoop:
+    """P~, R~ and the crossing function F(theta) for rows sharing a device and a filter order."""
+
+    def __init__(self, plant, B: np.ndarray, oma: np.ndarray, n: int, k: int, T: float) -> None:
+        e = 1 if n == 0 else 0
+        M = B.size
+        self.plant, self.B, self.oma, self.n, self.k, self.T = plant, B, oma, n, k, T
+        da = -oma
+        dz = plant.zero_offset
+        t1 = [_scaled(np.full(M, d), T) for d in plant.pole_offsets]
+        t1 += [_scaled(da, T)] * n + [_unscaled(-1.0, T)] * (k + e)
+        t2 = [_unscaled(dz, T), _scaled(np.zeros(M), T)]
+        t2 += [_unscaled(-1.0, T)] * (n - 1 + e) + [(1.0, -T / 2.0)] * (k + 1)
+        r = [_unscaled(dz, T)] + [_scaled(da, T)] * n
+        r += [_unscaled(-1.0, T)] * e + [(1.0, -T / 2.0)] * (k + 1)
+        logs = np.zeros(M)
+        count = np.zeros(M)
+        for f0, f1 in t1:
+            f0b = np.broadcast_to(np.asarray(f0, dtype=complex), (M,))
+            f1b = np.broadcast_to(np.asarray(f1, dtype=complex), (M,))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                mag = np.where(f1b != 0, np.abs(f0b / np.where(f1b != 0, f1b, 1.0)), np.inf)
+            use = np.isfinite(mag) & (mag > 0)
+            logs += np.where(use, np.log(np.where(use, mag, 1.0)), 0.0)
+            count += use
+        self.s0 = np.where(count > 0, np.exp(logs / np.maximum(count, 1)), 1.0 / T)
+        p1, l1 = _bprod(t1, self.s0)
+        p2, l2 = _bprod(t2, self.s0)
+        pr, lr = _bprod(r, self.s0)
+        c2_unit = (plant.b1 / T**2) * (oma / T) ** n
+        cr = plant.b1 / T**2
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            s2 = c2_unit * np.exp(l2 - l1)
+            sr = cr * np.exp(lr - l1)
+            self.P = np.real(p1) + B[:, None] * np.real(s2[:, None] * p2)
+            self.R = np.real(sr[:, None] * pr)
+        self.bad = ~(np.all(np.isfinite(self.P), axis=1) & np.all(np.isfinite(self.R), axis=1))
+        self.bad |= ~(np.isfinite(s2) & np.isfinite(sr))
+        self.N = self.P.shape[1] - 1
+
+    def F(self, theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """K at which z = e^{j theta} is a closed-loop pole (see stability._Loop.F)."""
+        W = np.expm1(1j * theta)
+        zk = np.exp(1j * self.k * theta)
+        z = 1.0 + W
+        dmp = W / (self.T * z)
+        if self.n:
+            oma = self.oma[rows]
+            dmp = dmp * (oma * z / (W + oma)) ** self.n
+        damper = np.exp(-1j * self.k * theta) * (self.B[rows] * dmp) * zk
+        return -(zk * self.plant.inverse_at_offset(W) + damper)
+
+
+def _companion_roots(desc: np.ndarray) -> np.ndarray:
+    """Roots of each row (descending coefficients, non-zero first and last), as numpy.roots."""
+    M, L = desc.shape
+    d = L - 1
+    if d < 1:
+        return np.zeros((M, 0), dtype=complex)
+    A = np.zeros((M, d, d), dtype=desc.dtype)
+    A[:, 0, :] = -desc[:, 1:] / desc[:, :1]
+    if d > 1:
+        idx = np.arange(d - 1)
+        A[:, idx + 1, idx] = 1.0
+    return np.linalg.eigvals(A)
+
+
+def _routh(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hurwitz test of each row of ascending real coefficients: (stable, trusted).
+
+    All roots in Re s < 0 iff the first column of the Routh array has one sign;
+    a pivot smaller than ``ROUTH_REL`` times its row's largest entry is not trusted.
+    """
+    desc = c[:, ::-1]
+    M, L = desc.shape
+    r0 = desc[:, 0::2].copy()
+    r1 = desc[:, 1::2].copy()
+    w = r0.shape[1]
+    if r1.shape[1] < w:
+        r1 = np.concatenate([r1, np.zeros((M, w - r1.shape[1]))], axis=1)
+    sign = np.sign(r0[:, 0])
+    trusted = r0[:, 0] != 0
+    stable = np.ones(M, dtype=bool)
+    for _ in range(L - 1):
+        piv = r1[:, 0]
+        scale = np.max(np.abs(r1), axis=1)
+        ok = np.abs(piv) > ROUTH_REL * np.maximum(scale, np.max(np.abs(r0), axis=1) * 1e-300)
+        trusted &= ok & (scale > 0)
+        stable &= np.sign(piv) == sign
+        safe = np.where(piv != 0, piv, 1.0)
+        nxt = np.zeros_like(r0)
+        nxt[:, :-1] = r0[:, 1:] - (r0[:, :1] / safe[:, None]) * r1[:, 1:]
+        r0, r1 = r1, nxt
+    return stable, trusted
+
+
+def _stable(loop: _BatchLoop, rows: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Loop stable at K for each of ``rows``: (stable, decided); undecided rows need the scalar path."""
+    c = loop.P[rows] + K[:, None] * loop.R[rows]
+    decided = (c[:, -1] != 0) & (c[:, 0] != 0) & np.all(np.isfinite(c), axis=1)
+    st, trusted = _routh(np.where(decided[:, None], c, 1.0))
+    eig = decided & ~trusted
+    if np.any(eig):
+        idx = np.flatnonzero(eig)
+        s = _companion_roots(c[idx, ::-1])
+        st[idx] = np.max(s.real, axis=1) < 0.0
+    return st & decided, decided
+
+
+def _polish(loop: _BatchLoop, theta: np.ndarray, rows: np.ndarray, steps: int) -> np.ndarray:
+    """The secant refinement of stability._Loop._polish, row by row in parallel."""
+    th0 = theta.copy()
+    act = (th0 > 0.0) & (th0 < math.pi)
+    x0, x1 = th0.copy(), th0 * (1.0 + 1e-7)
+    f0 = loop.F(x0, rows).imag
+    f1 = loop.F(x1, rows).imag
+    for _ in range(steps):
+        act &= f1 != f0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x2 = x1 - f1 * (x1 - x0) / np.where(act, f1 - f0, 1.0)
+        act &= (x2 > 0.0) & (x2 < math.pi) & ~(np.abs(x2 - th0) > 0.05 * th0 + 1e-12)
+        if not np.any(act):
+            break
+        x0 = np.where(act, x1, x0)
+        f0 = np.where(act, f1, f0)
+        x1 = np.where(act, x2, x1)
+        f1 = np.where(act, loop.F(x1, rows).imag, f1)
+    valid = (th0 > 0.0) & (th0 < math.pi)
+    better = np.abs(f1) <= np.abs(loop.F(th0, rows).imag)
+    return np.where(valid & better, x1, th0)
+
+
+def _k_max(loop: _BatchLoop, K: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(k_max, theta*, stable at K, decided) per row, as stability._k_max_of + _verify."""
+    M = K.size
+    P, R = loop.P, loop.R
+    allrows = np.arange(M)
+    decided = ~loop.bad
+    cands: list[np.ndarray] = []
+    thetas: list[np.ndarray] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cands.append(np.where(R[:, 0] != 0, -P[:, 0] / R[:, 0], np.nan))
+        thetas.append(np.zeros(M))
+        cands.append(np.where(R[:, -1] != 0, -P[:, -1] / R[:, -1], np.nan))
+        thetas.append(np.full(M, math.pi))
+    n1 = P.shape[1]
+    sgn_e = (-1.0) ** np.arange((n1 + 1) // 2)
+    sgn_o = (-1.0) ** np.arange(n1 // 2)
+    Pe, Po = P[:, 0::2] * sgn_e, P[:, 1::2] * sgn_o
+    Re, Ro = R[:, 0::2] * sgn_e, R[:, 1::2] * sgn_o
+    a = np.zeros((M, Po.shape[1] + Re.shape[1] - 1))
+    for i in range(Po.shape[1]):
+        a[:, i : i + Re.shape[1]] += Po[:, i : i + 1] * Re
+    b = np.zeros((M, Pe.shape[1] + Ro.shape[1] - 1))
+    for i in range(Pe.shape[1]):
+        b[:, i : i + Ro.shape[1]] += Pe[:, i : i + 1] * Ro
+    w = max(a.shape[1], b.shape[1])
+    S = np.zeros((M, w))
+    S[:, : a.shape[1]] += a
+    S[:, : b.shape[1]] -= b
+    # numpy.polynomial.polysub trims trailing zeros and stability.crossings drops the
+    # lambda = 0 roots; rows where either happens are rare and go to the scalar path.
+    ok = (S[:, 0] != 0) & (S[:, -1] != 0) & np.all(np.isfinite(S), axis=1)
+    decided &= ok
+    if w > 1:
+        lam = _companion_roots(np.where(ok[:, None], S, 1.0)[:, ::-1])
+        real = (lam.real > 0) & (np.abs(lam.imag) <= 1e-6 * np.abs(lam)) & ok[:, None]
+        for jcol in range(lam.shape[1]):
+            rows = np.flatnonzero(real[:, jcol])
+            kc = np.full(M, np.nan)
+            tc = np.full(M, np.nan)
+            if rows.size:
+                L = lam[rows, jcol].real
+                th = 2.0 * np.arctan(np.sqrt(L) * loop.s0[rows] * loop.T / 2.0)
+                th = _polish(loop, th, rows, 3)
+                Fv = loop.F(th, rows)
+                good = np.abs(Fv.imag) <= 1e-6 * np.abs(Fv) + 1e-300
+                kc[rows] = np.where(good, Fv.real, np.nan)
+                tc[rows] = th
+            cands.append(kc)
+            thetas.append(tc)
+    C = np.stack(cands, axis=1)
+    TH = np.stack(thetas, axis=1)
+    C = np.where((C > 0) & np.isfinite(C), C, np.inf)
+    # sort by K (stable sort keeps the reference's first-found theta for equal K)
+    order = np.argsort(C, axis=1, kind="stable")
+    C = np.take_along_axis(C, order, axis=1)
+    TH = np.take_along_axis(TH, order, axis=1)
+    # de-duplicate K within 1e-12 relative (the first of a run is kept)
+    keep = np.ones(C.shape, dtype=bool)
+    last = C[:, 0].copy()
+    for j in range(1, C.shape[1]):
+        with np.errstate(invalid="ignore"):
+            dup = np.isfinite(C[:, j]) & (np.abs(C[:, j] - last) <= 1e-12 * C[:, j])
+        keep[:, j] = ~dup
+        last = np.where(dup, last, C[:, j])
+    C = np.where(keep, C, np.inf)
+    order = np.argsort(C, axis=1, kind="stable")
+    C = np.take_along_axis(C, order, axis=1)
+    TH = np.take_along_axis(TH, order, axis=1)
+    # first stable interval from K = 0+: walk the edges 0, k1, k2, ..., inf
+    k_max = np.zeros(M)
+    theta = np.full(M, np.nan)
+    going = decided.copy()
+    lo = np.zeros(M)
+    for j in range(C.shape[1] + 1):
+        if not np.any(going):
+            break
+        hi = C[:, j] if j < C.shape[1] else np.full(M, np.inf)
+        mid = np.where(np.isinf(hi), np.where(lo == 0.0, 1.0, 2.0 * lo), 0.5 * (lo + hi))
+        rows = np.flatnonzero(going)
+        st, dec = _stable(loop, rows, mid[rows])
+        decided[rows[~dec]] = False
+        stop = rows[~st | ~dec]
+        adv = rows[st & dec]
+        going[stop] = False
+        k_max[adv] = hi[adv]
+        theta[adv] = TH[adv, j] if j < C.shape[1] else np.nan
+        if j < C.shape[1]:
+            fin = np.isinf(hi[adv])
+            going[adv[fin]] = False
+            theta[adv[fin]] = np.nan
+        else:
+            going[adv] = False
+        lo = np.where(going, hi, lo)
+    theta = np.where(np.isfinite(k_max) & (k_max > 0), theta, np.nan)
+    # the reference verifies K_max by root checks at K_max (1 -/+ 1e-6); a row that
+    # fails goes to the scalar path (which warns or raises exactly as it would)
+    chk = np.flatnonzero(decided & np.isfinite(k_max) & (k_max > 0))
+    if chk.size:
+        s_lo, d_lo = _stable(loop, chk, k_max[chk] * (1 - 1e-6))
+        s_hi, d_hi = _stable(loop, chk, k_max[chk] * (1 + 1e-6))
+        decided[chk[~(d_lo & d_hi & s_lo & ~s_hi)]] = False
+    st, dec = _stable(loop, allrows, K)
+    decided &= dec
+    return k_max, theta, st, decided
+
+
+# -- passivity (13) ---------------------------------------------------------------------------
+def _pi(K, B, a_omt, n, k, T, theta):
+    """Pi(theta) [Ns/m] for rows (broadcast (M, 1) against theta (M, G) or (G,))."""
+    th = np.asarray(theta)
+    half = 0.5 * th
+    s = np.sin(half)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dk = np.where(th == 0.0, 2.0 * k + 1.0, np.sin((k + 0.5) * th) / np.where(s == 0, 1.0, s))
+    spring = 0.5 * T * K * dk
+    if n == 0:
+        hn = 1.0 + 0j
+    else:
+        a, oma = a_omt
+        hn = (oma / (1.0 - a * np.exp(-1j * th))) ** n
+    damper = B * np.real(np.exp(-1j * (k + 1) * th) * hn)
+    return spring - damper
+
+
+def _passivity_sup(K, B, a, oma, n, k, T) -> np.ndarray:
+    """sup_theta Pi(theta) per row: grid maxima refined by golden-section search."""
+    M = K.size
+    G1 = 96 + 12 * (k + n)
+    grid = np.unique(np.concatenate([np.linspace(0.0, math.pi, G1), np.geomspace(1e-6, 0.1, 48)]))
+    Kc, Bc, ac, omac = K[:, None], B[:, None], a[:, None], oma[:, None]
+    vals = _pi(Kc, Bc, (ac, omac), n, k, T, grid[None, :])
+    best = np.max(vals, axis=1)
+    G = grid.size
+    left = np.concatenate([np.full((M, 1), -np.inf), vals[:, :-1]], axis=1)
+    right = np.concatenate([vals[:, 1:], np.full((M, 1), -np.inf)], axis=1)
+    peak = (vals >= left) & (vals >= right)
+    score = np.where(peak, vals, -np.inf)
+    C = min(_N_CANDIDATES, G)
+    idx = np.argpartition(-score, C - 1, axis=1)[:, :C]
+    valid = np.isfinite(np.take_along_axis(score, idx, axis=1))
+    lo = grid[np.maximum(idx - 1, 0)]
+    hi = grid[np.minimum(idx + 1, G - 1)]
+    # golden-section maximization in each bracket, all rows and candidates together
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    x1 = hi - gr * (hi - lo)
+    x2 = lo + gr * (hi - lo)
+    f1 = _pi(Kc, Bc, (ac, omac), n, k, T, x1)
+    f2 = _pi(Kc, Bc, (ac, omac), n, k, T, x2)
+    for _ in range(_GOLDEN_STEPS):
+        up = f1 < f2
+        lo = np.where(up, x1, lo)
+        hi = np.where(up, hi, x2)
+        nx1 = np.where(up, x2, hi - gr * (hi - lo))
+        nx2 = np.where(up, lo + gr * (hi - lo), x1)
+        fn = _pi(Kc, Bc, (ac, omac), n, k, T, np.where(up, nx2, nx1))
+        f1, f2 = np.where(up, f2, fn), np.where(up, fn, f1)
+        x1, x2 = nx1, nx2
+    ref = np.where(valid, np.maximum(f1, f2), -np.inf)
+    return np.maximum(best, np.max(ref, axis=1))
+
+
+# -- l1 norm and back-and-forth sum -----------------------------------------------------------
+def _negbin_max(n: int, a: np.ndarray, oma: np.ndarray) -> np.ndarray:
+    """max_j (1-a)^n C(j+n-1, n-1) a^j per row (see transfer_function._negbin_max)."""
+    if n == 1:
+        return oma**n
+    out = np.zeros(a.size)
+    zero = a == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mode = (n - 1) * a / oma
+        la = np.log(np.where(zero, 1.0, a))
+        l1a = np.log(oma)
+        lgn = math.lgamma(n)
+        for d in (-1, 0, 1, 2):
+            j = np.maximum(0.0, np.floor(mode) + d)
+            # lgamma(j + n) - lgamma(j + 1) = log((j + 1) ... (j + n - 1))
+            lp = np.zeros(a.size)
+            for i in range(1, n):
+                lp += np.log(j + i)
+            lh = n * l1a + lp - lgn + j * la
+            out = np.maximum(out, np.exp(lh))
+    return np.where(zero, oma**n, out)
+
+
+# -- the public entry -------------------------------------------------------------------------
+def classify_many(
+    model,
+    K,
+    B,
+    f0,
+    n,
+    *,
+    baf_convention: str = "abs",
+    n_theta: int | None = None,
+    labels: Sequence[str] | None = None,
+) -> ClassificationArrays:
+    """Classify arrays of configurations (K [N/m], B [Ns/m], f0 [Hz], n) for one device.
+
+    Parameters
+    ----------
+    model : hapticrig.DeviceModel
+    K, B : array_like
+        Virtual stiffness [N/m] and damping [Ns/m], broadcast together with f0, n.
+    f0 : array_like
+        Cut-off [Hz]; NaN or None (or n = 0) means no filter.
+    n : array_like of int
+        Filter order (0 = none).
+    baf_convention : {"abs", "table1", "printed"}
+    n_theta : int, optional
+        Frequency grid of the per-configuration fallback (its default otherwise).
+    labels : sequence of str, optional
+        How error messages name each row (default "row i", counted from 0).
+
+    Returns
+    -------
+    ClassificationArrays
+        Flattened, one entry per configuration.
+
+    Raises
+    ------
+    ValueError
+        A bad input, naming its row.
+    BoundaryPrecisionError
+        A row that double precision cannot resolve, naming the row.
+    """
+    from .regions import classify
+
+    _m, b, c, delta, T, k = v.model_params(model)
+    frac, use_abs = baf_factor(baf_convention)
+
+    def where(i: int) -> str:
+        return f"row {i}" if labels is None else labels[i]
+
+    Ka, Ba, f0a, na = _inputs(K, B, f0, n, where)
+    M = Ka.size
+    plant = zoh_plant(model.m, model.b, T)
+    a = np.zeros(M)
+    oma = np.ones(M)
+    filt = na > 0
+    x = 2.0 * math.pi * f0a[filt] * T
+    a[filt] = np.exp(-x)
+    oma[filt] = -np.expm1(-x)
+
+    stable = np.zeros(M, dtype=bool)
+    k_max = np.zeros(M)
+    theta = np.full(M, np.nan)
+    need = np.zeros(M)
+    l1 = np.zeros(M)
+    dbaf = np.zeros(M)
+    fallback = np.zeros(M, dtype=bool)
+    for nn in np.unique(na):
+        nn = int(nn)
+        degree = 2 + nn + k + (1 if nn == 0 else 0)
+        idx_n = np.flatnonzero(na == nn)
+        if degree > MAX_BATCH_DEGREE:
+            fallback[idx_n] = True
+            continue
+        for start in range(0, idx_n.size, CHUNK_ROWS):
+            idx = idx_n[start : start + CHUNK_ROWS]
+            loop = _BatchLoop(plant, Ba[idx], oma[idx], nn, k, T)
+            km, th, st, dec = _k_max(loop, Ka[idx])
+            k_max[idx], theta[idx], stable[idx] = km, th, st
+            fallback[idx[~dec]] = True
+            need[idx] = _passivity_sup(Ka[idx], Ba[idx], a[idx], oma[idx], nn, k, T)
+        if nn == 0:
+            l1[idx_n] = np.abs(Ka[idx_n] + Ba[idx_n] / T) + np.abs(Ba[idx_n]) * (1.0 / T)
+            dbaf[idx_n] = 2.0 / T
+        else:
+            h0 = oma[idx_n] ** nn
+            hmax = _negbin_max(nn, a[idx_n], oma[idx_n])
+            g0, tail = h0 / T, (2.0 * hmax - h0) / T
+            l1[idx_n] = np.abs(Ka[idx_n] + Ba[idx_n] * g0) + np.abs(Ba[idx_n]) * tail
+            t = oma[idx_n] / (1.0 + a[idx_n])
+            dbaf[idx_n] = 2.0 / T * t**nn
+    baf = (-1.0) ** k * (Ka + Ba * dbaf)
+    passive = b > need
+    w_star = theta / T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gm = np.where(np.isinf(k_max), np.inf, np.where(Ka > 0, k_max / Ka, np.inf))
+    bafv = np.abs(baf) if use_abs else baf
+    qp = c > l1 * delta
+    nm = c > bafv * frac * delta
+    nu = c + b * delta / T > bafv * frac * delta
+
+    for i in np.flatnonzero(fallback):
+        fi = None if na[i] == 0 else float(f0a[i])
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("default")
+                kw = {} if n_theta is None else {"n_theta": n_theta}
+                r = classify(
+                    model, float(Ka[i]), float(Ba[i]), fi, int(na[i]),
+                    baf_convention=baf_convention, **kw,
+                )  # fmt: skip
+        except BoundaryPrecisionError as exc:
+            raise BoundaryPrecisionError(f"{where(i)}: {exc}") from None
+        except ValueError as exc:
+            raise ValueError(f"{where(i)}: {exc}") from None
+        passive[i], stable[i], qp[i], nm[i], nu[i] = r[:5]
+        gm[i], l1[i], baf[i], w_star[i], k_max[i], need[i] = r[7:13]
+    srg = np.where(passive & stable, "A", np.where(stable, "B", "C"))
+    qrg = np.where(qp, 1, np.where(nm, 2, np.where(nu, 3, 4)))
+    return ClassificationArrays(
+        passive,
+        stable,
+        qp,
+        nm,
+        nu,
+        srg,
+        qrg,
+        gm,
+        l1,
+        baf,
+        w_star,
+        k_max,
+        need,
+        baf_convention,
+        fallback,
+    )
