@@ -17,7 +17,7 @@ configurations:
   - B Re{e^{-j(k+1) theta} H(e^{j theta})^n}, the same function as
   :func:`~hapticrig.analysis.passivity.passivity_function` written without the
   cancelling factor, on a coarser frequency grid (uniform plus logarithmic near
-  theta = 0) whose largest local maxima are refined by golden-section search;
+  theta = 0) whose largest local maxima are refined by parabolic interpolation;
 * ||Q||_l1 and Q(-1) (44, 52, 53) are closed forms evaluated on arrays.
 
 A row the batch cannot decide with confidence (a degenerate polynomial, a
@@ -49,8 +49,8 @@ MAX_BATCH_DEGREE = 24
 CHUNK_ROWS = 4096
 #: A Routh pivot below this fraction of its row's scale is not trusted.
 ROUTH_REL = 1e-9
-_GOLDEN_STEPS = 40
-_N_CANDIDATES = 4
+_PARABOLA_STEPS = 12
+_N_CANDIDATES = 3
 
 
 class ClassificationArrays(NamedTuple):
@@ -450,39 +450,51 @@ def _pi(K, B, a_omt, n, k, T, theta):
 
 
 def _passivity_sup(K, B, a, oma, n, k, T) -> np.ndarray:
-    """sup_theta Pi(theta) per row: grid maxima refined by golden-section search."""
+    """sup_theta Pi(theta) per row: the largest grid maxima refined by parabolic steps."""
     M = K.size
     G1 = 96 + 12 * (k + n)
     grid = np.unique(np.concatenate([np.linspace(0.0, math.pi, G1), np.geomspace(1e-6, 0.1, 48)]))
     Kc, Bc, ac, omac = K[:, None], B[:, None], a[:, None], oma[:, None]
-    vals = _pi(Kc, Bc, (ac, omac), n, k, T, grid[None, :])
+
+    def f(th):
+        return _pi(Kc, Bc, (ac, omac), n, k, T, th)
+
+    vals = f(grid[None, :])
     best = np.max(vals, axis=1)
     G = grid.size
-    left = np.concatenate([np.full((M, 1), -np.inf), vals[:, :-1]], axis=1)
-    right = np.concatenate([vals[:, 1:], np.full((M, 1), -np.inf)], axis=1)
-    peak = (vals >= left) & (vals >= right)
-    score = np.where(peak, vals, -np.inf)
-    C = min(_N_CANDIDATES, G)
-    idx = np.argpartition(-score, C - 1, axis=1)[:, :C]
-    valid = np.isfinite(np.take_along_axis(score, idx, axis=1))
-    lo = grid[np.maximum(idx - 1, 0)]
-    hi = grid[np.minimum(idx + 1, G - 1)]
-    # golden-section maximization in each bracket, all rows and candidates together
-    gr = (math.sqrt(5.0) - 1.0) / 2.0
-    x1 = hi - gr * (hi - lo)
-    x2 = lo + gr * (hi - lo)
-    f1 = _pi(Kc, Bc, (ac, omac), n, k, T, x1)
-    f2 = _pi(Kc, Bc, (ac, omac), n, k, T, x2)
-    for _ in range(_GOLDEN_STEPS):
-        up = f1 < f2
-        lo = np.where(up, x1, lo)
-        hi = np.where(up, hi, x2)
-        nx1 = np.where(up, x2, hi - gr * (hi - lo))
-        nx2 = np.where(up, lo + gr * (hi - lo), x1)
-        fn = _pi(Kc, Bc, (ac, omac), n, k, T, np.where(up, nx2, nx1))
-        f1, f2 = np.where(up, f2, fn), np.where(up, fn, f1)
-        x1, x2 = nx1, nx2
-    ref = np.where(valid, np.maximum(f1, f2), -np.inf)
+    score = vals.copy()
+    score[:, 1:] = np.where(vals[:, 1:] >= vals[:, :-1], score[:, 1:], -np.inf)
+    score[:, :-1] = np.where(vals[:, :-1] >= vals[:, 1:], score[:, :-1], -np.inf)
+    rows = np.arange(M)
+    cands = []
+    for _ in range(_N_CANDIDATES):
+        i = np.argmax(score, axis=1)
+        cands.append(np.where(np.isfinite(score[rows, i]), i, -1))
+        score[rows, i] = -np.inf
+    idx = np.stack(cands, axis=1)  # (M, C); -1 = no candidate
+    valid = idx >= 0
+    mid = np.clip(idx, 1, G - 2)
+    x0, x1, x2 = grid[mid - 1], grid[mid], grid[mid + 1]
+    f0, f1, f2 = (np.take_along_axis(vals, j, axis=1) for j in (mid - 1, mid, mid + 1))
+    # safeguarded successive parabolic interpolation, keeping x1 the best of the three
+    for _ in range(_PARABOLA_STEPS):
+        d0, d2 = x1 - x0, x1 - x2
+        num = d0 * d0 * (f1 - f2) - d2 * d2 * (f1 - f0)
+        den = d0 * (f1 - f2) - d2 * (f1 - f0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = x1 - 0.5 * num / den
+        bad = ~np.isfinite(u) | (u <= x0) | (u >= x2) | (u == x1)
+        u = np.where(bad, np.where(x2 - x1 > x1 - x0, 0.5 * (x1 + x2), 0.5 * (x0 + x1)), u)
+        fu = f(u)
+        left = u < x1
+        up = fu >= f1
+        nx0 = np.where(left, np.where(up, x0, u), np.where(up, x1, x0))
+        nx2 = np.where(left, np.where(up, x1, x2), np.where(up, x2, u))
+        nf0 = np.where(left, np.where(up, f0, fu), np.where(up, f1, f0))
+        nf2 = np.where(left, np.where(up, f1, f2), np.where(up, f2, fu))
+        x1, f1 = np.where(up, u, x1), np.where(up, fu, f1)
+        x0, x2, f0, f2 = nx0, nx2, nf0, nf2
+    ref = np.where(valid, np.maximum(np.maximum(f0, f1), f2), -np.inf)
     return np.maximum(best, np.max(ref, axis=1))
 
 
