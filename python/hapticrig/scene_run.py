@@ -29,7 +29,6 @@ from typing import Any, TextIO
 import numpy as np
 
 from .analysis.accuracy import effective_impedance
-from .analysis.transfer_function import lti_q, spring_damper_q
 from .analysis.passivity import sampled_data_passive
 from .analysis.plant import HumanImpedance
 from .analysis.quantization import (
@@ -42,6 +41,7 @@ from .analysis.quantization import (
     uncoupled_lc_k_max,
 )
 from .analysis.stability import law_stability, uncoupled_k_max
+from .analysis.transfer_function import lti_q, spring_damper_q
 from .experiments import (
     LimitCycleOptions,
     StabilityRampOptions,

@@ -21,7 +21,6 @@ from .boundaries import (
     plot_region_envelope,
     region_envelope,
 )
-from .transfer_function import LTIQ, SpringDamperQ, lti_q, spring_damper_q
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
 from .passivity import (
     PassivityResult,
@@ -70,6 +69,7 @@ from .stability import (
     uncoupled_k_max,
     uncoupled_stability,
 )
+from .transfer_function import LTIQ, SpringDamperQ, lti_q, spring_damper_q
 
 __all__ = [
     "BAF_CONVENTIONS",

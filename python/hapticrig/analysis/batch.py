@@ -290,7 +290,7 @@ def _routh(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _stable(loop: _BatchLoop, rows: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Loop stable at K for each of ``rows``: (stable, decided); undecided rows need the scalar path."""
+    """Stable at K for each of ``rows``: (stable, decided); undecided rows go to the scalar path."""
     c = loop.P[rows] + K[:, None] * loop.R[rows]
     decided = (c[:, -1] != 0) & (c[:, 0] != 0) & np.all(np.isfinite(c), axis=1)
     st, trusted = _routh(np.where(decided[:, None], c, 1.0))

@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from . import _validate as v
-from .transfer_function import spring_damper_q
 from .passivity import DEFAULT_N_THETA, passivity_k_interval, sampled_data_passive
 from .quantization import BAF_CONVENTIONS, baf_factor
 from .stability import uncoupled_k_max, uncoupled_stability
+from .transfer_function import spring_damper_q
 
 if TYPE_CHECKING:
     from .batch import ClassificationArrays

@@ -31,12 +31,12 @@ import numpy as np
 from scipy import optimize
 
 from . import _validate as v
-from .transfer_function import spring_damper_q
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid, passivity_function
 from .quantization import baf_factor
 from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
+from .transfer_function import spring_damper_q
 
 __all__ = [
     "PAPER_GRID",

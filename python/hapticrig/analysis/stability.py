@@ -31,9 +31,9 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as v
-from .transfer_function import LTIQ, spring_damper_q
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
 from .plant import DiscretePlant, HumanImpedance, zoh_plant
+from .transfer_function import LTIQ, spring_damper_q
 
 __all__ = [
     "CharacteristicPolynomials",

@@ -40,9 +40,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy import linalg, signal
 
-from ..analysis.transfer_function import spring_damper_q
 from ..analysis.quantization import coulomb_equivalent_damping
 from ..analysis.stability import uncoupled_k_max
+from ..analysis.transfer_function import spring_damper_q
 
 __all__ = ["BoundaryMode", "boundary_mode", "friction_corrected_boundary", "FrictionBoundary"]
 

@@ -1,0 +1,117 @@
+"""The vectorized classifier against the per-configuration reference path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import hapticrig as hr
+from hapticrig.analysis import BoundaryPrecisionError, classify
+from hapticrig.analysis.batch import ClassificationArrays, classify_many
+
+BOOLS = (
+    "sampled_data_passive",
+    "uncoupled_stable",
+    "quantization_error_passive",
+    "no_malicious_limit_cycles",
+    "no_uncoupled_limit_cycles",
+    "stability_region",
+    "quantization_region",
+)
+VALUES = (
+    "gain_margin",
+    "l1_norm",
+    "baf_sum",
+    "w_star",
+    "k_max_uncoupled",
+    "passivity_required_damping",
+)
+
+DEVICES = {
+    "example (T = 1 ms, 3 samples)": dict(m=0.25, b=0.5, c=0.1, delta=5e-5, T=1e-3, td=3e-3),
+    "phantom (no delay)": dict(m=0.094, b=0.1, c=0.11, delta=5.25e-5, T=1e-3, td=0.0),
+    "fast (T = 100 us, 5 samples)": dict(m=0.1, b=0.2, c=0.05, delta=1e-5, T=1e-4, td=5e-4),
+    "light, slow (T = 2 ms, 1 sample)": dict(m=0.02, b=0.05, c=0.02, delta=2e-5, T=2e-3, td=2e-3),
+}
+
+
+def _random_set(dev, rng, size):
+    """Configurations spread over the stable and unstable parts of each device."""
+    n = rng.integers(0, 5, size)
+    nyq = 0.5 / dev.T
+    f0 = np.where(n > 0, np.exp(rng.uniform(np.log(1.0), np.log(0.99 * nyq), size)), np.nan)
+    B = rng.uniform(-0.5, 20.0, size) * (dev.T / 1e-3)
+    K = np.exp(rng.uniform(np.log(1.0), np.log(2e4 * 1e-3 / dev.T), size))
+    return K, B, f0, n
+
+
+def _assert_row_equal(arr: ClassificationArrays, i: int, ref, where: str) -> None:
+    for key in BOOLS:
+        assert getattr(arr, key)[i] == getattr(ref, key), f"{where}: {key}"
+    for key in VALUES:
+        a, r = float(getattr(arr, key)[i]), float(getattr(ref, key))
+        if math.isfinite(r):
+            assert a == pytest.approx(r, rel=1e-9, abs=1e-300), f"{where}: {key}"
+        else:
+            assert math.isnan(r) == math.isnan(a) and (math.isnan(r) or a == r), f"{where}: {key}"
+
+
+@pytest.mark.parametrize("name", list(DEVICES))
+def test_batch_equals_the_per_configuration_path_on_random_sets(name):
+    # Booleans and regions bit-identical, every value to 1e-9 relative, on random
+    # (K, B, f0, n) with f0 from 1 Hz to Nyquist, B slightly negative to large.
+    dev = hr.DeviceModel(name="t", **DEVICES[name])
+    rng = np.random.default_rng(16)
+    K, B, f0, n = _random_set(dev, rng, 50)
+    arr = classify_many(dev, K, B, f0, n)
+    assert len(arr) == 50
+    for i in range(K.size):
+        fi = None if n[i] == 0 else float(f0[i])
+        ref = classify(dev, float(K[i]), float(B[i]), fi, int(n[i]))
+        _assert_row_equal(arr, i, ref, f"{name} row {i}")
+
+
+def test_classify_on_arrays_dispatches_to_the_batch(example):
+    res = classify(
+        example, np.array([100.0, 1000.0, 1800.0]), [0.0, 5.26, 14.74], [None, 50, 80], [0, 3, 4]
+    )
+    assert isinstance(res, ClassificationArrays)
+    # The three known points of the region tests: A1, B1, B2 neighbourhoods.
+    assert list(res.stability_region) == ["A", "B", "B"]
+    assert list(res.quantization_region) == [1, 1, 2]
+    assert res.row(0)["gain_margin"] is None or res.row(0)["gain_margin"] > 1
+
+
+def test_batch_rows_at_the_mpmath_extremes_match_or_are_refused(make_device):
+    # The double-precision extremes of test_extremes.py: each row equals the
+    # per-configuration answer (computed by the batch or handed to that path).
+    from test_extremes import CASES
+
+    for name, c in CASES.items():
+        dev = make_device(m=c["m"], b=c["b"], T=c["T"], td=c["k"] * c["T"], delta=1e-5)
+        K = np.array([0.5, 0.999]) * classify(dev, 1.0, c["B"], c["f0"], c["n"]).k_max_uncoupled
+        arr = classify_many(dev, K, c["B"], c["f0"], c["n"])
+        for i, Ki in enumerate(K):
+            _assert_row_equal(arr, i, classify(dev, float(Ki), c["B"], c["f0"], c["n"]), name)
+
+
+def test_unrepresentable_rows_are_refused_naming_the_row(make_device):
+    # 1000 samples of delay: the per-configuration path refuses, so the batch does too.
+    dev = make_device(m=0.25, b=0.5, T=1e-6, td=1000e-6)
+    with pytest.raises(BoundaryPrecisionError, match=r"row 0: .*double-precision root finding"):
+        classify_many(dev, [1.0, 2.0], [5.0, 5.0], [50.0, 50.0], [0, 4])
+
+
+def test_bad_rows_are_named(example):
+    with pytest.raises(ValueError, match=r"row 2: virtual stiffness K must be a finite number"):
+        classify_many(example, [1.0, 2.0, math.nan], 0.0, None, 0)
+    with pytest.raises(ValueError, match=r"row 1: cut-off frequency f0 is required for filter"):
+        classify_many(example, [1.0, 2.0], 1.0, [50.0, math.nan], [1, 2])
+    with pytest.raises(ValueError, match=r"row 0: filter order n must be an integer >= 0"):
+        classify_many(example, [1.0], 1.0, [50.0], [1.5])
+    with pytest.raises(ValueError, match=r"sweep.csv: row 7: cut-off frequency f0 must be pos"):
+        classify_many(example, [1.0], 1.0, [-5.0], [1], labels=["sweep.csv: row 7"])
+    with pytest.raises(ValueError, match=r"must have one shape or broadcast"):
+        classify_many(example, [1.0, 2.0], [1.0, 2.0, 3.0], None, 0)
