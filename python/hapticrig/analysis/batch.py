@@ -40,8 +40,9 @@ from . import _validate as v
 from .errors import BoundaryPrecisionError
 from .plant import zoh_plant
 from .quantization import baf_factor
+from .stability import DEFAULT_TOLERANCES as DEFAULT_TOL
 
-__all__ = ["ClassificationArrays", "classify_many"]
+__all__ = ["ClassificationArrays", "classify_many", "uncoupled_k_max_many"]
 
 #: Rows whose characteristic polynomial has a higher degree go to the scalar path.
 MAX_BATCH_DEGREE = 24
@@ -325,9 +326,14 @@ def _polish(loop: _BatchLoop, theta: np.ndarray, rows: np.ndarray, steps: int) -
     return np.where(valid & better, x1, th0)
 
 
-def _k_max(loop: _BatchLoop, K: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(k_max, theta*, stable at K, decided) per row, as stability._k_max_of + _verify."""
-    M = K.size
+def _k_max(
+    loop: _BatchLoop, K: np.ndarray | None, verify: bool = True, polish: int = 3
+) -> tuple[np.ndarray, ...]:
+    """(k_max, theta*, stable at K, decided) per row, as stability._k_max_of + _verify.
+
+    ``K`` None skips the stability check at K (then "stable" is all False).
+    """
+    M = loop.B.size
     P, R = loop.P, loop.R
     allrows = np.arange(M)
     decided = ~loop.bad
@@ -367,7 +373,8 @@ def _k_max(loop: _BatchLoop, K: np.ndarray) -> tuple[np.ndarray, ...]:
             if rows.size:
                 L = lam[rows, jcol].real
                 th = 2.0 * np.arctan(np.sqrt(L) * loop.s0[rows] * loop.T / 2.0)
-                th = _polish(loop, th, rows, 3)
+                if polish:
+                    th = _polish(loop, th, rows, polish)
                 Fv = loop.F(th, rows)
                 good = np.abs(Fv.imag) <= 1e-6 * np.abs(Fv) + 1e-300
                 kc[rows] = np.where(good, Fv.real, np.nan)
@@ -421,14 +428,60 @@ def _k_max(loop: _BatchLoop, K: np.ndarray) -> tuple[np.ndarray, ...]:
     theta = np.where(np.isfinite(k_max) & (k_max > 0), theta, np.nan)
     # the reference verifies K_max by root checks at K_max (1 -/+ 1e-6); a row that
     # fails goes to the scalar path (which warns or raises exactly as it would)
-    chk = np.flatnonzero(decided & np.isfinite(k_max) & (k_max > 0))
-    if chk.size:
+    chk = np.flatnonzero(decided & np.isfinite(k_max) & (k_max > 0)) if verify else []
+    if len(chk):
         s_lo, d_lo = _stable(loop, chk, k_max[chk] * (1 - 1e-6))
         s_hi, d_hi = _stable(loop, chk, k_max[chk] * (1 + 1e-6))
         decided[chk[~(d_lo & d_hi & s_lo & ~s_hi)]] = False
+    if K is None:
+        return k_max, theta, np.zeros(M, dtype=bool), decided
     st, dec = _stable(loop, allrows, K)
     decided &= dec
     return k_max, theta, st, decided
+
+
+def uncoupled_k_max_many(
+    model, B, f0, n: int, *, verify: bool = True, polish_steps: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Uncoupled K_max [N/m] and its crossing frequency w* [rad/s] at many (B, f0) nodes.
+
+    Parameters
+    ----------
+    model : hapticrig.DeviceModel
+    B, f0 : array_like
+        Virtual damping [Ns/m] and cut-off [Hz] of each node (same shape).
+    n : int
+        Filter order (>= 1) shared by the nodes.
+    verify : bool
+        Root-check each K_max at K_max (1 -/+ 1e-6) as the scalar path does.
+    polish_steps : int
+        Secant steps refining each crossing (``StabilityTolerances.polish_steps``).
+
+    Returns
+    -------
+    k_max, w_star : numpy.ndarray
+        As :func:`~hapticrig.analysis.uncoupled_k_max` node by node (rows the batch
+        cannot decide are computed by that scalar path).
+    """
+    from .stability import _k_max_of, _loop
+
+    _m, _b, _c, _d, T, k = v.model_params(model)
+    Ba = np.ravel(np.asarray(B, dtype=float))
+    fa = np.ravel(np.asarray(f0, dtype=float))
+    x = 2.0 * math.pi * fa * T
+    oma = -np.expm1(-x)
+    plant = zoh_plant(model.m, model.b, T)
+    km = np.empty(Ba.size)
+    th = np.empty(Ba.size)
+    for start in range(0, Ba.size, CHUNK_ROWS):
+        sl = slice(start, start + CHUNK_ROWS)
+        loop = _BatchLoop(plant, Ba[sl], oma[sl], int(n), k, T)
+        kk, tt, _st, dec = _k_max(loop, None, verify=verify, polish=polish_steps)
+        km[sl], th[sl] = kk, tt / T
+        tol = DEFAULT_TOL._replace(polish_steps=polish_steps)
+        for i in np.flatnonzero(~dec) + start:
+            km[i], th[i] = _k_max_of(_loop(model, Ba[i], fa[i], n), tol, verify=verify)
+    return km.reshape(np.shape(B)), th.reshape(np.shape(B))
 
 
 # -- passivity (13) ---------------------------------------------------------------------------

@@ -32,11 +32,10 @@ from scipy import optimize
 
 from . import _validate as v
 from .errors import BoundaryPrecisionError
-from .passivity import DEFAULT_N_THETA, _theta_grid, passivity_function
+from .passivity import DEFAULT_N_THETA, _theta_grid
 from .quantization import baf_factor
 from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
-from .transfer_function import spring_damper_q
 
 __all__ = [
     "PAPER_GRID",
@@ -92,6 +91,8 @@ class SearchOptions(NamedTuple):
 
 
 DEFAULT_OPTIONS = SearchOptions()
+#: Grid nodes whose uncoupled K_max is computed together when the lazy search needs one.
+_KST_BATCH = 256
 
 
 class RegionOptimum(NamedTuple):
@@ -244,42 +245,56 @@ def batched_uncoupled_k_max(
 
 
 def _grid_k_stab(model, grid: SearchGrid, n: int, tol: StabilityTolerances) -> np.ndarray:
-    """K_max on the (B, f0) grid for filter order n; shape (len(B), len(f0))."""
+    """K_max on the (B, f0) grid for filter order n; shape (len(B), len(f0)).
+
+    All nodes at once (:func:`hapticrig.analysis.batch.uncoupled_k_max_many`);
+    ``tol`` is accepted for the callers' signature, the batch uses the defaults.
+    """
+    from .batch import uncoupled_k_max_many
+
     Bs = np.asarray(grid.B, dtype=float)
-    out = np.empty((Bs.size, len(grid.f0)))
-    rows_P, rows_R, where = [], [], []
-    for j, f0 in enumerate(grid.f0):
-        lp = _loop(model, 0.0, f0, n)
-        rows_P.append(lp.P1[None, :] + Bs[:, None] * lp.P2[None, :])
-        rows_R.append(np.repeat(lp.R[None, :], Bs.size, axis=0))
-        where.append(j)
-    P = np.concatenate(rows_P)
-    R = np.concatenate(rows_R)
-    try:
-        k, ok = batched_uncoupled_k_max(P, R, tol)
-    except np.linalg.LinAlgError:
-        k, ok = np.full(P.shape[0], np.nan), np.zeros(P.shape[0], dtype=bool)
-    k = k.reshape(len(grid.f0), Bs.size).T
-    ok = ok.reshape(len(grid.f0), Bs.size).T
-    for i, j in zip(*np.nonzero(~ok), strict=True):
-        k[i, j] = _k_max_of(_loop(model, Bs[i], grid.f0[j], n), tol, verify=False)[0]
-    out[:] = k
-    return out
+    fs = np.asarray(grid.f0, dtype=float)
+    BB, FF = np.meshgrid(Bs, fs, indexing="ij")
+    return uncoupled_k_max_many(model, BB, FF, n, verify=False, polish_steps=0)[0]
+
+
+def _damper_pi(th: np.ndarray, f0: np.ndarray, n: int, k: int, T: float) -> np.ndarray:
+    """Pi_B(theta) per unit B: -Re{e^{-j(k+1) theta} H(e^{j theta})^n}, shape (f0, theta)."""
+    x = 2.0 * math.pi * np.asarray(f0, dtype=float)[:, None] * T
+    a, oma = np.exp(-x), -np.expm1(-x)
+    hn = (oma / (1.0 - a * np.exp(-1j * th)[None, :])) ** n
+    return -np.real(np.exp(-1j * (k + 1) * th)[None, :] * hn)
+
+
+def _spring_pi(th: np.ndarray, k: int, T: float) -> np.ndarray:
+    """Pi_K(theta) per unit K: (T/2) sin((k + 1/2) theta)/sin(theta/2) (2k + 1 at 0)."""
+    s = np.sin(0.5 * th)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(th == 0.0, 2.0 * k + 1.0, np.sin((k + 0.5) * th) / np.where(s == 0, 1, s))
+    return 0.5 * T * d
 
 
 def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarray:
     """Upper bounds of the passive K range on the grid (grid minimum over theta)."""
     _m, b, _c, _d, T, k = v.model_params(model)
     th = _theta_grid(n_theta)
-    pk = passivity_function(spring_damper_q(1.0, 0.0, None, 0, k, T), th)
+    pk = _spring_pi(th, k, T)
     pos = pk > 1e-14 * T
+    pb = _damper_pi(th[pos], np.asarray(grid.f0, dtype=float), n, k, T)  # (f0, theta)
     Bs = np.asarray(grid.B, dtype=float)
-    out = np.empty((Bs.size, len(grid.f0)))
-    for j, f0 in enumerate(grid.f0):
-        pb = passivity_function(spring_damper_q(0.0, 1.0, f0, n, k, T), th)
-        bounds = (b - Bs[:, None] * pb[None, pos]) / pk[None, pos]
-        out[:, j] = np.min(bounds, axis=1)
-    return out
+    bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[pos][None, None, :]
+    return np.min(bounds, axis=2)
+
+
+def _damper_parts(f0: np.ndarray, n: int, T: float) -> tuple[np.ndarray, ...]:
+    """(g(0), sum_{j>=1} |g(j)|, D(-1) H(-1)^n) of the damper kernel per f0 [1/s]."""
+    from .batch import _negbin_max
+
+    x = 2.0 * math.pi * np.asarray(f0, dtype=float) * T
+    a, oma = np.exp(-x), -np.expm1(-x)
+    h0 = oma**n
+    hmax = _negbin_max(n, a, oma)
+    return h0 / T, (2.0 * hmax - h0) / T, 2.0 / T * (oma / (1.0 + a)) ** n
 
 
 def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int, np.ndarray]:
@@ -289,10 +304,7 @@ def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int
     if delta == 0.0:
         full = np.full((Bs.size, len(grid.f0)), np.inf)
         return {1: full, 2: full, 3: full}
-    parts = [spring_damper_q(0.0, 1.0, f0, n, k, T) for f0 in grid.f0]
-    g0 = np.array([p.damper_l1_parts()[0] for p in parts])[None, :]
-    s1 = np.array([p.damper_l1_parts()[1] for p in parts])[None, :]
-    dbaf = np.array([p.damper_baf() for p in parts])[None, :]
+    g0, s1, dbaf = (x[None, :] for x in _damper_parts(np.asarray(grid.f0), n, T))
     frac, use_abs = baf_factor(convention)
     q1 = c / delta - np.abs(Bs) * s1 - Bs * g0
     d = Bs * dbaf
@@ -335,10 +347,13 @@ def _passive_hi_bound(model, B, f0, n, n_theta: int = 256) -> float:
     """An upper bound of the passive K range: the minimum over a coarse theta grid."""
     _m, b, _c, _d, T, k = v.model_params(model)
     th = _theta_grid(n_theta)
-    pk = passivity_function(spring_damper_q(1.0, 0.0, None, 0, k, T), th)
-    pb = passivity_function(spring_damper_q(0.0, B, f0, n, k, T), th)
+    pk = _spring_pi(th, k, T)
     pos = pk > 1e-14 * T
-    return float(np.min((b - pb[pos]) / pk[pos]))
+    if B == 0.0 or n == 0 or f0 is None:
+        pb = np.full(int(np.count_nonzero(pos)), -1.0)
+    else:
+        pb = _damper_pi(th[pos], np.array([f0]), n, k, T)[0]
+    return float(np.min((b - B * pb) / pk[pos]))
 
 
 def _quant_set(sets, quant: int):
@@ -417,8 +432,23 @@ def stiffest(
     if Bs.size == 0 or fs.size == 0 or np.any(fs <= 0) or not np.all(np.isfinite(Bs)):
         raise ValueError("the grid needs finite B values and positive f0 values [Hz]")
 
-    tol = options.stability._replace(polish_steps=0)
-    kst = {n: _grid_k_stab(model, grid, n, tol) for n in orders}
+    shape = (Bs.size, fs.size)
+    BB, FF = np.meshgrid(Bs, fs, indexing="ij")
+    # K_max of uncoupled stability is computed lazily, in batches, only at the nodes
+    # whose cheaper bounds (closed-form quantization limits, passivity's frequency
+    # grid) could still beat the best value found: typically 10-20 % of the grid.
+    kst = {n: np.full(shape, np.nan) for n in orders}
+
+    def fill_kst(n: int, flat: np.ndarray) -> None:
+        from .batch import uncoupled_k_max_many
+
+        todo = flat[np.isnan(kst[n].flat[flat])]
+        if todo.size:
+            B_t, f_t = BB.flat[todo], FF.flat[todo]
+            kst[n].flat[todo] = uncoupled_k_max_many(
+                model, B_t, f_t, n, verify=False, polish_steps=0
+            )[0]
+
     need_a = any(parse_region(r)[0] == "A" for r in regions)
     kpas = {n: _grid_passive_hi(model, grid, n, 512) for n in orders} if need_a else {}
     convs = {parse_region(r)[2] for r in regions}
@@ -431,24 +461,32 @@ def stiffest(
         per_n: dict[int, tuple[float, int, int]] = {}
         best = (-math.inf, None)
         for n in orders:
-            ub_s = (
-                kst[n]
-                if stab == "B"
-                else (np.minimum(kst[n], kpas[n]) if stab == "A" else np.full_like(kst[n], np.inf))
-            )
-            ub_q = kq[(n, conv)][quant] if quant < 4 else np.full_like(kst[n], np.inf)
-            ub = np.minimum(ub_s, ub_q)
-            order = np.argsort(-ub, axis=None)
+            cheap = kpas[n] if stab == "A" else np.full(shape, np.inf)
+            if quant < 4:
+                cheap = np.minimum(cheap, kq[(n, conv)][quant])
+            ub = cheap.copy()
+            if stab == "B":
+                known = ~np.isnan(kst[n])
+                ub[known] = np.minimum(ub[known], kst[n][known])
+            done = np.zeros(shape, dtype=bool)
             nbest = -math.inf
-            for flat in order:
-                i, j = np.unravel_index(flat, ub.shape)
-                if (
-                    ub[i, j] <= max(nbest, best[0] * (1 - options.refine_within))
-                    and nbest > -math.inf
-                ):
+            while True:
+                flat = int(np.argmax(np.where(done, -np.inf, ub)))
+                top = ub.flat[flat]
+                if done.flat[flat] or top <= 0:
                     break
-                if ub[i, j] <= 0:
+                if nbest > -math.inf and top <= max(nbest, best[0] * (1 - options.refine_within)):
                     break
+                if np.isnan(kst[n].flat[flat]):
+                    # the next batch: the best cheap bounds still lacking K_max
+                    pending = np.flatnonzero(np.isnan(kst[n]) & ~done)
+                    pick = pending[np.argsort(-ub.flat[pending], kind="stable")[:_KST_BATCH]]
+                    fill_kst(n, np.union1d(pick, [flat]))
+                    if stab == "B":
+                        ub = np.where(np.isnan(kst[n]), ub, np.minimum(cheap, kst[n]))
+                    continue
+                i, j = np.unravel_index(flat, shape)
+                done[i, j] = True
                 val, _ = _node_value(model, region, Bs[i], fs[j], n, kst[n][i, j], options)
                 n_exact += 1
                 if val > nbest:

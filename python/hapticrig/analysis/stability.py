@@ -392,8 +392,13 @@ def _verify(loop: _Loop, k_max: float, tol: StabilityTolerances) -> None:
 
 def _result(loop: _Loop, K: float, tol: StabilityTolerances) -> StabilityResult:
     K = v.finite(K, "virtual stiffness K", "N/m")
-    intervals, _ = loop.intervals(tol)
-    k_max, w_star = _k_max_of(loop, tol)
+    intervals, theta_of = loop.intervals(tol)
+    # the first stable interval from K = 0+ is the first of the merged intervals
+    # when it starts at 0 (the same edges and root checks as first_interval)
+    k_max = intervals[0][1] if intervals and intervals[0][0] == 0.0 else 0.0
+    if k_max > 0.0 and math.isfinite(k_max):
+        _verify(loop, k_max, tol)
+    w_star = theta_of.get(k_max, math.nan) / loop.T
     poles = loop.poles_z(K)
     rho = float(np.max(np.abs(poles))) if poles.size else 0.0
     stable = loop.stable(K)
