@@ -400,6 +400,7 @@ def _k_max(
     order = np.argsort(C, axis=1, kind="stable")
     C = np.take_along_axis(C, order, axis=1)
     TH = np.take_along_axis(TH, order, axis=1)
+    loop.first_k, loop.first_theta = C[:, 0].copy(), TH[:, 0].copy()
     # first stable interval from K = 0+: walk the edges 0, k1, k2, ..., inf
     k_max = np.zeros(M)
     theta = np.full(M, np.nan)
@@ -441,8 +442,15 @@ def _k_max(
 
 
 def uncoupled_k_max_many(
-    model, B, f0, n: int, *, verify: bool = True, polish_steps: int = 3
-) -> tuple[np.ndarray, np.ndarray]:
+    model,
+    B,
+    f0,
+    n: int,
+    *,
+    verify: bool = True,
+    polish_steps: int = 3,
+    with_first_crossing: bool = False,
+) -> tuple[np.ndarray, ...]:
     """Uncoupled K_max [N/m] and its crossing frequency w* [rad/s] at many (B, f0) nodes.
 
     Parameters
@@ -456,6 +464,9 @@ def uncoupled_k_max_many(
         Root-check each K_max at K_max (1 -/+ 1e-6) as the scalar path does.
     polish_steps : int
         Secant steps refining each crossing (``StabilityTolerances.polish_steps``).
+    with_first_crossing : bool
+        Also return the frequency [rad/s] of the smallest positive crossing K (nan
+        if none), a pole on |z| = 1 whatever the stability below it.
 
     Returns
     -------
@@ -473,14 +484,18 @@ def uncoupled_k_max_many(
     plant = zoh_plant(model.m, model.b, T)
     km = np.empty(Ba.size)
     th = np.empty(Ba.size)
+    first = np.full(Ba.size, np.nan)
     for start in range(0, Ba.size, CHUNK_ROWS):
         sl = slice(start, start + CHUNK_ROWS)
         loop = _BatchLoop(plant, Ba[sl], oma[sl], int(n), k, T)
         kk, tt, _st, dec = _k_max(loop, None, verify=verify, polish=polish_steps)
         km[sl], th[sl] = kk, tt / T
+        first[sl] = np.where(np.isfinite(loop.first_k), loop.first_theta / T, np.nan)
         tol = DEFAULT_TOL._replace(polish_steps=polish_steps)
         for i in np.flatnonzero(~dec) + start:
             km[i], th[i] = _k_max_of(_loop(model, Ba[i], fa[i], n), tol, verify=verify)
+    if with_first_crossing:
+        return km.reshape(np.shape(B)), th.reshape(np.shape(B)), first.reshape(np.shape(B))
     return km.reshape(np.shape(B)), th.reshape(np.shape(B))
 
 

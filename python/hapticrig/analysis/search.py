@@ -73,6 +73,11 @@ class SearchOptions(NamedTuple):
     search_n_theta : int
         Passivity frequency grid used while searching (512); the returned
         optimum is re-checked with ``n_theta``.
+    certify_rel : float
+        Relative gap at which the certified continuous search stops (1e-2).
+    certify_max_boxes : int
+        Boxes the certified search may evaluate per region (1500); the gap
+        proven when the cap is hit is returned.
     safety_rel : float
         Returned K_max = supremum (1 - safety_rel), inside the open region (1e-9).
     n_theta : int
@@ -88,6 +93,8 @@ class SearchOptions(NamedTuple):
     n_theta: int = DEFAULT_N_THETA
     search_n_theta: int = 512
     stability: StabilityTolerances = DEFAULT_TOLERANCES
+    certify_rel: float = 1e-2
+    certify_max_boxes: int = 1500
 
 
 DEFAULT_OPTIONS = SearchOptions()
@@ -117,6 +124,10 @@ class RegionOptimum(NamedTuple):
         Which condition bounds K at the optimum.
     bounds : dict
         The K limits of each condition at the optimum [N/m].
+    certified_gap : float or None
+        Relative gap proven by the continuous search: no (B, f0, n) in the box
+        gives more than K_max (1 + certified_gap). 0 for grid answers; None where
+        no certificate is computed (C regions).
     """
 
     region: str
@@ -127,6 +138,7 @@ class RegionOptimum(NamedTuple):
     n: int | None
     binding: str
     bounds: dict[str, float]
+    certified_gap: float | None = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         def clean(x):
@@ -387,7 +399,7 @@ def stiffest(
     grid: SearchGrid | str | None = None,
     *,
     B_range: tuple[float, float] = (0.0, 20.0),
-    f0_range: tuple[float, float] = (10.0, 500.0),
+    f0_range: tuple[float, float] | None = None,
     options: SearchOptions = DEFAULT_OPTIONS,
 ) -> StiffestResult:
     """The largest virtual stiffness in each region, and the B, f0, n that give it.
@@ -402,8 +414,16 @@ def stiffest(
         Filter orders n to search (>= 1).
     grid : SearchGrid, "paper" or None
         "paper": B = linspace(0, 20, 20) Ns/m, f0 = 10, 20, ..., 500 Hz, as Table I.
-        None (default): continuous B in ``B_range`` [Ns/m] and f0 in ``f0_range`` [Hz],
-        seeded by the paper-resolution grid over those ranges.
+        None (default): the global continuous search over B in ``B_range`` [Ns/m],
+        f0 in ``f0_range`` [Hz] and the orders, certified by branch and bound
+        (:mod:`hapticrig.analysis.certified`; ``certified_gap`` in each result) and
+        seeded by the paper-resolution grid over the box, so it never returns less.
+    B_range : (float, float)
+        Default (0, 20) Ns/m, the paper's damping range.
+    f0_range : (float, float), optional
+        Default (1 Hz, Nyquist 1/(2T)): below 1 Hz a velocity filter no longer
+        passes haptic motion, and above Nyquist a first-order filter stops being a
+        low-pass on the sampled signal.
     options : SearchOptions
 
     Returns
@@ -422,11 +442,30 @@ def stiffest(
             raise ValueError(f"unknown grid {grid!r}; use 'paper' or a SearchGrid")
         grid = PAPER_GRID
     elif grid is None:
+        T = v.positive(model.T, "sample period T", "s")
+        if f0_range is None:
+            f0_range = (1.0, 0.5 / T)
         lo_b, hi_b = (v.finite(x, "B_range", "Ns/m") for x in B_range)
         lo_f, hi_f = (v.positive(x, "f0_range", "Hz") for x in f0_range)
         if not (hi_b > lo_b and hi_f > lo_f):
             raise ValueError(f"empty search box B_range={B_range}, f0_range={f0_range}")
-        grid = SearchGrid(np.linspace(lo_b, hi_b, 20), np.linspace(lo_f, hi_f, 50))
+        if lo_b < 0:
+            raise ValueError(
+                f"B_range must start at B >= 0 for the certified search, got {lo_b} Ns/m "
+                "(negative damping is never passive and its bounds are not derived)"
+            )
+        if hi_f > 0.5 / T * (1 + 1e-12):
+            raise ValueError(
+                f"f0_range reaches {hi_f:g} Hz, above the Nyquist frequency {0.5 / T:g} Hz "
+                "of T = {T:g} s; use an upper cut-off of at most 1/(2T)"
+            )
+        # the seed grid: paper resolution over the box, plus the paper's own nodes
+        # inside it, so the continuous answer is never below the paper-grid one
+        pb = PAPER_GRID.B[(PAPER_GRID.B >= lo_b) & (PAPER_GRID.B <= hi_b)]
+        pf = PAPER_GRID.f0[(PAPER_GRID.f0 >= lo_f) & (PAPER_GRID.f0 <= hi_f)]
+        grid = SearchGrid(
+            np.union1d(np.linspace(lo_b, hi_b, 20), pb), np.union1d(np.linspace(lo_f, hi_f, 50), pf)
+        )
     Bs = np.asarray(grid.B, dtype=float)
     fs = np.asarray(grid.f0, dtype=float)
     if Bs.size == 0 or fs.size == 0 or np.any(fs <= 0) or not np.all(np.isfinite(Bs)):
@@ -501,17 +540,41 @@ def stiffest(
         cand: list[tuple[float, float, float, int]] = []
         for n, (val, i, j) in per_n.items():
             cand.append((val, Bs[i], fs[j], n))
-        if continuous:
+        val, B_opt, f_opt, n_opt = max(cand, key=lambda c: c[0])
+        gap_ub = None
+        if continuous and stab in "AB":
+            from .certified import certified_optimum
+
+            cert = certified_optimum(
+                model,
+                region,
+                orders,
+                (lo_b, hi_b),
+                (lo_f, hi_f),
+                rel_tol=options.certify_rel,
+                max_boxes=options.certify_max_boxes,
+                seed=(val, B_opt, f_opt, n_opt),
+            )
+            n_exact += cert.n_boxes
+            if cert.K > val:
+                val, B_opt, f_opt, n_opt = cert.K, cert.B, cert.f0, cert.n
+            gap_ub = cert.upper_bound
+        elif continuous:
             refined = []
-            for val, B0, f00, n in cand:
-                if val < best[0] * (1 - options.refine_within):
+            for cv, B0, f00, n in cand:
+                if cv < best[0] * (1 - options.refine_within):
                     continue
                 rv, rb, rf, cnt = _refine(model, region, n, B0, f00, Bs, fs, options)
                 n_exact += cnt
-                refined.append((rv, rb, rf, n) if rv > val else (val, B0, f00, n))
-            cand = refined or cand
-        val, B_opt, f_opt, n_opt = max(cand, key=lambda c: c[0])
-        out[region] = _finish(model, region, val, B_opt, f_opt, n_opt, options)
+                refined.append((rv, rb, rf, n) if rv > cv else (cv, B0, f00, n))
+            val, B_opt, f_opt, n_opt = max(refined or cand, key=lambda c: c[0])
+        res = _finish(model, region, val, B_opt, f_opt, n_opt, options)
+        if continuous:
+            gap = None
+            if gap_ub is not None and res.K_max > 0 and math.isfinite(res.K_max):
+                gap = max(gap_ub / res.K_max - 1.0, 0.0)
+            res = res._replace(certified_gap=gap)
+        out[region] = res
     return StiffestResult(
         out, time.perf_counter() - t0, "continuous" if continuous else "grid", n_exact
     )

@@ -34,8 +34,9 @@ _LIMITS_EPILOG = """examples:
   hapticrig limits --device phantom --orders 1-2 --B-range 0 5 --f0-range 5 200
 
 Region B2 uses Table I's reading of Inequality (52), c > |Q(-1)| delta; B2-eq52
-uses the derivation's c > |Q(-1)| delta/2. Without --grid the search is continuous
-in B and f0 (seeded by the paper-resolution grid over the ranges).
+uses the derivation's c > |Q(-1)| delta/2. Without --grid the search is global and
+continuous in B and f0 (branch and bound, seeded by the paper-resolution grid over
+the ranges); each region reports the relative gap it proved ("certified_gap").
 """
 
 _PLOT_EPILOG = """examples:
@@ -98,9 +99,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--f0-range",
         nargs=2,
         type=float,
-        default=(10.0, 500.0),
+        default=None,
         metavar=("LO", "HI"),
-        help="continuous search range of f0 [Hz] (default 10 500)",
+        help="continuous search range of f0 [Hz] (default 1 Hz to Nyquist 1/(2T))",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_limits)
@@ -272,7 +273,7 @@ def _limits(args: argparse.Namespace) -> int:
         orders=_orders(args.orders),
         grid=args.grid,
         B_range=tuple(args.B_range),
-        f0_range=tuple(args.f0_range),
+        f0_range=None if args.f0_range is None else tuple(args.f0_range),
     )
     d = res.to_dict()
     d["device"] = model.to_dict()
@@ -284,13 +285,16 @@ def _limits(args: argparse.Namespace) -> int:
         f"delta={model.delta} m T={model.T} s td={model.td} s"
     )
     print(f"search: {res.mode}, {res.elapsed_s:.3f} s")
-    print(f"  {'region':<9}{'K_max N/m':>12}{'B Ns/m':>10}{'w0 rad/s':>10}{'n':>4}  binding")
+    print(
+        f"  {'region':<9}{'K_max N/m':>12}{'B Ns/m':>10}{'w0 rad/s':>10}{'n':>4}{'gap':>9}  binding"
+    )
     for name, r in res.regions.items():
         k = "inf" if math.isinf(r.K_max) else f"{r.K_max:.1f}"
         w0 = "-" if r.w0 is None else f"{r.w0:.0f}"
         n = "-" if r.n is None else str(r.n)
         b = "-" if not math.isfinite(r.B) else f"{r.B:.2f}"
-        print(f"  {name:<9}{k:>12}{b:>10}{w0:>10}{n:>4}  {r.binding}")
+        gap = "-" if r.certified_gap is None else f"{r.certified_gap:.1e}"
+        print(f"  {name:<9}{k:>12}{b:>10}{w0:>10}{n:>4}{gap:>9}  {r.binding}")
     return 0
 
 

@@ -1,0 +1,559 @@
+"""Global, certified stiffest rendering: branch-and-bound over (B, f0) per filter order.
+
+For a region such as A1, B1 or B2, :func:`certified_optimum` finds the largest K
+over the box B in [B_lo, B_hi] (B_lo >= 0), f0 in [f_lo, f_hi], n in the given
+orders, to a relative tolerance, and returns the gap it proved: every box of
+the partition left unexplored has an upper bound of K at most
+(1 + certified_gap) times the returned K.
+
+Upper bounds of K over a box [B_lo, B_hi] x [f_lo, f_hi] (a = exp(-2 pi f0 T)
+decreases with f0; the box in a is [a_lo, a_hi]) use these facts:
+
+1. Quantization (44), (52), (53), closed forms. With B >= 0 the upper end of
+   (44) is c/Delta - 2 B h_max(a)/T, h_max(a) = max_j h_j(a), h_j(a) =
+   (1-a)^n C(j+n-1, n-1) a^j. Each h_j is log-concave in a (n log(1-a) + j log a),
+   so on [a_lo, a_hi] it is at least min(h_j(a_lo), h_j(a_hi)); hence
+   h_max >= max_j min(h_j(a_lo), h_j(a_hi)) on the box, and the bound is its
+   value at B_lo. The back-and-forth sum's damper part (2/T) tanh(w0 T/2)^n
+   increases with f0, so the (52)/(53) upper ends are largest at (B_lo, f_lo).
+2. Sampled-data passivity (13), for the A regions (A is inside the passive set).
+   Pi(theta) = K pi_K(theta) + B pi_B(theta, a) with pi_K = (T/2) sin((k+1/2)
+   theta)/sin(theta/2); at every theta with pi_K > 0 the passive K is below
+   (b - B pi_B)/pi_K, so any finite set of theta bounds it. pi_B =
+   -Re{e^{-j(k+1) theta} H^n}, H = (1-a)/(1 - a e^{-j theta}) is Lipschitz in a:
+   |dH/da| = 2 sin(theta/2)/|e^{j theta} - a|^2, |H| <= (1-a_lo)/min_a|e^{j theta} - a|,
+   so |H^n(a) - H^n(a_c)| <= n |H|^{n-1} |dH/da| |a - a_c|; the bound is affine in
+   B, largest at an end of [B_lo, B_hi].
+3. Uncoupled stability (21), for the B regions. z = e^{j theta} is a closed-loop
+   pole at K = F(theta) = -(e^{jk theta}/G + B D H^n) when Im F(theta) = 0, and K_max
+   is at most every positive such K (the loop is not stable there). If Im F has
+   one strict sign at theta_1 and the other at theta_2 for every (B, a) in the box
+   (Im F is affine in B and Lipschitz in a at fixed theta), a crossing lies in
+   (theta_1, theta_2) for each of them (intermediate values), and its K is at most
+   Re F at the centre plus a radius from bounds of |dF/dtheta|, |dF/dB| = |D H^n|,
+   |dF/da| on the arc (closed forms: distances from the plant zero, the filter pole
+   and z = 1 to the arc). The bracket is centred on the centre's own crossing
+   theta*; several widths are tried. The crossing at z = -1, K_pi = -(G(-1)^-1 (-1)^k
+   + B (2/T) tanh(w0 T/2)^n), is monotone in B and f0 and bounds K_max when positive.
+
+Every bound is inflated by a relative 1e-9 against rounding. Lower bounds are
+values at box centres (uncoupled K_max from :mod:`hapticrig.analysis.batch`,
+passive range from a refined frequency grid); the returned point is recomputed
+and re-classified by the exact per-point path (:func:`hapticrig.analysis.search`).
+The facts are checked numerically in ``tests/python/analysis/test_certified.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _validate as v
+from .plant import zoh_plant
+from .quantization import baf_factor
+from .regions import parse_region
+
+__all__ = ["CertifiedOptimum", "certified_optimum"]
+
+_INFLATE = 1e-9
+_N_INIT_B, _N_INIT_F = 4, 8
+_SPLIT_BATCH = 48
+_SUB_ARCS = 8
+
+
+class CertifiedOptimum(NamedTuple):
+    """Best (K [N/m], B [Ns/m], f0 [Hz], n) found and the proven relative gap."""
+
+    K: float
+    B: float
+    f0: float
+    n: int
+    upper_bound: float
+    certified_gap: float
+    n_boxes: int
+
+
+class _Dev:
+    def __init__(self, model) -> None:
+        _m, self.b, self.c, self.delta, self.T, self.k = v.model_params(model)
+        self.model = model
+        self.plant = zoh_plant(model.m, model.b, self.T)
+        th = np.unique(
+            np.concatenate([np.linspace(0.0, math.pi, 256), np.geomspace(1e-6, 0.1, 48)])
+        )
+        s = np.sin(0.5 * th)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.where(th == 0, 2.0 * self.k + 1.0, np.sin((self.k + 0.5) * th) / s)
+        pk = 0.5 * self.T * d
+        keep = pk > 1e-14 * self.T
+        self.theta, self.pk = th[keep], pk[keep]
+
+    def A(self, theta: np.ndarray) -> np.ndarray:
+        W = np.expm1(1j * theta)
+        return np.exp(1j * self.k * theta) * self.plant.inverse_at_offset(W)
+
+    def C(self, theta: np.ndarray, a: np.ndarray, n: int) -> np.ndarray:
+        z = np.exp(1j * theta)
+        D = (1.0 - 1.0 / z) / self.T
+        return D * ((1.0 - a) * z / (z - a)) ** n
+
+
+def _a(f, T):
+    return np.exp(-2.0 * math.pi * np.asarray(f, dtype=float) * T)
+
+
+# -- upper bounds over boxes (arrays of boxes, one filter order) ---------------------------
+def _hmax_lower(n: int, a_lo: np.ndarray, a_hi: np.ndarray) -> np.ndarray:
+    """Lower bound of max_j h_j(a) on [a_lo, a_hi] (log-concavity of each h_j in a)."""
+    if n == 1:
+        return 1.0 - a_hi  # h_0 = 1 - a, the largest term for n = 1
+    out = np.zeros(a_lo.size)
+    modes = np.concatenate([(n - 1) * a_lo / (1 - a_lo), (n - 1) * a_hi / (1 - a_hi)])
+    jmax = int(min(np.max(np.floor(modes)) + 3, 1e6))
+    js = np.unique(np.clip(np.floor(modes)[:, None] + np.arange(-1, 3)[None, :], 0, jmax))
+    lg = math.lgamma(n)
+    for j in js:
+        lc = math.lgamma(j + n) - math.lgamma(j + 1) - lg
+        with np.errstate(divide="ignore"):
+            h_lo = np.exp(lc + n * np.log1p(-a_lo) + j * np.log(a_lo))
+            h_hi = np.exp(lc + n * np.log1p(-a_hi) + j * np.log(a_hi))
+        out = np.maximum(out, np.minimum(h_lo, h_hi))
+    return out
+
+
+def _quant_upper(dev: _Dev, quant: int, conv: str, n, Blo, alo, ahi) -> np.ndarray:
+    if quant == 4 or dev.delta == 0.0:
+        return np.full(Blo.size, np.inf)
+    if quant == 1:
+        h = _hmax_lower(n, alo, ahi)
+        return dev.c / dev.delta - Blo * 2.0 * h / dev.T
+    frac, use_abs = baf_factor(conv)
+    if not (use_abs or dev.k % 2 == 0):
+        return np.full(Blo.size, np.inf)
+    budget = dev.c if quant == 2 else dev.c + dev.b * dev.delta / dev.T
+    t = (1.0 - ahi) / (1.0 + ahi)
+    return budget / (frac * dev.delta) - Blo * 2.0 / dev.T * t**n
+
+
+def _pi_B(dev: _Dev, theta: np.ndarray, a: np.ndarray, n: int) -> np.ndarray:
+    hn = ((1.0 - a) / (1.0 - a * np.exp(-1j * theta))) ** n
+    return -np.real(np.exp(-1j * (dev.k + 1) * theta) * hn)
+
+
+def _passive_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, extra_theta) -> np.ndarray:
+    """Upper bound of the passive K range over each box (fact 2)."""
+    th = np.concatenate([np.broadcast_to(dev.theta, (Blo.size, dev.theta.size)), extra_theta], 1)
+    pk = np.concatenate(
+        [np.broadcast_to(dev.pk, (Blo.size, dev.pk.size)), _pk(dev, extra_theta)], axis=1
+    )
+    ac, ha = (0.5 * (alo + ahi))[:, None], (0.5 * (ahi - alo))[:, None]
+    cos = np.cos(th)
+    astar = np.clip(cos, alo[:, None], ahi[:, None])
+    dmin = np.sqrt(np.maximum(1.0 - 2.0 * astar * cos + astar * astar, 0.0))
+    Hs = (1.0 - alo[:, None]) / dmin
+    dHda = 2.0 * np.sin(0.5 * th) / dmin**2
+    rad = n * Hs ** (n - 1) * dHda * ha
+    low = _pi_B(dev, th, ac, n) - rad * (1 + _INFLATE)
+    Bsel = np.where(low >= 0, Blo[:, None], Bhi[:, None])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bound = np.where(pk > 1e-14 * dev.T, (dev.b - Bsel * low) / pk, np.inf)
+    return np.min(bound, axis=1) * (1 + _INFLATE)
+
+
+def _pk(dev: _Dev, th: np.ndarray) -> np.ndarray:
+    s = np.sin(0.5 * th)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(th == 0, 2.0 * dev.k + 1.0, np.sin((dev.k + 0.5) * th) / s)
+    return 0.5 * dev.T * d
+
+
+def _arc_bounds(dev: _Dev, n, tc, dth, alo, ahi):
+    """Bounds of |A|, |dA/dtheta|, |C|, |dC/dtheta|, |dC/da| for |theta - tc| <= dth, a in box.
+
+    Centre values plus Lipschitz terms (|e^{j theta} - e^{j tc}| <= |theta - tc|), so
+    they tend to the centre's own values as the arc and the box shrink.
+    """
+    p = dev.plant
+    zc = np.exp(1j * tc)
+    Wc = zc - 1.0
+    w_s = np.abs(Wc) + dth
+    tr, det = p.trace_E, p.det_E
+    dd = 2.0 * w_s + abs(tr)
+    den_s = np.abs(Wc * Wc - tr * Wc + det) + dd * dth
+    nm = np.abs(p.b1 * Wc + p.g0) - abs(p.b1) * dth
+    nm = np.where(nm > 0, nm, np.nan)
+    A_s = den_s / nm
+    dA_s = dev.k * A_s + dd / nm + den_s * abs(p.b1) / nm**2
+    ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
+    dm = np.abs(zc - ac) - dth - ha
+    dm = np.where(dm > 0, dm, np.nan)
+    Hs = (1.0 - alo) / dm
+    dHdth = (1.0 - alo) * ahi / dm**2
+    dHda = w_s / dm**2
+    D_s = w_s / dev.T
+    C_s = D_s * Hs**n
+    dC_th = Hs**n / dev.T + D_s * n * Hs ** (n - 1) * dHdth
+    dC_a = D_s * n * Hs ** (n - 1) * dHda
+    return A_s, dA_s, C_s, dC_th, dC_a
+
+
+def _grid_crossing_upper(dev: _Dev, n, Blo, Bhi, alo, ahi) -> np.ndarray:
+    """Smallest certified positive crossing K on the fixed arcs of ``_CERT_EDGES`` (fact 3)."""
+    e = _CERT_EDGES[None, :]
+    Bc, hB = (0.5 * (Blo + Bhi))[:, None], (0.5 * (Bhi - Blo))[:, None]
+    ac, ha = (0.5 * (alo + ahi))[:, None], (0.5 * (ahi - alo))[:, None]
+    a_lo, a_hi = alo[:, None], ahi[:, None]
+    zero = np.zeros_like(e)
+    _A, _dA, _C, _dCt, dCa_e = _arc_bounds(dev, n, e, zero, a_lo, a_hi)
+    Ce = dev.C(e, ac, n)
+    imF = -np.imag(dev.A(e) + Bc * Ce)
+    rad = (hB * np.abs(Ce.imag) + Bhi[:, None] * dCa_e * ha) * (1 + _INFLATE)
+    sure = (np.abs(imF) > rad) & np.isfinite(rad)
+    sgn = np.sign(imF)
+    cross = sure[:, :-1] & sure[:, 1:] & (sgn[:, :-1] != sgn[:, 1:])
+    tc = 0.5 * (e[:, :-1] + e[:, 1:])
+    dth = 0.5 * (e[:, 1:] - e[:, :-1])
+    _A, dA_s, _C, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, a_lo, a_hi)
+    Cc = dev.C(tc, ac, n)
+    Fc = -(dev.A(tc) + Bc * Cc)
+    r = dA_s * dth + hB * np.abs(Cc.real) + Bhi[:, None] * (dC_th * dth + dC_a * ha)
+    r = r * (1 + _INFLATE) + 1e-12 * np.abs(Fc)
+    cand = np.where(cross & (Fc.real - r > 0) & np.isfinite(r), Fc.real + r, np.inf)
+    return np.min(cand, axis=1)
+
+
+def _stab_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
+    """Upper bound of the uncoupled K_max over each box (fact 3)."""
+    M = Blo.size
+    Bc, hB = 0.5 * (Blo + Bhi), 0.5 * (Bhi - Blo)
+    ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
+    out = np.full(M, np.inf)
+    # the crossing at z = -1 (monotone in B and in a)
+    Api = float(np.real(dev.A(np.array(math.pi))))
+    Cpi = lambda a: 2.0 / dev.T * ((1.0 - a) / (1.0 + a)) ** n  # noqa: E731
+    kpi_hi = -(Api + Blo * Cpi(ahi))
+    kpi_lo = -(Api + Bhi * Cpi(alo))
+    out = np.where(kpi_lo > 0, kpi_hi * (1 + _INFLATE), out)
+    out = np.minimum(out, _grid_crossing_upper(dev, n, Blo, Bhi, alo, ahi))
+    ok = np.isfinite(theta_c) & (theta_c > 0) & (theta_c < math.pi)
+    if not np.any(ok):
+        return out
+    idx = np.flatnonzero(ok)
+    tc = theta_c[idx][:, None]
+    # brackets around the centre's crossing: symmetric ones that shrink with the box,
+    # and wide asymmetric ones for crossings where Im F is flat (near-tangent loci)
+    sym = 2.0 ** -np.arange(2, 30, 2.0)
+    w1 = np.concatenate([sym, np.repeat([0.75, 0.5, 0.25], 4)])[None, :]
+    w2 = np.concatenate([sym, np.tile([2.0, 1.0, 0.5, 0.25], 3)])[None, :]
+    t1 = np.maximum(tc * (1 - w1), 1e-12)
+    t2 = np.minimum(tc * (1 + w2), math.pi - 1e-12)
+    tm, dth = 0.5 * (t1 + t2), 0.5 * (t2 - t1)
+    A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tm, dth, alo[idx][:, None], ahi[idx][:, None])
+    b_c, b_h = Bc[idx][:, None], hB[idx][:, None]
+    a_c, a_h = ac[idx][:, None], ha[idx][:, None]
+
+    def imF(t):
+        return -np.imag(dev.A(t) + b_c * dev.C(t, a_c, n))
+
+    b_top = b_c + b_h
+    a_lo_i, a_hi_i = alo[idx][:, None], ahi[idx][:, None]
+    dCa1 = _arc_bounds(dev, n, t1, np.zeros_like(t1), a_lo_i, a_hi_i)[4]
+    dCa2 = _arc_bounds(dev, n, t2, np.zeros_like(t2), a_lo_i, a_hi_i)[4]
+    fixed1 = (b_h * np.abs(dev.C(t1, a_c, n).imag) + b_top * dCa1 * a_h) * (1 + _INFLATE)
+    fixed2 = (b_h * np.abs(dev.C(t2, a_c, n).imag) + b_top * dCa2 * a_h) * (1 + _INFLATE)
+    i1, i2 = imF(t1), imF(t2)
+    certain = (np.abs(i1) > fixed1) & (np.abs(i2) > fixed2) & (np.sign(i1) != np.sign(i2))
+    # K at the crossing: the bracket is cut into sub-arcs, K lies in the union of
+    # their disks (centre value plus Lipschitz radius)
+    S = _SUB_ARCS
+    frac = (np.arange(S) + 0.5) / S
+    ts = t1[..., None] + (t2 - t1)[..., None] * frac  # (M, brackets, S)
+    ds = ((t2 - t1) / (2 * S))[..., None] * np.ones(S)
+    lo3, hi3 = alo[idx][:, None, None], ahi[idx][:, None, None]
+    _A, dA_s, _C, dC_th, dC_a = _arc_bounds(dev, n, ts, ds, lo3, hi3)
+    b3, bh3, bt3, ah3 = b_c[..., None], b_h[..., None], b_top[..., None], a_h[..., None]
+    Cs = dev.C(ts, a_c[..., None], n)
+    Fs = -(dev.A(ts) + b3 * Cs)
+    rs = (dA_s * ds + bh3 * np.abs(Cs.real) + bt3 * (dC_th * ds + dC_a * ah3)) * (1 + _INFLATE)
+    rs = rs + 1e-12 * np.abs(Fs)
+    lo = np.min(Fs.real - rs, axis=2)
+    hi = np.max(Fs.real + rs, axis=2)
+    certain &= np.all(np.isfinite(rs), axis=2)
+    cand = np.where(certain & (lo > 0), hi, np.inf)
+    out[idx] = np.minimum(out[idx], np.min(cand, axis=1))
+    return out
+
+
+_THETA_MIN = 1e-7
+_CERT_EDGES = np.unique(
+    np.concatenate([np.geomspace(_THETA_MIN, 0.1, 121), np.linspace(0.1, math.pi, 300)])
+)
+
+
+def _no_crossing_below(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> np.ndarray:
+    """kappa per box: no crossing K in (kappa, U] anywhere in the box (inf if unproven).
+
+    theta in (0, pi] is cut into arcs; on each, F lies in a disk (centre value plus
+    the Lipschitz radius of :func:`_arc_bounds`), which must miss the real segment
+    (0, U]; an arc that fails is cut in eight, up to four times. Below theta_min,
+    |F| <= |A| + B |C| bounds any crossing K (kappa).
+    """
+    out = np.full(Blo.size, np.inf)
+    Api = float(np.real(dev.A(np.array(math.pi))))
+    for i in range(Blo.size):
+        Bc, hB = 0.5 * (Blo[i] + Bhi[i]), 0.5 * (Bhi[i] - Blo[i])
+        ac, ha = 0.5 * (alo[i] + ahi[i]), 0.5 * (ahi[i] - alo[i])
+        # the z = -1 crossing K_pi (monotone in B and a) must not lie in (0, U]
+        cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi[i], alo[i]))
+        kpi_lo, kpi_hi = -(Api + Bhi[i] * cpi_hi), -(Api + Blo[i] * cpi_lo)
+        if not (kpi_hi <= 0 or kpi_lo > U):
+            continue
+        lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
+        for _level in range(5):
+            tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo[i], ahi[i])
+            Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
+            r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
+            r = r + 1e-12 * np.abs(Fc)
+            miss = ((np.abs(Fc.imag) > r) | (Fc.real + r <= 0) | (Fc.real - r > U)) & np.isfinite(r)
+            if np.all(miss):
+                break
+            bad_lo, bad_hi = lo[~miss], hi[~miss]
+            if _level == 4 or bad_lo.size > 2000:
+                break
+            cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
+            lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
+        else:
+            continue
+        if not np.all(miss):
+            continue
+        t0 = np.array(0.5 * _THETA_MIN)
+        A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo[i], ahi[i])
+        out[i] = float((A0 + Bhi[i] * C0) * (1 + _INFLATE))
+    return out
+
+
+# -- values at box centres ------------------------------------------------------------------
+def _passive_hi_many(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
+    """min_theta (b - B pi_B)/pi_K per point, refined by parabolic steps; (value, theta*)."""
+    th = dev.theta[None, :]
+    vals = (dev.b - B[:, None] * _pi_B(dev, th, a[:, None], n)) / dev.pk[None, :]
+    i = np.argmin(vals, axis=1)
+    G = dev.theta.size
+    j = np.clip(i, 1, G - 2)
+    x0, x1, x2 = dev.theta[j - 1], dev.theta[j], dev.theta[j + 1]
+    rows = np.arange(B.size)
+    f0, f1, f2 = vals[rows, j - 1], vals[rows, j], vals[rows, j + 1]
+
+    def f(t):
+        pk = _pk(dev, t)
+        return (dev.b - B * _pi_B(dev, t, a, n)) / pk
+
+    for _ in range(10):
+        d0, d2 = x1 - x0, x1 - x2
+        num = d0 * d0 * (f1 - f2) - d2 * d2 * (f1 - f0)
+        den = d0 * (f1 - f2) - d2 * (f1 - f0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = x1 - 0.5 * num / den
+        bad = ~np.isfinite(u) | (u <= x0) | (u >= x2) | (u == x1)
+        u = np.where(bad, np.where(x2 - x1 > x1 - x0, 0.5 * (x1 + x2), 0.5 * (x0 + x1)), u)
+        fu = f(u)
+        left, down = u < x1, fu <= f1
+        nx0 = np.where(left, np.where(down, x0, u), np.where(down, x1, x0))
+        nx2 = np.where(left, np.where(down, x1, x2), np.where(down, x2, u))
+        nf0 = np.where(left, np.where(down, f0, fu), np.where(down, f1, f0))
+        nf2 = np.where(left, np.where(down, f1, f2), np.where(down, f2, fu))
+        x1, f1 = np.where(down, u, x1), np.where(down, fu, f1)
+        x0, x2, f0, f2 = nx0, nx2, nf0, nf2
+    best = np.minimum(vals[rows, i], f1)
+    arg = np.where(f1 <= vals[rows, i], x1, dev.theta[i])
+    return best, arg
+
+
+def _centre_values(dev: _Dev, region: str, n: int, Bc, fc):
+    """(feasible K estimate, uncoupled K_max, theta*, passive-theta*) at box centres."""
+    from .batch import uncoupled_k_max_many
+    from .search import _damper_parts
+
+    stab, quant, conv = parse_region(region)
+    if stab == "A":
+        # A lies inside the passive set, which lies inside the stable one: the
+        # passive range bounds it and K_max is not needed (the final point is
+        # re-checked by the exact per-point path)
+        ks, theta = np.full(Bc.size, np.inf), np.full(Bc.size, np.nan)
+    else:
+        ks, w, w1 = uncoupled_k_max_many(
+            dev.model, Bc, fc, n, verify=False, with_first_crossing=True
+        )
+        # the crossing that bounds K_max, or (K_max = 0) the smallest positive one
+        theta = np.where(np.isfinite(w), w, w1) * dev.T
+    a = _a(fc, dev.T)
+    p_hi, p_arg = _passive_hi_many(dev, Bc, a, n)
+    g0, s1, dbaf = _damper_parts(fc, n, dev.T)
+    c, d, T, b = dev.c, dev.delta, dev.T, dev.b
+    frac, use_abs = baf_factor(conv)
+    if d == 0.0:
+        q1lo, q1hi = np.zeros(Bc.size), np.full(Bc.size, np.inf)
+        q2hi = q3hi = q1hi
+    else:
+        q1lo = np.maximum(-c / d + Bc * s1 - Bc * g0, 0.0)
+        q1hi = c / d - Bc * s1 - Bc * g0
+        if use_abs or dev.k % 2 == 0:
+            q2hi = c / (frac * d) - Bc * dbaf
+            q3hi = (c + b * d / T) / (frac * d) - Bc * dbaf
+        else:
+            q2hi = q3hi = np.full(Bc.size, np.inf)
+    upper = {1: q1hi, 2: q2hi, 3: q3hi, 4: np.full(Bc.size, np.inf)}[quant]
+    lower = {1: q1lo, 2: q1hi, 3: q2hi, 4: q3hi}[quant]
+    if stab == "A":
+        cand = np.minimum(np.minimum(p_hi, ks), upper)
+        feasible = cand > lower
+    else:
+        cand = np.minimum(ks, upper)
+        feasible = (cand > lower) & (p_hi < cand * (1 - 1e-9))
+    return np.where(feasible & np.isfinite(cand), cand, 0.0), ks, theta, p_arg
+
+
+def _upper(
+    dev: _Dev, region: str, n: int, Blo, Bhi, flo, fhi, theta_c, p_arg, ks_c=None, U=0.0
+) -> np.ndarray:
+    Bc_c, fc_c = 0.5 * (Blo + Bhi), np.sqrt(flo * fhi)
+    stab, quant, conv = parse_region(region)
+    alo, ahi = _a(fhi, dev.T), _a(flo, dev.T)
+    ub = _quant_upper(dev, quant, conv, n, Blo, alo, ahi) * (1 + _INFLATE)
+    if stab == "A":
+        ub = np.minimum(ub, _passive_upper(dev, n, Blo, Bhi, alo, ahi, p_arg[:, None]))
+    else:
+        ub = np.minimum(ub, _stab_upper(dev, n, Blo, Bhi, alo, ahi, theta_c))
+        zero = np.flatnonzero(ks_c == 0.0) if ks_c is not None else np.array([], dtype=int)
+        if zero.size and U > 0:
+            kap = _no_crossing_below(dev, n, Blo[zero], Bhi[zero], alo[zero], ahi[zero], U)
+            for i, kp in zip(zero, kap, strict=True):
+                # unstable at U/2 at the centre and no crossing in (kappa, U] anywhere in
+                # the box: every point of the box is unstable on (kappa, U], K_max <= kappa
+                if (
+                    math.isfinite(kp)
+                    and kp < 0.5 * U
+                    and not _stable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * U)
+                ):
+                    ub[i] = min(ub[i], kp)
+    return ub
+
+
+def _stable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
+    from .stability import _loop
+
+    return _loop(dev.model, B, f0, n).stable(K)
+
+
+# -- branch and bound -----------------------------------------------------------------------
+def certified_optimum(
+    model,
+    region: str,
+    orders,
+    B_range: tuple[float, float],
+    f0_range: tuple[float, float],
+    *,
+    rel_tol: float = 1e-3,
+    max_boxes: int = 20000,
+    seed: tuple[float, float, float, int] | None = None,
+) -> CertifiedOptimum:
+    """Largest K of ``region`` over the box, with the relative gap proven by the bounds.
+
+    Parameters
+    ----------
+    model : hapticrig.DeviceModel
+    region : str
+        A* or B* region (e.g. "A1", "B1", "B2", "B2-eq52").
+    orders : sequence of int
+        Filter orders (>= 1).
+    B_range : (float, float)
+        Damping range [Ns/m], lower end >= 0.
+    f0_range : (float, float)
+        Cut-off range [Hz], positive.
+    rel_tol : float
+        Stop when no box can beat the best by more than this fraction.
+    max_boxes : int
+        Cap on evaluated boxes; the gap reached is returned if it is hit.
+    seed : (K, B, f0, n), optional
+        A known feasible point (the grid optimum), so the result is never below it.
+    """
+    stab, _q, _c = parse_region(region)
+    if stab == "C":
+        raise ValueError(f"region {region}: the certified search covers the A and B regions")
+    blo, bhi = (float(x) for x in B_range)
+    flo, fhi = (float(x) for x in f0_range)
+    if not (0.0 <= blo < bhi) or not (0.0 < flo < fhi):
+        raise ValueError(
+            f"the certified search needs 0 <= B_lo < B_hi and 0 < f_lo < f_hi, got "
+            f"B_range={B_range} Ns/m, f0_range={f0_range} Hz"
+        )
+    if not rel_tol > 0:
+        raise ValueError(f"rel_tol must be positive, got {rel_tol}")
+    dev = _Dev(model)
+    best = (0.0, math.nan, math.nan, 0) if seed is None else seed
+    boxes: dict[int, np.ndarray] = {}  # n -> (M, 5): Blo, Bhi, lflo, lfhi, ub
+    evaluated = 0
+
+    def evaluate(n: int, bx: np.ndarray) -> np.ndarray:
+        nonlocal best, evaluated
+        Bc = 0.5 * (bx[:, 0] + bx[:, 1])
+        fc = np.exp(0.5 * (bx[:, 2] + bx[:, 3]))
+        lb, ks, theta, p_arg = _centre_values(dev, region, n, Bc, fc)
+        evaluated += bx.shape[0]
+        i = int(np.argmax(lb))
+        if lb[i] > best[0]:
+            best = (float(lb[i]), float(Bc[i]), float(fc[i]), n)
+        ub = _upper(dev, region, n, bx[:, 0], bx[:, 1], np.exp(bx[:, 2]), np.exp(bx[:, 3]),
+                    theta, p_arg, ks, best[0] * (1 + rel_tol))  # fmt: skip
+        return np.column_stack([bx[:, :4], np.maximum(ub, lb), lb])
+
+    eb = np.linspace(blo, bhi, _N_INIT_B + 1)
+    ef = np.linspace(math.log(flo), math.log(fhi), _N_INIT_F + 1)
+    init = np.array(
+        [(eb[i], eb[i + 1], ef[j], ef[j + 1]) for i in range(_N_INIT_B) for j in range(_N_INIT_F)]
+    )
+    for n in orders:
+        boxes[int(n)] = evaluate(int(n), init)
+    wB, wF = bhi - blo, math.log(fhi / flo)
+    dropped = 0.0  # largest upper bound of a discarded box
+    while True:
+        thr = best[0] * (1 + rel_tol)
+        live = {}
+        for n, bx in boxes.items():
+            gone = bx[:, 4] <= thr
+            if np.any(gone):
+                dropped = max(dropped, float(np.max(bx[gone, 4])))
+            live[n] = bx[~gone]
+        boxes = live
+        tops = [(bx[i, 4], bx[i, 5], n, i) for n, bx in live.items() for i in range(bx.shape[0])]
+        if not tops or evaluated >= max_boxes:
+            break
+        # half the splits go to the largest upper bounds (to close the gap), half to
+        # the largest centre values (to raise the incumbent)
+        by_ub = sorted(tops, reverse=True)[: _SPLIT_BATCH // 2]
+        by_lb = sorted(tops, key=lambda t: -t[1])[: _SPLIT_BATCH // 2]
+        pick: dict[int, list[int]] = {}
+        for _ub, _lb, n, i in by_ub + by_lb:
+            if i not in pick.setdefault(n, []):
+                pick[n].append(i)
+        for n, rows in pick.items():
+            bx = boxes[n]
+            sel = bx[rows]
+            split_b = (sel[:, 1] - sel[:, 0]) / wB >= (sel[:, 3] - sel[:, 2]) / wF
+            mid_b = 0.5 * (sel[:, 0] + sel[:, 1])
+            mid_f = 0.5 * (sel[:, 2] + sel[:, 3])
+            left, right = sel[:, :4].copy(), sel[:, :4].copy()
+            left[:, 1] = np.where(split_b, mid_b, left[:, 1])
+            right[:, 0] = np.where(split_b, mid_b, right[:, 0])
+            left[:, 3] = np.where(split_b, left[:, 3], mid_f)
+            right[:, 2] = np.where(split_b, right[:, 2], mid_f)
+            kids = evaluate(n, np.concatenate([left, right]))
+            keep = np.ones(bx.shape[0], dtype=bool)
+            keep[rows] = False
+            boxes[n] = np.concatenate([bx[keep], kids])
+    ub_max = max([best[0], dropped] + [float(np.max(bx[:, 4])) for bx in boxes.values() if bx.size])
+    gap = ub_max / best[0] - 1.0 if best[0] > 0 else math.inf
+    return CertifiedOptimum(best[0], best[1], best[2], best[3], ub_max, max(gap, 0.0), evaluated)
