@@ -72,6 +72,9 @@ def test_grid_optimum_matches_exhaustive_evaluation(example):
 
 
 def test_continuous_search_beats_the_grid_and_stays_inside(example, table1, continuous):
+    # The global search over B in [0, 20] Ns/m, f0 in [1 Hz, Nyquist], n = 1..4 never
+    # returns less than the paper grid, every answer classifies inside its region, and
+    # each region carries the relative gap its branch and bound proved.
     for name in ("A1", "B1", "B2"):
         c = continuous.regions[name]
         assert c.K_max >= table1.regions[name].K_max * (1 - 1e-9)
@@ -80,7 +83,17 @@ def test_continuous_search_beats_the_grid_and_stays_inside(example, table1, cont
         r = classify(example, c.K_max, c.B, f0, c.n or 0, baf_convention=conv)
         assert (r.stability_region, r.quantization_region) == (stab, quant)
         assert 0.0 <= c.B <= 20.0
-        assert c.f0 is None or 10.0 <= c.f0 <= 500.0
+        assert c.f0 is None or 1.0 <= c.f0 <= 500.0
+        assert c.certified_gap is not None and 0.0 <= c.certified_gap < 1.0
+    # A1: the grid's 142.86 N/m (B = 0) is far from the global optimum, which a light
+    # damper behind a fast filter reaches (~197 N/m); the gap closes to 1 %.
+    a1 = continuous.regions["A1"]
+    assert a1.K_max > 1.3 * table1.regions["A1"].K_max
+    assert a1.certified_gap <= 1.5e-2
+    assert (
+        continuous.to_dict()["regions"]["B1"]["certified_gap"]
+        == continuous.regions["B1"].certified_gap
+    )
 
 
 def test_search_reports_time_and_json(table1):
@@ -88,6 +101,7 @@ def test_search_reports_time_and_json(table1):
     assert set(d["regions"]) == {"A1", "B1", "B2", "B2-eq52"}
     assert d["elapsed_s"] > 0 and d["mode"] == "grid"
     assert all(math.isfinite(v["K_max"]) for v in d["regions"].values())
+    assert all(v["certified_gap"] == 0.0 for v in d["regions"].values())
 
 
 def test_paper_grid_is_the_papers():

@@ -1,0 +1,130 @@
+"""The facts behind the certified search's upper bounds, checked against the exact
+per-point analysis at random points of random boxes, and the search's certificate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hapticrig.analysis import certified as C
+from hapticrig.analysis import parse_region, region_sets, uncoupled_k_max
+from hapticrig.analysis.passivity import passivity_k_interval
+from hapticrig.analysis.regions import sup
+from hapticrig.analysis.transfer_function import _negbin_max
+
+
+def _boxes(rng, count, B_hi=20.0, f_lo=1.0, f_hi=500.0, rel=0.05):
+    """Random small boxes (B_lo, B_hi, f_lo, f_hi) inside the default search box."""
+    Bc = rng.uniform(0.0, B_hi, count)
+    hB = rng.uniform(0.001, rel, count) * B_hi
+    fc = np.exp(rng.uniform(math.log(f_lo), math.log(f_hi), count))
+    rf = 1.0 + rng.uniform(0.001, rel, count)
+    return np.maximum(Bc - hB, 0.0), Bc + hB, np.maximum(fc / rf, f_lo), np.minimum(fc * rf, f_hi)
+
+
+def _inside(rng, box, i, count=6):
+    Blo, Bhi, flo, fhi = (x[i] for x in box)
+    return rng.uniform(Blo, Bhi, count), np.exp(rng.uniform(math.log(flo), math.log(fhi), count))
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_hmax_lower_bound_from_log_concavity(n):
+    # max_j (1-a)^n C(j+n-1, n-1) a^j >= max_j min(h_j(a_lo), h_j(a_hi)) on [a_lo, a_hi].
+    rng = np.random.default_rng(n)
+    a_lo = rng.uniform(0.0, 0.999, 200)
+    a_hi = np.minimum(a_lo + rng.uniform(0, 0.05, 200), 0.9995)
+    low = C._hmax_lower(n, a_lo, a_hi)
+    for lo, hi, lb in zip(a_lo, a_hi, low, strict=True):
+        for a in np.linspace(lo, hi, 5):
+            assert _negbin_max(n, a, 1 - a) >= lb * (1 - 1e-12)
+    # and it is tight on a point interval
+    assert C._hmax_lower(n, np.array([0.9]), np.array([0.9]))[0] == pytest.approx(
+        _negbin_max(n, 0.9, 0.1), rel=1e-12
+    )
+
+
+def test_quantization_and_passivity_bounds_hold_inside_boxes(example):
+    # The (44)/(52) upper ends and the passive range's upper end at random points of a
+    # box never exceed the box's bound (facts 1 and 2).
+    dev = C._Dev(example)
+    rng = np.random.default_rng(2)
+    box = _boxes(rng, 8)
+    for n in (1, 3):
+        alo, ahi = C._a(box[3], dev.T), C._a(box[2], dev.T)
+        q1 = C._quant_upper(dev, 1, "table1", n, box[0], alo, ahi)
+        q2 = C._quant_upper(dev, 2, "table1", n, box[0], alo, ahi)
+        pu = C._passive_upper(dev, n, box[0], box[1], alo, ahi, np.zeros((8, 1)))
+        for i in range(12):
+            for B, f0 in zip(*_inside(rng, box, i), strict=True):
+                sets = region_sets(example, B, f0, n, convention="table1")
+                assert sup(sets.q1) <= max(q1[i], 0.0) * (1 + 1e-9) + 1e-9
+                assert sup(sets.q_malicious_free) <= max(q2[i], 0.0) * (1 + 1e-9) + 1e-9
+                hi = passivity_k_interval(example, B, f0, n)[1]
+                assert not hi > pu[i] * (1 + 1e-9)
+
+
+def test_stability_bound_holds_inside_boxes_and_is_tight_when_small(example, phantom):
+    # Fact 3: the crossing-bracket bound is above the exact uncoupled K_max at every
+    # sampled point of the box, and within 1 % of it for a box of 1e-4 relative size.
+    rng = np.random.default_rng(3)
+    for model in (example, phantom):
+        dev = C._Dev(model)
+        box = _boxes(rng, 10)
+        for n in (1, 2, 4):
+            Bc, fc = 0.5 * (box[0] + box[1]), np.sqrt(box[2] * box[3])
+            _lb, ks, theta, _p = C._centre_values(dev, "B1", n, Bc, fc)
+            alo, ahi = C._a(box[3], dev.T), C._a(box[2], dev.T)
+            ub = C._stab_upper(dev, n, box[0], box[1], alo, ahi, theta)
+            for i in range(10):
+                for B, f0 in zip(*_inside(rng, box, i), strict=True):
+                    assert uncoupled_k_max(model, B, f0, n) <= ub[i] * (1 + 1e-9)
+    dev = C._Dev(example)
+    B, f0 = np.array([5.263]), np.array([50.0])
+    _lb, ks, theta, _p = C._centre_values(dev, "B1", 3, B, f0)
+    ub = C._stab_upper(
+        dev,
+        3,
+        B * (1 - 1e-4),
+        B * (1 + 1e-4),
+        *C._a(f0 * [1 + 1e-4, 1 - 1e-4], dev.T)[:, None],
+        theta,
+    )  # noqa: E501
+    assert ks[0] <= ub[0] <= ks[0] * 1.01
+
+
+def test_unstable_box_certificate(example):
+    # Large damping behind a 1 Hz filter: unstable from K = 0+; the arcs certify that
+    # no crossing K lies in (kappa, U], and indeed K_max = 0 inside the box.
+    dev = C._Dev(example)
+    box = (np.array([10.0]), np.array([10.01]), np.array([1.0]), np.array([1.01]))
+    kap = C._no_crossing_below(
+        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), 1100.0
+    )  # noqa: E501
+    assert kap[0] < 1e-2
+    rng = np.random.default_rng(4)
+    for B, f0 in zip(*_inside(rng, box, 0), strict=True):
+        assert uncoupled_k_max(example, B, f0, 3) <= kap[0]
+
+
+def test_certified_search_bounds_every_sampled_configuration(example):
+    # The proven upper bound of A1 is above the exact A1 supremum at random (B, f0, n)
+    # of the box, and the best point is inside A1 and above the paper grid's 142.86.
+    res = C.certified_optimum(example, "A1", (1, 2), (0.0, 2.0), (100.0, 500.0), rel_tol=1e-2)
+    assert res.certified_gap >= 0 and res.upper_bound >= res.K
+    assert res.certified_gap <= 1.5e-2
+    assert res.K > 1.1 * 142.86
+    rng = np.random.default_rng(5)
+    stab, quant, conv = parse_region("A1")
+    for _ in range(25):
+        B, f0, n = rng.uniform(0, 2.0), rng.uniform(100.0, 500.0), int(rng.integers(1, 3))
+        k = sup(region_sets(example, B, f0, n, convention=conv).region(stab, quant))
+        assert k <= res.upper_bound * (1 + 1e-9)
+
+
+def test_certified_search_refuses_what_it_cannot_bound(example):
+    with pytest.raises(ValueError, match="covers the A and B regions"):
+        C.certified_optimum(example, "C4", (1,), (0.0, 1.0), (1.0, 10.0))
+    with pytest.raises(ValueError, match=r"needs 0 <= B_lo < B_hi.*B_range=\(-1.0, 1.0\)"):
+        C.certified_optimum(example, "A1", (1,), (-1.0, 1.0), (1.0, 10.0))
