@@ -19,33 +19,81 @@ from pkgutil import extend_path
 # PYTHONPATH=python:BUILD/python find it. A wheel has one directory: no-op.
 __path__ = extend_path(__path__, __name__)
 
-from . import analysis, experiments  # noqa: E402
-from ._core import DeviceModel  # noqa: E402
-from .analysis import (  # noqa: E402
-    classify,
-    describing_function,
-    lti_q,
-    spring_damper_q,
-    stiffest,
-    uncoupled_k_max,
-)
-from .control import ControlLaw, LtiLaw, SpringDamperLaw, VirtualWall  # noqa: E402
-from .demo import run_demo  # noqa: E402
-from .device import SimDevice, open_device  # noqa: E402
-from .envelope import (  # noqa: E402
-    GainsOutsideEnvelope,
-    build_envelope,
-    check_gains,
-    load_envelope,
-)
-from .identify import IdentificationReport, identify  # noqa: E402
-from .logfile import info as log_info  # noqa: E402
-from .logfile import load as load_log  # noqa: E402
-from .model import calibration_dir, load_model, model_names  # noqa: E402
-from .runner import LoopSettings, RunResult, run_spring_damper  # noqa: E402
-from .scene import Scene, load_scene  # noqa: E402
-from .scene_run import plan_scene, run_scene  # noqa: E402
-from .sim import HumanCoupling, SimulationError, SimulationResult, simulate  # noqa: E402
+import importlib  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
+
+# Names are imported on first use (PEP 562), so ``hapticrig --help`` and a one-
+# configuration ``classify`` do not pay for scipy.signal, matplotlib and the
+# experiments they do not touch.
+_LAZY = {
+    "DeviceModel": "._core",
+    "classify": ".analysis",
+    "describing_function": ".analysis",
+    "lti_q": ".analysis",
+    "spring_damper_q": ".analysis",
+    "stiffest": ".analysis",
+    "uncoupled_k_max": ".analysis",
+    "ControlLaw": ".control",
+    "LtiLaw": ".control",
+    "SpringDamperLaw": ".control",
+    "VirtualWall": ".control",
+    "run_demo": ".demo",
+    "SimDevice": ".device",
+    "open_device": ".device",
+    "GainsOutsideEnvelope": ".envelope",
+    "build_envelope": ".envelope",
+    "check_gains": ".envelope",
+    "load_envelope": ".envelope",
+    "IdentificationReport": ".identify",
+    "identify": ".identify",
+    "calibration_dir": ".model",
+    "load_model": ".model",
+    "model_names": ".model",
+    "LoopSettings": ".runner",
+    "RunResult": ".runner",
+    "run_spring_damper": ".runner",
+    "Scene": ".scene",
+    "load_scene": ".scene",
+    "plan_scene": ".scene_run",
+    "run_scene": ".scene_run",
+    "HumanCoupling": ".sim",
+    "SimulationError": ".sim",
+    "SimulationResult": ".sim",
+    "simulate": ".sim",
+}
+_RENAMED = {"log_info": (".logfile", "info"), "load_log": (".logfile", "load")}
+_SUBPACKAGES = ("analysis", "experiments")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+    elif name in _RENAMED:
+        mod, attr = _RENAMED[name]
+        value = getattr(importlib.import_module(mod, __name__), attr)
+    else:
+        raise AttributeError(f"module 'hapticrig' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
+    from . import analysis, experiments  # noqa: F401
+    from ._core import DeviceModel  # noqa: F401
+    from .analysis import (  # noqa: F401
+        classify,
+        describing_function,
+        lti_q,
+        spring_damper_q,
+        stiffest,
+        uncoupled_k_max,
+    )
 
 __all__ = [
     "ControlLaw",

@@ -22,9 +22,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import optimize
 
 from . import _validate as v
+from ._scalar import bounded_min
 from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
 
 __all__ = [
@@ -75,14 +75,11 @@ def _sup(fun, n_theta: int) -> tuple[float, float]:
     interior = np.flatnonzero((vals[1:-1] >= vals[:-2]) & (vals[1:-1] >= vals[2:])) + 1
     cand = sorted(interior, key=lambda i: -vals[i])[:3]
     for i in cand:
-        res = optimize.minimize_scalar(
-            lambda t: -float(fun(np.array([t]))[0]),
-            bounds=(grid[i - 1], grid[i + 1]),
-            method="bounded",
-            options={"xatol": 1e-10},
+        x, fx = bounded_min(
+            lambda t: -float(fun(np.array([t]))[0]), grid[i - 1], grid[i + 1], 1e-10
         )
-        if -res.fun > best:
-            best, arg = float(-res.fun), float(res.x)
+        if -fx > best:
+            best, arg = float(-fx), float(x)
     return best, arg
 
 
@@ -186,23 +183,13 @@ def passivity_k_interval(
     if math.isfinite(hi):
         i = int(np.flatnonzero(pos)[np.argmin(rhs[pos] / pk[pos])])
         if 0 < i < grid.size - 1:
-            r = optimize.minimize_scalar(
-                bound,
-                bounds=(grid[i - 1], grid[i + 1]),
-                method="bounded",
-                options={"xatol": 1e-9},
-            )
-            hi = min(hi, float(r.fun))
+            hi = min(hi, float(bounded_min(bound, grid[i - 1], grid[i + 1], 1e-9)[1]))
     if math.isfinite(lo):
         i = int(np.flatnonzero(neg)[np.argmax(rhs[neg] / pk[neg])])
         if 0 < i < grid.size - 1:
-            r = optimize.minimize_scalar(
-                lambda t: -bound(t),
-                bounds=(grid[i - 1], grid[i + 1]),
-                method="bounded",
-                options={"xatol": 1e-9},
+            lo = max(
+                lo, float(-bounded_min(lambda t: -bound(t), grid[i - 1], grid[i + 1], 1e-9)[1])
             )
-            lo = max(lo, float(-r.fun))
     if not lo < hi:
         return (math.nan, math.nan)
     return (lo, hi)

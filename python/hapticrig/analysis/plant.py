@@ -15,11 +15,11 @@ and W = z - 1::
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import expm
 
 from . import _validate as v
 
@@ -104,9 +104,48 @@ def zoh_plant(m: float, b: float, T: float, human: HumanImpedance | None = None)
     return _zoh_plant(m, b, T, mh, bh, kh)
 
 
+def _zoh_mass_damper(M: float, bb: float, T: float) -> DiscretePlant:
+    """The kh = 0 case in closed form (no matrix exponential, no scipy import).
+
+    With beta = bb/M: e^{AT} = [[1, g], [0, e^{-beta T}]] and
+    Gamma = [[T, (T - g)/beta], [0, g]], g = (1 - e^{-beta T})/beta (= T at beta = 0),
+    computed with expm1 so that nothing cancels for small beta T.
+    """
+    beta = bb / M
+    x = beta * T
+    if x == 0.0:
+        g, h = T, 0.5 * T * T  # g = int_0^T e^{-beta s} ds, h = int_0^T (T - s) e^{-beta s} ds
+    elif abs(x) < 0.5:
+        # (T - g)/beta = T^2 sum_k (-x)^k/(k + 2)!, summed until it stops changing
+        g = -math.expm1(-x) / beta
+        term, acc, k = 0.5, 0.0, 0
+        while acc + term != acc and k < 60:
+            acc += term
+            k += 1
+            term *= -x / (k + 2)
+        h = T * T * acc
+    else:
+        g = -math.expm1(-x) / beta
+        h = (T - g) / beta
+    e11 = math.expm1(-x)  # E = e^{AT} - I: [[0, g], [0, e^{-x} - 1]]
+    b1 = h / M  # Bd = Gamma [0, 1/M]
+    bd1 = g / M
+    g0 = g * bd1 - e11 * b1
+    tr = e11
+    det = 0.0
+    offsets = np.array([0.0, e11], dtype=complex)
+    num = np.array([0.0, b1, g0 - b1])
+    den = np.array([1.0, -(2.0 + tr), 1.0 + tr + det])
+    return DiscretePlant(b1, g0, tr, det, offsets, -g0 / b1, T, num, den)
+
+
 @lru_cache(maxsize=256)
 def _zoh_plant(m: float, b: float, T: float, mh: float, bh: float, kh: float) -> DiscretePlant:
     M, bb = m + mh, b + bh
+    if kh == 0.0:
+        return _zoh_mass_damper(M, bb, T)
+    from scipy.linalg import expm
+
     A = np.array([[0.0, 1.0], [-kh / M, -bb / M]])
     aug = np.zeros((4, 4))
     aug[:2, :2] = A * T

@@ -22,7 +22,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import linalg
 
 from . import _validate as v
 from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
@@ -103,6 +102,8 @@ def l1_norm(q: LTIQ, *, rel_tol: float = 1e-12, max_terms: int = 1_000_000) -> L
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))
     r = 0.5 * (1.0 + rho)
     Ar = A / r
+    from scipy import linalg
+
     Wo = linalg.solve_discrete_lyapunov(Ar.T, np.outer(C, C))
     N = 64
     while True:

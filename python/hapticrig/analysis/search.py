@@ -28,7 +28,6 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import optimize
 
 from . import _validate as v
 from .errors import BoundaryPrecisionError
@@ -581,6 +580,8 @@ def stiffest(
 
 
 def _refine(model, region, n, B0, f00, Bs, fs, opts: SearchOptions):
+    from scipy import optimize
+
     dB = float(np.max(np.diff(Bs))) if Bs.size > 1 else 1.0
     df = float(np.max(np.diff(fs))) if fs.size > 1 else 1.0
     b_lo, b_hi = max(Bs.min(), B0 - dB), min(Bs.max(), B0 + dB)

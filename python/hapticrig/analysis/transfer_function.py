@@ -18,7 +18,6 @@ import math
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from scipy import signal
 
 from . import _validate as v
 
@@ -68,6 +67,8 @@ class LTIQ:
         x = np.zeros(int(n_samples))
         if x.size:
             x[0] = 1.0
+        from scipy import signal
+
         return signal.lfilter(self.num, self.den, x)
 
     def poles(self) -> np.ndarray:
@@ -170,6 +171,8 @@ class SpringDamperQ(LTIQ):
         x[0] = 1.0 / self.T
         if x.size > 1:
             x[1] = -1.0 / self.T
+        from scipy import signal
+
         for _ in range(self.n):
             x = signal.lfilter([self.one_minus_a], [1.0, -self.a], x)
         return x

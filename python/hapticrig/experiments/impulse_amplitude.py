@@ -38,7 +38,6 @@ import warnings
 from typing import NamedTuple
 
 import numpy as np
-from scipy import linalg, signal
 
 from ..analysis.quantization import coulomb_equivalent_damping
 from ..analysis.stability import uncoupled_k_max
@@ -70,6 +69,8 @@ class BoundaryMode(NamedTuple):
 
 
 def _closed_loop(model, K, B, f0, n, damping):
+    from scipy import linalg, signal  # imported here: scipy.signal is slow to import
+
     m, T = float(model.m), float(model.T)
     k = int(model.delay_samples())  # raises for a fractional delay
     A = np.array([[0.0, 1.0], [0.0, -damping / m]])
@@ -118,6 +119,8 @@ def boundary_mode(
     -------
     BoundaryMode
     """
+    from scipy import linalg
+
     damping = float(model.b) if damping_Ns_per_m is None else float(damping_Ns_per_m)
     Acl, _nq = _closed_loop(model, K, B, f0, n, damping)
     lam, R = linalg.eig(Acl)

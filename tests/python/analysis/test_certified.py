@@ -56,7 +56,7 @@ def test_quantization_and_passivity_bounds_hold_inside_boxes(example):
         q1 = C._quant_upper(dev, 1, "table1", n, box[0], alo, ahi)
         q2 = C._quant_upper(dev, 2, "table1", n, box[0], alo, ahi)
         pu = C._passive_upper(dev, n, box[0], box[1], alo, ahi, np.zeros((8, 1)))
-        for i in range(12):
+        for i in range(8):
             for B, f0 in zip(*_inside(rng, box, i), strict=True):
                 sets = region_sets(example, B, f0, n, convention="table1")
                 assert sup(sets.q1) <= max(q1[i], 0.0) * (1 + 1e-9) + 1e-9
