@@ -12,7 +12,11 @@ Prints, in one run on the same machine:
   3. python-control pole checks on a K grid of 1 N/m (stop at the first unstable K)
      on a few nodes, extrapolated to the whole grid;
   4. errors of K_max against a tight-tolerance reference for several settings of
-     the tolerances, with their times.
+     the tolerances, with their times: the grid search, and the global certified
+     continuous search (rel. tolerance vs time, the gap it proved);
+  5. the classifier: configurations per second of the vectorized batch, of the
+     per-configuration path, and of python-control (closed-loop poles of each
+     configuration, the stability part alone), on the same random set.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from hapticrig.analysis import (
     PAPER_GRID,
     SearchOptions,
     StabilityTolerances,
+    classify,
     malicious_k_max,
     quantization_passive_k_max,
     spring_damper_q,
@@ -166,19 +171,57 @@ def main() -> None:
             f"{k} {abs(r.regions[k].K_max / ref_grid.regions[k].K_max - 1):.1e}" for k in r.regions
         )
         print(f"     n_theta={n_theta:5d} polish={polish}: {cpu:.3f} s CPU; rel. error {errs}")
-    print("   continuous search (B, f0): Brent tolerances, regions B1, B2")
-    ref_c, cpu, _ = timed(stiffest, model, regions=("B1", "B2"), options=tight)
     print(
-        f"     reference B_xatol=1e-6, f0_xatol=1e-5: {cpu:.2f} s CPU; "
-        + ", ".join(f"{k} {v.K_max:.4f} N/m" for k, v in ref_c.regions.items())
+        "   global certified continuous search (B 0-20 Ns/m, f0 1 Hz-Nyquist, n 1-4), A1, B1, B2:"
     )
-    for bx, fx in ((1e-1, 1.0), (1e-2, 1e-1), (1e-3, 1e-2)):
-        opts = SearchOptions(B_xatol=bx, f0_xatol=fx)
-        r, cpu, _ = timed(stiffest, model, regions=("B1", "B2"), options=opts)
-        errs = ", ".join(
-            f"{k} {abs(r.regions[k].K_max / ref_c.regions[k].K_max - 1):.1e}" for k in r.regions
+    regions = ("A1", "B1", "B2")
+    settings = (
+        ((3e-2, 400), (1e-2, 1500)) if args.quick else ((3e-2, 400), (1e-2, 1500), (3e-3, 6000))
+    )
+    runs = []
+    for rel, cap in settings:
+        opts = SearchOptions(certify_rel=rel, certify_max_boxes=cap)
+        r, cpu, wall = timed(stiffest, model, regions=regions, options=opts)
+        runs.append((rel, cap, r, cpu, wall))
+    ref = {k: max(run[2].regions[k].K_max for run in runs) for k in regions}
+    for rel, cap, r, cpu, wall in runs:
+        cells = ", ".join(
+            f"{k} {r.regions[k].K_max:.2f} (err {abs(r.regions[k].K_max / ref[k] - 1):.1e}, "
+            f"gap {r.regions[k].certified_gap:.1e})"
+            for k in regions
         )
-        print(f"     B_xatol={bx:g} f0_xatol={fx:g}: {cpu:.2f} s CPU; rel. error {errs}")
+        print(f"     rel_tol={rel:g} max_boxes={cap}: {cpu:.2f} s CPU {wall:.2f} s wall; {cells}")
+    print("     (err: against the best of these runs; gap: proven relative upper bound)")
+
+    print("\n5. classifier throughput, random configurations of the example device")
+    rng = np.random.default_rng(16)
+    M = 20000 if args.quick else 100000
+    n = rng.integers(0, 5, M)
+    K = rng.uniform(1, 3000, M)
+    B = rng.uniform(0, 20, M)
+    f0 = np.where(n > 0, rng.uniform(5, 500, M), np.nan)
+    classify(model, K[:100], B[:100], f0[:100], n[:100])
+    _, cpu, wall = timed(classify, model, K, B, f0, n)
+    print(f"   vectorized batch: {M} configurations in {wall:.2f} s wall = {M / wall:,.0f}/s")
+    m1 = 200
+    _, cpu1, wall1 = timed(
+        lambda: [
+            classify(model, K[i], B[i], None if n[i] == 0 else f0[i], int(n[i])) for i in range(m1)
+        ]
+    )
+    print(f"   per-configuration path: {m1 / wall1:,.0f}/s ({wall1 / m1 * 1e3:.2f} ms each)")
+    m2 = 200
+
+    def control_poles():
+        for i in range(m2):
+            L = loop_tf(control, model, B[i], None if n[i] == 0 else f0[i], int(n[i]))
+            control.poles(control.feedback(K[i] * L, 1))
+
+    _, cpu2, wall2 = timed(control_poles)
+    print(
+        f"   python-control closed-loop poles only (no margin, no passivity): {m2 / wall2:,.0f}/s;"
+        f" the batch is {M / wall / (m2 / wall2):.0f}x faster and computes every condition"
+    )
 
 
 if __name__ == "__main__":
