@@ -448,6 +448,27 @@ def _stable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
     return _loop(dev.model, B, f0, n).stable(K)
 
 
+def _polish(dev: _Dev, region: str, best, B_range, f_range, boxes) -> tuple:
+    """Pattern search of centre values around the incumbent (raises the lower bound only)."""
+    K, B, f0, n = best
+    if not (K > 0 and math.isfinite(B) and math.isfinite(f0)):
+        return best
+    bx = boxes.get(n)
+    hB = float(np.max(bx[:, 1] - bx[:, 0])) if bx is not None and bx.size else 0.05 * B_range[1]
+    hL = float(np.max(bx[:, 3] - bx[:, 2])) if bx is not None and bx.size else 0.05
+    step = np.linspace(-1.0, 1.0, 9)
+    for _ in range(6):
+        BB = np.clip(B + hB * step[:, None] + 0 * step[None, :], *B_range).ravel()
+        FF = np.clip(f0 * np.exp(hL * step[None, :] + 0 * step[:, None]), *f_range).ravel()
+        lb = _centre_values(dev, region, n, BB, FF)[0]
+        i = int(np.argmax(lb))
+        if lb[i] > K:
+            K, B, f0 = float(lb[i]), float(BB[i]), float(FF[i])
+        else:
+            hB, hL = 0.25 * hB, 0.25 * hL
+    return (K, B, f0, n)
+
+
 # -- branch and bound -----------------------------------------------------------------------
 def certified_optimum(
     model,
@@ -554,6 +575,9 @@ def certified_optimum(
             keep = np.ones(bx.shape[0], dtype=bool)
             keep[rows] = False
             boxes[n] = np.concatenate([bx[keep], kids])
+    starts = [best] + ([seed] if seed is not None and seed[3] in boxes else [])
+    polished = [_polish(dev, region, st, (blo, bhi), (flo, fhi), boxes) for st in starts]
+    best = max(polished, key=lambda p: p[0])
     ub_max = max([best[0], dropped] + [float(np.max(bx[:, 4])) for bx in boxes.values() if bx.size])
     gap = ub_max / best[0] - 1.0 if best[0] > 0 else math.inf
     return CertifiedOptimum(best[0], best[1], best[2], best[3], ub_max, max(gap, 0.0), evaluated)
