@@ -292,46 +292,45 @@ _CERT_EDGES = np.unique(
 )
 
 
-def _no_crossing_below(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> np.ndarray:
-    """kappa per box: no crossing K in (kappa, U] anywhere in the box (inf if unproven).
+def _no_crossing_between(dev: _Dev, n, Blo, Bhi, alo, ahi, L: float, U: float) -> np.ndarray:
+    """True per box when no crossing K lies in (L, U] anywhere in the box.
 
     theta in (0, pi] is cut into arcs; on each, F lies in a disk (centre value plus
     the Lipschitz radius of :func:`_arc_bounds`), which must miss the real segment
-    (0, U]; an arc that fails is cut in eight, up to four times. Below theta_min,
-    |F| <= |A| + B |C| bounds any crossing K (kappa).
+    (L, U]; an arc that fails is cut in eight, up to four times. Below theta_min,
+    |F| <= |A| + B |C| must stay below L, and the z = -1 crossing K_pi (monotone
+    in B and a) outside (L, U].
     """
-    out = np.full(Blo.size, np.inf)
+    out = np.zeros(Blo.size, dtype=bool)
     Api = float(np.real(dev.A(np.array(math.pi))))
     for i in range(Blo.size):
         Bc, hB = 0.5 * (Blo[i] + Bhi[i]), 0.5 * (Bhi[i] - Blo[i])
         ac, ha = 0.5 * (alo[i] + ahi[i]), 0.5 * (ahi[i] - alo[i])
-        # the z = -1 crossing K_pi (monotone in B and a) must not lie in (0, U]
         cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi[i], alo[i]))
         kpi_lo, kpi_hi = -(Api + Bhi[i] * cpi_hi), -(Api + Blo[i] * cpi_lo)
-        if not (kpi_hi <= 0 or kpi_lo > U):
+        if not (kpi_hi <= L or kpi_lo > U):
+            continue
+        t0 = np.array(0.5 * _THETA_MIN)
+        A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo[i], ahi[i])
+        if not float((A0 + Bhi[i] * C0) * (1 + _INFLATE)) <= L:
             continue
         lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
-        for _level in range(5):
+        for level in range(5):
             tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
             A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo[i], ahi[i])
             Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
             r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
             r = r + 1e-12 * np.abs(Fc)
-            miss = ((np.abs(Fc.imag) > r) | (Fc.real + r <= 0) | (Fc.real - r > U)) & np.isfinite(r)
+            miss = (np.abs(Fc.imag) > r) | (Fc.real + r <= L) | (Fc.real - r > U)
+            miss &= np.isfinite(r)
             if np.all(miss):
+                out[i] = True
                 break
             bad_lo, bad_hi = lo[~miss], hi[~miss]
-            if _level == 4 or bad_lo.size > 2000:
+            if level == 4 or bad_lo.size > 2000:
                 break
             cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
             lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
-        else:
-            continue
-        if not np.all(miss):
-            continue
-        t0 = np.array(0.5 * _THETA_MIN)
-        A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo[i], ahi[i])
-        out[i] = float((A0 + Bhi[i] * C0) * (1 + _INFLATE))
     return out
 
 
@@ -427,18 +426,18 @@ def _upper(
         ub = np.minimum(ub, _passive_upper(dev, n, Blo, Bhi, alo, ahi, p_arg[:, None]))
     else:
         ub = np.minimum(ub, _stab_upper(dev, n, Blo, Bhi, alo, ahi, theta_c))
-        zero = np.flatnonzero(ks_c == 0.0) if ks_c is not None else np.array([], dtype=int)
-        if zero.size and U > 0:
-            kap = _no_crossing_below(dev, n, Blo[zero], Bhi[zero], alo[zero], ahi[zero], U)
-            for i, kp in zip(zero, kap, strict=True):
-                # unstable at U/2 at the centre and no crossing in (kappa, U] anywhere in
-                # the box: every point of the box is unstable on (kappa, U], K_max <= kappa
-                if (
-                    math.isfinite(kp)
-                    and kp < 0.5 * U
-                    and not _stable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * U)
-                ):
-                    ub[i] = min(ub[i], kp)
+        # boxes whose centre's K_max is far below U: if no crossing K lies in (L, U]
+        # anywhere in the box and the centre is unstable at (L + U)/2, every point of
+        # the box is unstable on (L, U] (stability changes only at crossings), so
+        # K_max <= L on the whole box
+        low = np.flatnonzero((ks_c < 0.25 * U) & (ub > U)) if ks_c is not None else []
+        for i in low:
+            L = max(2.0 * float(ks_c[i]), 1e-2 * U)
+            if _stable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * (L + U)):
+                continue
+            sl = slice(i, i + 1)
+            if _no_crossing_between(dev, n, Blo[sl], Bhi[sl], alo[sl], ahi[sl], L, U)[0]:
+                ub[i] = min(ub[i], L)
     return ub
 
 

@@ -95,17 +95,24 @@ def test_stability_bound_holds_inside_boxes_and_is_tight_when_small(example, pha
 
 
 def test_unstable_box_certificate(example):
-    # Large damping behind a 1 Hz filter: unstable from K = 0+; the arcs certify that
-    # no crossing K lies in (kappa, U], and indeed K_max = 0 inside the box.
+    # Large damping behind a 1 Hz filter is unstable from K = 0+; the arcs prove that
+    # no crossing K lies in (L, U] anywhere in the box, so with the centre unstable
+    # at (L + U)/2 every point is unstable there: indeed K_max <= L at random points.
     dev = C._Dev(example)
     box = (np.array([10.0]), np.array([10.01]), np.array([1.0]), np.array([1.01]))
-    kap = C._no_crossing_below(
-        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), 1100.0
+    L, U = 11.0, 1100.0
+    ok = C._no_crossing_between(
+        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), L, U
     )  # noqa: E501
-    assert kap[0] < 1e-2
+    assert ok[0] and not C._stable_at(dev, 3, 10.005, 1.005, 0.5 * (L + U))
     rng = np.random.default_rng(4)
     for B, f0 in zip(*_inside(rng, box, 0), strict=True):
-        assert uncoupled_k_max(example, B, f0, 3) <= kap[0]
+        assert uncoupled_k_max(example, B, f0, 3) <= L
+    # a box around the B1 optimum has crossings in (L, U]: not certified
+    box = (np.array([5.2]), np.array([5.3]), np.array([49.0]), np.array([51.0]))
+    assert not C._no_crossing_between(
+        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), L, U
+    )[0]  # noqa: E501
 
 
 def test_certified_search_bounds_every_sampled_configuration(example):
