@@ -456,7 +456,7 @@ def stiffest(
         if hi_f > 0.5 / T * (1 + 1e-12):
             raise ValueError(
                 f"f0_range reaches {hi_f:g} Hz, above the Nyquist frequency {0.5 / T:g} Hz "
-                "of T = {T:g} s; use an upper cut-off of at most 1/(2T)"
+                f"of T = {T:g} s; use an upper cut-off of at most 1/(2T)"
             )
         # the seed grid: paper resolution over the box, plus the paper's own nodes
         # inside it, so the continuous answer is never below the paper-grid one

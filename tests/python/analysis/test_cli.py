@@ -143,3 +143,24 @@ def test_help_shows_examples(capsys):
         with pytest.raises(SystemExit):
             parser.parse_args([cmd, "--help"])
         assert "examples:" in capsys.readouterr().out
+
+
+def test_limits_box_errors_name_the_value_and_the_fix(capsys):
+    # The certified search covers B >= 0 and cut-offs up to Nyquist (500 Hz at T = 1 ms).
+    with pytest.raises(ValueError, match=r"f0_range reaches 600 Hz, above the Nyquist .* 500 Hz"):
+        run(["limits", "--device", "example", "--f0-range", "10", "600"], capsys)
+    with pytest.raises(ValueError, match=r"B_range must start at B >= 0 .* got -1.0 Ns/m"):
+        run(["limits", "--device", "example", "--B-range", "-1", "5"], capsys)
+
+
+def test_limits_json_reports_the_certified_gap(capsys):
+    # A small box: the gap is proven and reported; grid answers carry a gap of 0.
+    code, out = run(
+        ["limits", "--device", "example", "--regions", "A1", "--orders", "1", "--B-range", "0",
+         "1", "--f0-range", "200", "500", "--json"],
+        capsys,
+    )  # fmt: skip
+    a1 = json.loads(out)["regions"]["A1"]
+    assert code == 0 and 0.0 <= a1["certified_gap"] <= 0.02 and a1["K_max"] > 190.0
+    code, out = run(["limits", "--device", "example", "--grid", "paper", "--json"], capsys)
+    assert all(r["certified_gap"] == 0.0 for r in json.loads(out)["regions"].values())
