@@ -14,6 +14,7 @@ Typical use::
 from __future__ import annotations
 
 from .accuracy import EffectiveImpedance, effective_impedance
+from .batch import ClassificationArrays, classify_many, uncoupled_k_max_many
 from .boundaries import (
     BoundaryCurves,
     boundary_curves,
@@ -21,6 +22,7 @@ from .boundaries import (
     plot_region_envelope,
     region_envelope,
 )
+from .certified import CertifiedOptimum, certified_optimum
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
 from .passivity import (
     PassivityResult,
@@ -77,7 +79,9 @@ __all__ = [
     "PAPER_GRID",
     "REGION_NAMES",
     "BoundaryCurves",
+    "CertifiedOptimum",
     "CharacteristicPolynomials",
+    "ClassificationArrays",
     "BoundaryPrecisionError",
     "Classification",
     "DiscretePlant",
@@ -98,8 +102,10 @@ __all__ = [
     "StiffestResult",
     "batched_uncoupled_k_max",
     "boundary_curves",
+    "certified_optimum",
     "characteristic_polynomials",
     "classify",
+    "classify_many",
     "coulomb_equivalent_damping",
     "coupled_k_max",
     "coupled_stability",
@@ -128,6 +134,7 @@ __all__ = [
     "stable_k_intervals",
     "stiffest",
     "uncoupled_k_max",
+    "uncoupled_k_max_many",
     "uncoupled_lc_k_max",
     "uncoupled_stability",
     "zoh_plant",
