@@ -32,6 +32,53 @@ std::optional<double> OptionalNumber(const nlohmann::json& j, const char* key,
 }
 }  // namespace
 
+bool PlantElements::any() const noexcept {
+  return has_mode() || mode_zeta != 0.0 || mode_mass_ratio != 0.0 || has_amp_lag() ||
+         c_static_N.has_value() || has_jitter();
+}
+
+void PlantElements::Validate(double c_N, double delta_m) const {
+  if (!std::isfinite(mode_f_hz) || mode_f_hz < 0.0) {
+    ThrowInvalid("mode_f_hz (structural mode frequency) must be non-negative and finite, got ",
+                 mode_f_hz, " Hz; use 0 (or omit it) for a rigid device");
+  }
+  if (!std::isfinite(mode_zeta) || mode_zeta < 0.0) {
+    ThrowInvalid("mode_zeta (structural mode damping ratio) must be non-negative and finite, got ",
+                 mode_zeta);
+  }
+  if (has_mode()) {
+    if (!(mode_mass_ratio > 0.0 && mode_mass_ratio < 1.0)) {
+      ThrowInvalid("mode_mass_ratio (handle mass / total mass) must be in (0, 1) with a structural "
+                   "mode (mode_f_hz = ", mode_f_hz, " Hz), got ", mode_mass_ratio,
+                   "; e.g. 0.3 for a handle of 30 % of m");
+    }
+  } else if (mode_mass_ratio != 0.0 || mode_zeta != 0.0) {
+    ThrowInvalid(mode_mass_ratio != 0.0 ? "mode_mass_ratio = " : "mode_zeta = ",
+                 mode_mass_ratio != 0.0 ? mode_mass_ratio : mode_zeta,
+                 " given without a structural mode; set mode_f_hz > 0 (the mode's frequency [Hz]) "
+                 "or omit it");
+  }
+  if (!std::isfinite(amp_bw_hz) || amp_bw_hz < 0.0) {
+    ThrowInvalid("amp_bw_hz (amplifier bandwidth) must be non-negative and finite, got ",
+                 amp_bw_hz, " Hz; use 0 (or omit it) for no amplifier lag");
+  }
+  if (c_static_N) {
+    if (!std::isfinite(*c_static_N) || *c_static_N < c_N) {
+      ThrowInvalid("c_static (breakaway friction) must be finite and >= the Coulomb friction c = ",
+                   c_N, " N, got ", *c_static_N, " N; set c_static >= c or omit it (c_static = c)");
+    }
+  }
+  if (!std::isfinite(enc_jitter_counts) || enc_jitter_counts < 0.0) {
+    ThrowInvalid("enc_jitter_counts (encoder noise sigma) must be non-negative and finite, got ",
+                 enc_jitter_counts, " counts");
+  }
+  if (has_jitter() && !(delta_m > 0.0)) {
+    ThrowInvalid("enc_jitter_counts = ", enc_jitter_counts,
+                 " counts needs an encoder: set delta > 0 (the jitter is in counts of delta) or "
+                 "omit enc_jitter_counts");
+  }
+}
+
 void DeviceModel::Validate() const {
   CheckPositive(m_kg, "mass m", "kg");
   CheckNonNegative(b_Ns_per_m, "viscous damping b", "Ns/m");
@@ -43,6 +90,7 @@ void DeviceModel::Validate() const {
   if (m_std_kg) CheckNonNegative(*m_std_kg, "standard deviation of m", "kg");
   if (b_std_Ns_per_m) CheckNonNegative(*b_std_Ns_per_m, "standard deviation of b", "Ns/m");
   if (c_std_N) CheckNonNegative(*c_std_N, "standard deviation of c", "N");
+  elements.Validate(c_N, delta_m);
 }
 
 int DeviceModel::DelaySamples() const {
@@ -71,6 +119,15 @@ nlohmann::json DeviceModel::ToJson() const {
   j["m_std_kg"] = m_std_kg ? nlohmann::json(*m_std_kg) : nlohmann::json();
   j["b_std_Ns_per_m"] = b_std_Ns_per_m ? nlohmann::json(*b_std_Ns_per_m) : nlohmann::json();
   j["c_std_N"] = c_std_N ? nlohmann::json(*c_std_N) : nlohmann::json();
+  // Plant elements: written only when present, so a rigid model's file is unchanged.
+  if (elements.has_mode()) {
+    j["mode_f_hz"] = elements.mode_f_hz;
+    j["mode_zeta"] = elements.mode_zeta;
+    j["mode_mass_ratio"] = elements.mode_mass_ratio;
+  }
+  if (elements.has_amp_lag()) j["amp_bw_hz"] = elements.amp_bw_hz;
+  if (elements.c_static_N) j["c_static_N"] = *elements.c_static_N;
+  if (elements.has_jitter()) j["enc_jitter_counts"] = elements.enc_jitter_counts;
   j["provenance"] = provenance;
   return j;
 }
@@ -91,6 +148,12 @@ DeviceModel DeviceModel::FromJson(const nlohmann::json& j, const std::string& so
   d.m_std_kg = OptionalNumber(j, "m_std_kg", source);
   d.b_std_Ns_per_m = OptionalNumber(j, "b_std_Ns_per_m", source);
   d.c_std_N = OptionalNumber(j, "c_std_N", source);
+  d.elements.mode_f_hz = OptionalNumber(j, "mode_f_hz", source).value_or(0.0);
+  d.elements.mode_zeta = OptionalNumber(j, "mode_zeta", source).value_or(0.0);
+  d.elements.mode_mass_ratio = OptionalNumber(j, "mode_mass_ratio", source).value_or(0.0);
+  d.elements.amp_bw_hz = OptionalNumber(j, "amp_bw_hz", source).value_or(0.0);
+  d.elements.c_static_N = OptionalNumber(j, "c_static_N", source);
+  d.elements.enc_jitter_counts = OptionalNumber(j, "enc_jitter_counts", source).value_or(0.0);
   if (j.contains("name") && j.at("name").is_string()) d.name = j.at("name").get<std::string>();
   if (j.contains("description") && j.at("description").is_string())
     d.description = j.at("description").get<std::string>();

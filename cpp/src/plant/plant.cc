@@ -5,6 +5,7 @@
 #include <limits>
 
 #include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "hapticrig/common/check.h"
@@ -67,6 +68,32 @@ double Sign(double v) noexcept { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); 
 
 constexpr int kMaxEventsPerInterval = 64;
 
+// Illinois (modified regula falsi) on (0, tb]: f(0+) = fa is on the "a" side,
+// f(tb) = fb on the "b" side; returns the end of the final bracket on the b
+// side. The a side is f > 0, or f >= 0 when kZeroIsA.
+template <bool kZeroIsA, typename F>
+double IllinoisRoot(const F& f, double fa, double tb, double fb, double tol) noexcept {
+  double ta = 0.0;
+  int side = 0;
+  for (int it = 0; it < 200 && tb - ta > tol; ++it) {
+    double tc = (ta * fb - tb * fa) / (fb - fa);
+    if (!(tc > ta && tc < tb)) tc = 0.5 * (ta + tb);
+    const double fc = f(tc);
+    if (kZeroIsA ? fc >= 0.0 : fc > 0.0) {
+      ta = tc;
+      fa = fc;
+      if (side == -1) fb *= 0.5;
+      side = -1;
+    } else {
+      tb = tc;
+      fb = fc;
+      if (side == 1) fa *= 0.5;
+      side = 1;
+    }
+  }
+  return tb;
+}
+
 }  // namespace
 
 bool HumanCoupling::present() const {
@@ -100,6 +127,7 @@ PlantParameters PlantParameters::FromModel(const DeviceModel& model) {
   p.T_s = model.T_s;
   p.td_s = model.td_s;
   p.max_force_N = model.max_force_N;
+  p.elements = model.elements;
   return p;
 }
 
@@ -122,6 +150,7 @@ void PlantParameters::Validate() const {
     ThrowInvalid("initial velocity v0 must be finite, got ", v0_m_s, " m/s");
   }
   human.Validate();
+  elements.Validate(c_N, delta_m);
 }
 
 void PlantOptions::Validate() const {
@@ -150,8 +179,13 @@ Plant::Plant(const PlantParameters& params, const PlantOptions& options)
   beta_ = p_.b_Ns_per_m + p_.human.b_h_Ns_per_m;
   k_ = p_.human.k_h_N_per_m;
   c_ = p_.c_N;
-  friction_ = c_ > 0.0;
+  cs_ = p_.elements.breakaway_N(c_);
+  friction_ = c_ > 0.0 || cs_ > 0.0;
   human_ = p_.human.present();
+  mode_ = p_.elements.has_mode();
+  amp_ = p_.elements.has_amp_lag();
+  jitter_ = p_.elements.has_jitter();
+  general_ = mode_ || amp_ || opt_.general_path;
   inv_M_ = 1.0 / M_;
   a_ = beta_ / M_;
   sigma_ = beta_ / (2.0 * M_);
@@ -189,6 +223,11 @@ Plant::Plant(const PlantParameters& params, const PlantOptions& options)
        {&Plant::AdvanceImpl<true, true, 0>, &Plant::AdvanceImpl<true, true, 1>,
         &Plant::AdvanceImpl<true, true, 2>}}};
   advance_ = kTable[k_ > 0.0][friction_][delay_mode];
+  delay_mode_ = delay_mode;
+  if (general_) {
+    InitGeneral();
+    advance_ = &Plant::AdvanceGeneral;
+  }
   Reset();
 }
 
@@ -229,7 +268,20 @@ void Plant::ResetTo(double x_m, double v_m_s) {
   friction_work_ = 0.0;
   events_ = 0;
   human_force_ = 0.0;
-  if (human_) ComputeHumanForce(ExternalForce() + k_ * hand_position_);
+  x2_ = x_m;  // a structural mode starts undeflected
+  v2_ = v_m_s;
+  fa_ = 0.0;
+  if (jitter_) {
+    rng_.seed(p_.seed);  // every run from Reset draws the same jitter sequence
+    DrawJitter();
+  }
+  if (human_) {
+    if (general_) {
+      ComputeHumanForceGeneral(0.0, ExternalForce() + k_ * hand_position_);
+    } else {
+      ComputeHumanForce(ExternalForce() + k_ * hand_position_);
+    }
+  }
 }
 
 void Plant::SetCommand(double force_N) noexcept {
@@ -249,7 +301,17 @@ void Plant::SetHandPosition(double x_m) noexcept {
 }
 
 std::int64_t Plant::encoder_counts() const noexcept {
-  return p_.delta_m > 0.0 ? QuantizePosition(x_, p_.delta_m, p_.kappa) : 0;
+  if (!(p_.delta_m > 0.0)) return 0;
+  // floor(x/Δ + σ n + κ): the jitter draw shifts the edge like κ does.
+  return QuantizePosition(x_, p_.delta_m, jitter_ ? p_.kappa + noise_counts_ : p_.kappa);
+}
+
+void Plant::DrawJitter() noexcept {
+  // Box-Muller from two 53-bit uniforms, u1 in (0, 1], u2 in [0, 1).
+  const double u1 = (static_cast<double>(rng_() >> 11) + 1.0) * 0x1p-53;
+  const double u2 = static_cast<double>(rng_() >> 11) * 0x1p-53;
+  noise_counts_ = p_.elements.enc_jitter_counts * std::sqrt(-2.0 * std::log(u1)) *
+                  std::cos(2.0 * M_PI * u2);
 }
 
 double Plant::measured_position_m() const noexcept {
@@ -274,7 +336,10 @@ void Plant::ComputeHumanForce(double f_last) noexcept {
                  h.k_h_N_per_m * (x_ - hand_position_);
 }
 
-void Plant::Advance() noexcept { (this->*advance_)(); }
+void Plant::Advance() noexcept {
+  (this->*advance_)();
+  if (jitter_) DrawJitter();
+}
 
 template <bool kSpring, bool kFriction, int kDelay>
 void Plant::AdvanceImpl() noexcept {
@@ -468,7 +533,7 @@ void Plant::Interval(double f, const Propagator& full, const Propagator& sub) no
     // event (stop) per interval followed by a slide from rest or a stick.
     double s;
     if (v_ == 0.0) {
-      if (std::abs(f) <= c_) return;  // stuck for the whole interval
+      if (std::abs(f) <= cs_) return;  // stuck for the whole interval (c_static = c without stiction)
       s = Sign(f);
     } else {
       s = Sign(v_);
@@ -497,7 +562,7 @@ void Plant::Interval(double f, const Propagator& full, const Propagator& sub) no
     v_ = 0.0;
     v = 0.0;
     const double rest = full.h - tstop;
-    if (rest > 0.0 && std::abs(f) > c_) {
+    if (rest > 0.0 && std::abs(f) > cs_) {
       // Breakaway the other way for the remainder of the interval.
       const double fr = f - c_ * Sign(f);
       StateAt(&x, &v, fr, rest);
@@ -527,7 +592,7 @@ void Plant::CoupledFriction(double f, const Propagator& full, const Propagator& 
     double s;
     if (v_ == 0.0) {
       const double g = f - k_ * x_;
-      if (std::abs(g) <= c_) return;  // stuck: x fixed, so g stays constant
+      if (std::abs(g) <= cs_) return;  // stuck: x fixed, so g stays constant
       s = Sign(g);
     } else {
       s = Sign(v_);
@@ -601,6 +666,246 @@ void Plant::CoupledFriction(double f, const Propagator& full, const Propagator& 
     if (remaining <= 4.0 * std::numeric_limits<double>::epsilon() * full.h) return;
     precomputed = false;
   }
+}
+
+// ---------------------------------------------------------------------------
+// General path: structural mode, amplifier lag (or PlantOptions::general_path).
+
+void Plant::InitGeneral() {
+  const auto& el = p_.elements;
+  const auto& hu = p_.human;
+  const double m = p_.m_kg, b = p_.b_Ns_per_m;
+  Eigen::Matrix<double, kN, kN> a = Eigen::Matrix<double, kN, kN>::Zero();
+  Eigen::Matrix<double, kN, kW> bw = Eigen::Matrix<double, kN, kW>::Zero();
+  a(0, 1) = 1.0;
+  if (mode_) {
+    const double r = el.mode_mass_ratio;
+    const double mu = r * (1.0 - r) * m;  // reduced mass of the free-free pair
+    const double w = 2.0 * M_PI * el.mode_f_hz;
+    const double km = w * w * mu, bm = 2.0 * el.mode_zeta * w * mu;
+    m1_ = (1.0 - r) * m;
+    const double m2 = r * m + hu.m_h_kg;
+    a(1, 0) = -km / m1_;
+    a(1, 1) = -(b + bm) / m1_;
+    a(1, 2) = km / m1_;
+    a(1, 3) = bm / m1_;
+    a(2, 3) = 1.0;
+    a(3, 0) = km / m2;
+    a(3, 1) = bm / m2;
+    a(3, 2) = -(km + hu.k_h_N_per_m) / m2;
+    a(3, 3) = -(bm + hu.b_h_Ns_per_m) / m2;
+    bw(3, 2) = 1.0 / m2;
+  } else {
+    m1_ = M_;
+    a(1, 0) = -k_ / M_;
+    a(1, 1) = -beta_ / M_;
+    bw(1, 2) = 1.0 / M_;
+  }
+  bw(1, 1) = 1.0 / m1_;
+  if (amp_) {
+    const double wa = 2.0 * M_PI * el.amp_bw_hz;
+    a(1, 4) = 1.0 / m1_;
+    a(4, 4) = -wa;
+    bw(4, 0) = wa;
+  } else {
+    bw(1, 0) = 1.0 / m1_;
+  }
+  aug_slide_.setZero();
+  aug_slide_.topLeftCorner<kN, kN>() = a;
+  aug_slide_.topRightCorner<kN, kW>() = bw;
+  aug_stick_ = aug_slide_;
+  aug_stick_.topRows<2>().setZero();  // stuck motor side: x1 fixed, x1' = 0
+
+  // Sub-intervals: at most π/4 of the fastest eigenvalue's rotation each, so
+  // the sign test sees every velocity zero or breakaway a sub-interval apart.
+  int n = 1;
+  if (friction_) {
+    double lam = 0.0;
+    Eigen::Matrix<double, kN, kN> as = aug_stick_.topLeftCorner<kN, kN>();
+    for (const auto* mat : {&a, &as}) {
+      Eigen::EigenSolver<Eigen::Matrix<double, kN, kN>> es(*mat, false);
+      for (int i = 0; i < kN; ++i) lam = std::max(lam, std::abs(es.eigenvalues()(i)));
+    }
+    const double need = std::ceil(4.0 * T_ * lam / M_PI);
+    n = std::max(opt_.event_substeps, static_cast<int>(std::min(need, 1e6)));
+  }
+  gen_substeps_ = n;
+  const auto maps = [&](double len) {
+    SegmentMaps sm;
+    sm.n = n;
+    sm.slide = MakeLinearMap(aug_slide_, len / n);
+    sm.stick = MakeLinearMap(aug_stick_, len / n);
+    return sm;
+  };
+  seg_full_ = maps(T_);
+  if (delay_mode_ == 2) {
+    seg_first_ = maps(delay_frac_ * T_);
+    seg_second_ = maps((1.0 - delay_frac_) * T_);
+  }
+}
+
+Plant::LinearMap Plant::MakeLinearMap(const Aug& aug, double h) const {
+  const Eigen::Matrix<double, kN + kW, kN + kW> e = (Eigen::Matrix<double, kN + kW, kN + kW>(aug) * h).exp();
+  LinearMap lm;
+  lm.phi = e.topLeftCorner<kN, kN>();
+  lm.gam = e.topRightCorner<kN, kW>();
+  lm.h = h;
+  return lm;
+}
+
+Plant::Vec Plant::StateVec() const noexcept {
+  Vec z;
+  z << x_, v_, x2_, v2_, fa_;
+  return z;
+}
+
+void Plant::SetState(const Vec& z) noexcept {
+  x_ = z(0);
+  v_ = z(1);
+  x2_ = z(2);
+  v2_ = z(3);
+  fa_ = z(4);
+}
+
+Plant::Vec Plant::Propagate(const Vec& z, double u, double g, double e, double t,
+                            bool stuck) const noexcept {
+  using Mat = Eigen::Matrix<double, kN + kW, kN + kW>;
+  const Mat ex = (Mat(stuck ? aug_stick_ : aug_slide_) * t).exp();
+  Eigen::Matrix<double, kN + kW, 1> y;
+  y << z, u, g, e;
+  Vec out = (ex * y).head<kN>();
+  if (stuck) {  // exactly, not to the rounding of the exponential
+    out(0) = z(0);
+    out(1) = 0.0;
+  }
+  return out;
+}
+
+double Plant::NetMotorForce(const Vec& z, double u, double e) const noexcept {
+  const double acc = aug_slide_.block<1, kN>(1, 0).dot(z.transpose()) + aug_slide_(1, kN) * u +
+                     aug_slide_(1, kN + 2) * e;
+  return m1_ * acc;
+}
+
+void Plant::AdvanceGeneral() noexcept {
+  const double e = ExternalForce() + k_ * hand_position_;
+  double u_last = command_;
+  if (delay_mode_ == 0) {
+    GeneralSegment(u_last, e, seg_full_);
+  } else {
+    const std::size_t size = history_.size();
+    head_ = head_ + 1 == size ? 0 : head_ + 1;
+    history_[head_] = command_;
+    const auto past = [&](int j) {
+      const std::size_t jj = static_cast<std::size_t>(j);
+      return history_[head_ >= jj ? head_ - jj : head_ + size - jj];
+    };
+    if (delay_mode_ == 1) {
+      u_last = past(delay_k_);
+      GeneralSegment(u_last, e, seg_full_);
+    } else {
+      GeneralSegment(past(delay_k_ + 1), e, seg_first_);
+      u_last = past(delay_k_);
+      GeneralSegment(u_last, e, seg_second_);
+    }
+  }
+  ++sample_;
+  if (human_) ComputeHumanForceGeneral(u_last, e);
+}
+
+void Plant::GeneralSegment(double u, double e, const SegmentMaps& maps) noexcept {
+  for (int j = 0; j < maps.n; ++j) GeneralStep(u, e, maps);
+}
+
+void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
+  Vec z = StateVec();
+  const auto apply = [](const LinearMap& lm, const Vec& z0, double u0, double g0, double e0) {
+    Eigen::Matrix<double, kW, 1> w;
+    w << u0, g0, e0;
+    return Vec(lm.phi * z0 + lm.gam * w);
+  };
+  if (!friction_) {
+    SetState(apply(maps.slide, z, u, 0.0, e));
+    return;
+  }
+  const double h = maps.slide.h;
+  const double tol = opt_.event_tolerance_s > 0.0
+                         ? opt_.event_tolerance_s
+                         : 4.0 * std::numeric_limits<double>::epsilon() * h;
+  double left = h;
+  bool pre = true;  // still at the sub-interval start: the precomputed maps apply
+  for (int ev = 0; ev < kMaxEventsPerInterval && left > 4.0 * std::numeric_limits<double>::epsilon() * h; ++ev) {
+    double s;
+    if (z(1) == 0.0) {
+      const double fnet = NetMotorForce(z, u, e);
+      if (std::abs(fnet) <= cs_) {
+        Vec zt = pre ? apply(maps.stick, z, u, 0.0, e) : Propagate(z, u, 0.0, e, left, true);
+        zt(0) = z(0);
+        zt(1) = 0.0;
+        const double fend = cs_ - std::abs(NetMotorForce(zt, u, e));
+        if (fend >= 0.0) {  // stuck to the end (a breakaway and re-stick inside is not resolved)
+          z = zt;
+          break;
+        }
+        // Breakaway: first t with |net force| > c_static.
+        const auto F = [&](double t) {
+          return cs_ - std::abs(NetMotorForce(Propagate(z, u, 0.0, e, t, true), u, e));
+        };
+        const double tb = IllinoisRoot<true>(F, cs_ - std::abs(fnet), left, fend, tol);
+        z = Propagate(z, u, 0.0, e, tb, true);
+        ++events_;
+        left -= tb;
+        pre = false;
+        continue;  // slides from rest with |net force| > c_static
+      }
+      s = Sign(fnet);
+    } else {
+      s = Sign(z(1));
+    }
+    const double g = -c_ * s;
+    const Vec zt = pre ? apply(maps.slide, z, u, g, e) : Propagate(z, u, g, e, left, false);
+    if (zt(1) * s > 0.0) {
+      friction_work_ += c_ * std::abs(zt(0) - z(0));
+      z = zt;
+      break;
+    }
+    // The motor side stops inside: first zero of s x1'(t) (of s x1'(t)/t from rest).
+    const bool from_rest = z(1) == 0.0;
+    const auto F = [&](double t) {
+      const double vt = s * Propagate(z, u, g, e, t, false)(1);
+      return from_rest ? vt / t : vt;
+    };
+    const double fa0 = from_rest ? s * (NetMotorForce(z, u, e) + g) / m1_ : s * z(1);
+    const double fb0 = from_rest ? s * zt(1) / left : s * zt(1);
+    const double tz = fb0 == 0.0 ? left : IllinoisRoot<false>(F, fa0, left, fb0, tol);
+    Vec zs = tz == left ? zt : Propagate(z, u, g, e, tz, false);
+    friction_work_ += c_ * std::abs(zs(0) - z(0));
+    zs(1) = 0.0;
+    z = zs;
+    ++events_;
+    left -= tz;
+    pre = false;
+  }
+  SetState(z);
+}
+
+void Plant::ComputeHumanForceGeneral(double u, double e) noexcept {
+  const auto& h = p_.human;
+  Eigen::Matrix<double, kN + kW, 1> y;
+  y << StateVec(), u, 0.0, e;
+  if (mode_) {  // the hand holds the handle side
+    const double a2 = aug_slide_.row(3).dot(y.transpose());
+    human_force_ = ExternalForce() - h.m_h_kg * a2 - h.b_h_Ns_per_m * v2_ -
+                   h.k_h_N_per_m * (x2_ - hand_position_);
+    return;
+  }
+  double a1 = 0.0;
+  if (!(friction_ && v_ == 0.0)) {
+    y(kN + 1) = -c_ * Sign(v_);
+    a1 = aug_slide_.row(1).dot(y.transpose());
+  }
+  human_force_ = ExternalForce() - h.m_h_kg * a1 - h.b_h_Ns_per_m * v_ -
+                 h.k_h_N_per_m * (x_ - hand_position_);
 }
 
 }  // namespace hapticrig

@@ -16,6 +16,7 @@ PlantParameters SimDevice::MakeParameters(const DeviceModel& model,
   p.human = options.human;
   p.x0_m = options.x0_m;
   p.v0_m_s = options.v0_m_s;
+  p.seed = options.seed;
   return p;
 }
 
@@ -92,7 +93,10 @@ IoStatus SimDevice::DoWrite(double force_N) noexcept {
 const std::vector<std::string>& SimUriKeys() {
   static const std::vector<std::string> keys = {
       "m", "b", "c", "delta", "T", "td", "max_force", "kappa", "m_h", "b_h", "k_h",
-      "x_hand", "F_ext", "x0", "v0", "event_substeps", "event_tolerance"};
+      "x_hand", "F_ext", "x0", "v0", "event_substeps", "event_tolerance",
+      // Plant elements (issue 14).
+      "mode_f_hz", "mode_zeta", "mode_mass_ratio", "amp_bw_hz", "c_static", "enc_jitter_counts",
+      "seed"};
   return keys;
 }
 
@@ -164,7 +168,20 @@ std::unique_ptr<SimDevice> OpenSimDevice(const DeviceUri& uri, const std::string
       }
       options.plant.event_substeps = static_cast<int>(v);
     } else if (key == "event_tolerance") options.plant.event_tolerance_s = v;
-    else {
+    // Plant elements (issue 14): override the model file's.
+    else if (key == "mode_f_hz") model.elements.mode_f_hz = v;
+    else if (key == "mode_zeta") model.elements.mode_zeta = v;
+    else if (key == "mode_mass_ratio") model.elements.mode_mass_ratio = v;
+    else if (key == "amp_bw_hz") model.elements.amp_bw_hz = v;
+    else if (key == "c_static") model.elements.c_static_N = v;
+    else if (key == "enc_jitter_counts") model.elements.enc_jitter_counts = v;
+    else if (key == "seed") {
+      if (v != std::floor(v) || v < 0 || v > 9007199254740992.0) {
+        ThrowInvalid("device URI '", uri.text, "': seed must be an integer in [0, 2^53], got '",
+                     value, "'");
+      }
+      options.seed = static_cast<std::uint64_t>(v);
+    } else {
       ThrowInvalid("device URI '", uri.text, "': unknown key '", key, "' (value '", value,
                    "'); accepted keys: ", KeyList());
     }

@@ -32,8 +32,45 @@
 /// friction or not, delay integer / fractional / none) is chosen once at
 /// construction; no human means F_h is not computed; Δ = 0 means no
 /// quantization.
+///
+/// Opt-in elements (PlantElements, issue 14; all absent = the rigid plant
+/// above, bit for bit, on the same code path):
+///
+///  - Structural mode (mode_f_hz > 0): motor side x1 (mass m1 = (1 - r) m;
+///    actuator, encoder, b and c act there) and handle side x2 (mass
+///    m2 = r m + m_h; the hand acts there), joined by k_m, b_m:
+///      m1 x1'' = F_a - b x1' - k_m (x1 - x2) - b_m (x1' - x2') - f_c
+///      m2 x2'' = -k_m (x2 - x1) - b_m (x2' - x1') - b_h x2' - k_h (x2 - x_hand) + F_ext
+///    with k_m = ω² μ, b_m = 2 ζ ω μ, μ = r (1 - r) m, ω = 2π mode_f_hz.
+///    position_m() / velocity_m_s() are the motor side (what the encoder
+///    reads); handle_position_m() / handle_velocity_m_s() the handle side.
+///  - Amplifier lag (amp_bw_hz > 0): F_a' = ω_a (u - F_a), ω_a = 2π amp_bw_hz,
+///    u the saturated, delayed, held command; F_a = u without it.
+///  - Stiction (c_static > c): Karnopp stick condition; at x1' = 0 the motor
+///    side stays stuck while |net applied force| <= c_static, breaks away
+///    above it and slides against c.
+///  - Encoder jitter (enc_jitter_counts = σ > 0): counts = floor(x1/Δ + σ n + κ)
+///    with n ~ N(0, 1) drawn once per sample from a generator seeded by
+///    PlantParameters::seed (mt19937_64, Box-Muller), so readings flicker
+///    near count edges; the true state is untouched.
+///
+/// With a mode or an amplifier lag the plant runs on the general path: the
+/// full linear state z = [x1, x1', x2, x2', F_a] with inputs w = [u, -c s,
+/// F_ext + k_h x_hand] is propagated by the exact ZOH map
+/// expm([[A, B], [0, 0]] h) between friction events; a stuck motor side
+/// (x1 fixed, x1' = 0) has its own exact map for the rest of the state.
+/// Events (motor velocity zero while sliding, |net force| reaching c_static
+/// while stuck) are bracketed by a sign test on sub-intervals of at most
+/// π/(4 |λ|max) (|λ|max the fastest eigenvalue of A, at least
+/// PlantOptions::event_substeps per interval) and refined by the Illinois
+/// method to rounding (or to event_tolerance_s when > 0), each trial point
+/// an exact matrix exponential. A pair of events closer than a sub-interval
+/// is not resolved (the sign test sees none).
 #include <cstdint>
+#include <random>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "hapticrig/model/device_model.h"
 
@@ -68,10 +105,13 @@ struct PlantParameters {
   double td_s = 0.0;            ///< actuator delay t_d [s], >= 0
   double max_force_N = 0.0;     ///< actuator saturation [N]; 0 means unlimited
   HumanCoupling human;          ///< who touches the device
-  double x0_m = 0.0;            ///< initial position [m]
-  double v0_m_s = 0.0;          ///< initial velocity [m/s]
+  double x0_m = 0.0;            ///< initial position [m] (both sides with a mode)
+  double v0_m_s = 0.0;          ///< initial velocity [m/s] (both sides with a mode)
+  PlantElements elements;       ///< opt-in mode, amplifier lag, stiction, jitter (default none)
+  std::uint64_t seed = 0;       ///< seed of the encoder-jitter generator
 
-  /// m, b, c, Δ, T, t_d and max_force from a device model; κ = 0.5, no human.
+  /// m, b, c, Δ, T, t_d, max_force and the elements from a device model;
+  /// κ = 0.5, no human, seed 0.
   static PlantParameters FromModel(const DeviceModel& model);
   /// Throws std::invalid_argument naming the bad value ("kappa must be in
   /// [0, 1], got 1.5").
@@ -90,6 +130,11 @@ struct PlantOptions {
   /// π/ω_d apart, so a pair inside one sub-interval (missed) needs
   /// T/event_substeps > π/ω_d. >= 1.
   int event_substeps = 2;
+  /// Integrate a rigid scene on the general path (full linear state, events
+  /// bracketed and refined) instead of the closed-form rigid path: the
+  /// independent check of the general path against the closed forms, and
+  /// its cost in plant_bench. Elements (mode, amplifier lag) always use it.
+  bool general_path = false;
 
   void Validate() const;
 };
@@ -126,11 +171,20 @@ class Plant {
 
   double time_s() const noexcept { return static_cast<double>(sample_) * T_; }
   std::uint64_t sample_index() const noexcept { return sample_; }
+  /// Motor-side position x1 [m] (the only position without a mode).
   double position_m() const noexcept { return x_; }
+  /// Motor-side velocity x1' [m/s].
   double velocity_m_s() const noexcept { return v_; }
-  /// True while the mass is stuck by Coulomb friction (velocity exactly 0).
+  /// Handle-side position x2 [m] (x1 without a structural mode).
+  double handle_position_m() const noexcept { return mode_ ? x2_ : x_; }
+  /// Handle-side velocity x2' [m/s] (x1' without a structural mode).
+  double handle_velocity_m_s() const noexcept { return mode_ ? v2_ : v_; }
+  /// Force the amplifier applies now [N]: the lag state F_a with amp_bw_hz
+  /// > 0, else the held command (command_N(); it acts t_d later).
+  double actuator_force_N() const noexcept { return amp_ ? fa_ : command_; }
+  /// True while the (motor side of the) mass is stuck by friction (velocity exactly 0).
   bool stuck() const noexcept { return friction_ && v_ == 0.0; }
-  /// Encoder counts (0 when Δ = 0).
+  /// Encoder counts (0 when Δ = 0), with this sample's jitter draw if any.
   std::int64_t encoder_counts() const noexcept;
   /// Quantized position x̂ [m] (x itself when Δ = 0).
   double measured_position_m() const noexcept;
@@ -144,6 +198,11 @@ class Plant {
   /// Energy dissipated by Coulomb friction since Reset [J] (c times the path
   /// length while sliding; exact).
   double friction_work_J() const noexcept { return friction_work_; }
+  /// True when the scene runs on the general path (a mode, an amplifier lag
+  /// or PlantOptions::general_path).
+  bool general_path() const noexcept { return general_; }
+  /// Sub-intervals per sample used to bracket events on the general path.
+  int general_substeps() const noexcept { return gen_substeps_; }
 
   const PlantParameters& parameters() const noexcept { return p_; }
   const PlantOptions& options() const noexcept { return opt_; }
@@ -176,9 +235,49 @@ class Plant {
   template <bool kBracketed>
   void CoupledFriction(double f, const Propagator& full, const Propagator& sub) noexcept;
 
+  // General path (mode, amplifier lag): full linear state, see the file comment.
+  static constexpr int kN = 5;  // z = [x1, x1', x2, x2', F_a]
+  static constexpr int kW = 3;  // w = [u, friction -c s, handle-side force]
+  using Vec = Eigen::Matrix<double, kN, 1, Eigen::DontAlign>;
+  using Aug = Eigen::Matrix<double, kN + kW, kN + kW, Eigen::DontAlign>;
+  struct LinearMap {  // z <- phi z + gam w over a fixed length h
+    Eigen::Matrix<double, kN, kN, Eigen::DontAlign> phi;
+    Eigen::Matrix<double, kN, kW, Eigen::DontAlign> gam;
+    double h = 0;
+  };
+  struct SegmentMaps {  // one constant-input stretch of an interval, as sub-intervals
+    LinearMap slide, stick;
+    int n = 1;
+  };
+  void InitGeneral();
+  LinearMap MakeLinearMap(const Aug& aug, double h) const;
+  void AdvanceGeneral() noexcept;
+  void GeneralSegment(double u, double e, const SegmentMaps& maps) noexcept;
+  void GeneralStep(double u, double e, const SegmentMaps& maps) noexcept;
+  Vec StateVec() const noexcept;
+  void SetState(const Vec& z) noexcept;
+  // Exact state after time t from z with inputs w, sliding or stuck.
+  Vec Propagate(const Vec& z, double u, double g, double e, double t, bool stuck) const noexcept;
+  // Net force on the motor side, friction excluded [N].
+  double NetMotorForce(const Vec& z, double u, double e) const noexcept;
+  void ComputeHumanForceGeneral(double u, double e) noexcept;
+  void DrawJitter() noexcept;
+
   PlantParameters p_;
   PlantOptions opt_;
   AdvanceFn advance_ = nullptr;
+
+  // Elements.
+  double cs_ = 0;                  // breakaway force c_static (= c without stiction)
+  bool general_ = false, mode_ = false, amp_ = false, jitter_ = false;
+  int delay_mode_ = 0;             // 0 none, 1 integer, 2 fractional
+  int gen_substeps_ = 1;
+  Aug aug_slide_ = Aug::Zero(), aug_stick_ = Aug::Zero();
+  double m1_ = 0;                  // motor-side mass (M without a mode)
+  SegmentMaps seg_full_, seg_first_, seg_second_;
+  double x2_ = 0, v2_ = 0, fa_ = 0;
+  std::mt19937_64 rng_;
+  double noise_counts_ = 0;        // this sample's jitter draw [counts]
 
   // Derived constants.
   double T_ = 0, M_ = 0, beta_ = 0, k_ = 0, c_ = 0;

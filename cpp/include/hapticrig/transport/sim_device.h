@@ -26,6 +26,7 @@ struct SimDeviceOptions {
   double x0_m = 0.0;      ///< initial position [m]
   double v0_m_s = 0.0;    ///< initial velocity [m/s]
   PlantOptions plant;     ///< integrator knobs
+  std::uint64_t seed = 0; ///< seed of the encoder-jitter generator (model's enc_jitter_counts)
   std::string uri;        ///< reported by Info(); empty: "sim://<model name>"
 };
 
@@ -74,7 +75,9 @@ const std::vector<std::string>& SimUriKeys();
 /// ending in `.json` is a file (`sim:///abs/path.json` for an absolute path).
 /// Query keys (SI units): m, b, c, delta, T, td, max_force (override the
 /// model); kappa; m_h, b_h, k_h, x_hand, F_ext (human); x0, v0 (initial
-/// state); event_substeps, event_tolerance (integrator). Unknown keys or bad
+/// state); event_substeps, event_tolerance (integrator); mode_f_hz,
+/// mode_zeta, mode_mass_ratio, amp_bw_hz, c_static, enc_jitter_counts (plant
+/// elements, override the model's), seed (jitter generator). Unknown keys or bad
 /// values throw std::invalid_argument naming them and listing the keys.
 std::unique_ptr<SimDevice> OpenSimDevice(const DeviceUri& uri, const std::string& calibration_dir);
 
