@@ -165,6 +165,73 @@ BENCHMARK(BM_EventKnobs)
     ->Args({2, 4})->Args({2, 9})->Args({2, 12})
     ->Unit(benchmark::kMicrosecond);
 
+// ---------------------------------------------------------------------------
+// Cost of each plant element (issue 14), on the scenes above: (a) the pure
+// spring (linear) and (b) the full model sliding (friction events), each
+// with one element added; BM_PureSpringUncoupled and BM_FullModelSliding are
+// the rigid baselines. "general path" = the full-linear-state integrator
+// that a mode or an amplifier lag switches on.
+
+DeviceModel WithElements(DeviceModel m, double mode_f_hz, double amp_bw_hz, double c_static,
+                         double jitter) {
+  m.elements.mode_f_hz = mode_f_hz;
+  if (mode_f_hz > 0) {
+    m.elements.mode_zeta = 0.05;
+    m.elements.mode_mass_ratio = 0.3;
+  }
+  m.elements.amp_bw_hz = amp_bw_hz;
+  if (c_static > 0) m.elements.c_static_N = c_static;
+  m.elements.enc_jitter_counts = jitter;
+  return m;
+}
+
+// Linear scene (no friction): the general path's cost is one 5-state map per sample.
+void BM_ElementPureSpring(benchmark::State& state) {
+  SimDeviceOptions o;
+  o.v0_m_s = 0.1;
+  const int which = static_cast<int>(state.range(0));
+  const DeviceModel base = Phantom(0, which == 3 ? 52.5e-6 : 0, 0);
+  const DeviceModel m = which == 0   ? WithElements(base, 80, 0, 0, 0)    // mode
+                        : which == 1 ? WithElements(base, 0, 150, 0, 0)   // amplifier lag
+                        : which == 2 ? WithElements(base, 80, 150, 0, 0)  // both
+                                     : WithElements(base, 0, 0, 0, 0.3);  // jitter (rigid path)
+  state.SetLabel(which == 0 ? "mode 80 Hz" : which == 1 ? "amp 150 Hz" : which == 2 ? "mode+amp" : "jitter 0.3");
+  RunScene(state, m, o, Law(200, 0, 0), 1.0);
+}
+BENCHMARK(BM_ElementPureSpring)->DenseRange(0, 3)->Unit(benchmark::kMicrosecond);
+
+// Full model sliding (friction, Δ, t_d = 5 ms, n = 4) with one element each.
+void BM_ElementFullModelSliding(benchmark::State& state) {
+  SimDeviceOptions o;
+  o.human.force_N = 1.0;
+  const int which = static_cast<int>(state.range(0));
+  const DeviceModel base = Phantom(0.11, 52.5e-6, 0.005);
+  DeviceModel m = base;
+  switch (which) {
+    case 0: m = WithElements(base, 80, 0, 0, 0); state.SetLabel("mode 80 Hz"); break;
+    case 1: m = WithElements(base, 0, 150, 0, 0); state.SetLabel("amp 150 Hz"); break;
+    case 2: m = WithElements(base, 0, 0, 0.2, 0); state.SetLabel("stiction 0.2 N (rigid path)"); break;
+    case 3: m = WithElements(base, 0, 0, 0, 0.3); state.SetLabel("jitter 0.3 (rigid path)"); break;
+    default: o.plant.general_path = true; state.SetLabel("no element, general path"); break;
+  }
+  RunScene(state, m, o, Law(0, 0.5, 4), 1.0);
+}
+BENCHMARK(BM_ElementFullModelSliding)->DenseRange(0, 4)->Unit(benchmark::kMicrosecond);
+
+// Worst case for events: the ±0.3 N 500 Hz stick-slip press of (d) with a
+// mode (the motor side stops and restarts inside every sample while the
+// handle rings) and with stiction on the rigid path.
+void BM_ElementStickSlipEverySample(benchmark::State& state) {
+  SimDeviceOptions o;
+  for (int i = 0; i < 1000; ++i) o.human.force_schedule_N.push_back(i % 2 ? -0.3 : 0.3);
+  const int which = static_cast<int>(state.range(0));
+  const DeviceModel base = Phantom(0.11, 52.5e-6, 0.005);
+  const DeviceModel m = which == 0 ? WithElements(base, 80, 0, 0, 0) : WithElements(base, 0, 0, 0.2, 0);
+  state.SetLabel(which == 0 ? "mode 80 Hz" : "stiction 0.2 N (rigid path)");
+  RunScene(state, m, o, Law(30, 0.2, 4), 1.0);
+}
+BENCHMARK(BM_ElementStickSlipEverySample)->DenseRange(0, 1)->Unit(benchmark::kMicrosecond);
+
 }  // namespace
 }  // namespace hapticrig
 

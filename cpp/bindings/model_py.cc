@@ -18,11 +18,22 @@ position quantized with resolution delta and sampled with period T.
 
 All quantities are SI: m [kg], b [Ns/m], c [N], delta [m], T [s], td [s],
 max_force [N] (0 = unlimited). Standard deviations are optional (None).
+
+Optional plant elements (issue 14; all absent = the rigid plant above):
+mode_f_hz [Hz] free-free frequency of a structural mode between the motor
+side (actuator, encoder, b, c) and the handle side (the hand), mode_zeta its
+damping ratio, mode_mass_ratio = handle mass / total mass m in (0, 1);
+amp_bw_hz [Hz] first-order amplifier lag (0 = none); c_static [N] breakaway
+friction >= c (None = c); enc_jitter_counts [counts] Gaussian encoder noise
+sigma before the quantizer (0 = none).
 Construction validates; a bad field raises ValueError naming it.)doc")
       .def(py::init([](double m_, double b, double c, double delta, double T, double td,
                        double max_force, std::optional<double> m_std,
                        std::optional<double> b_std, std::optional<double> c_std,
-                       std::string name, std::string description, py::object provenance) {
+                       std::string name, std::string description, py::object provenance,
+                       double mode_f_hz, double mode_zeta, double mode_mass_ratio,
+                       double amp_bw_hz, std::optional<double> c_static,
+                       double enc_jitter_counts) {
              DeviceModel d;
              d.m_kg = m_;
              d.b_Ns_per_m = b;
@@ -37,6 +48,12 @@ Construction validates; a bad field raises ValueError naming it.)doc")
              d.name = std::move(name);
              d.description = std::move(description);
              if (!provenance.is_none()) d.provenance = PyToJson(provenance);
+             d.elements.mode_f_hz = mode_f_hz;
+             d.elements.mode_zeta = mode_zeta;
+             d.elements.mode_mass_ratio = mode_mass_ratio;
+             d.elements.amp_bw_hz = amp_bw_hz;
+             d.elements.c_static_N = c_static;
+             d.elements.enc_jitter_counts = enc_jitter_counts;
              d.Validate();
              return d;
            }),
@@ -44,7 +61,10 @@ Construction validates; a bad field raises ValueError naming it.)doc")
            py::arg("T"), py::arg("td") = 0.0, py::arg("max_force") = 0.0,
            py::arg("m_std") = py::none(), py::arg("b_std") = py::none(),
            py::arg("c_std") = py::none(), py::arg("name") = "", py::arg("description") = "",
-           py::arg("provenance") = py::none())
+           py::arg("provenance") = py::none(), py::arg("mode_f_hz") = 0.0,
+           py::arg("mode_zeta") = 0.0, py::arg("mode_mass_ratio") = 0.0,
+           py::arg("amp_bw_hz") = 0.0, py::arg("c_static") = py::none(),
+           py::arg("enc_jitter_counts") = 0.0)
       .def_readwrite("m", &DeviceModel::m_kg, "mass m [kg]")
       .def_readwrite("b", &DeviceModel::b_Ns_per_m, "viscous damping b [Ns/m]")
       .def_readwrite("c", &DeviceModel::c_N, "Coulomb friction c [N]")
@@ -55,6 +75,34 @@ Construction validates; a bad field raises ValueError naming it.)doc")
       .def_readwrite("m_std", &DeviceModel::m_std_kg, "1 sigma of m [kg] or None")
       .def_readwrite("b_std", &DeviceModel::b_std_Ns_per_m, "1 sigma of b [Ns/m] or None")
       .def_readwrite("c_std", &DeviceModel::c_std_N, "1 sigma of c [N] or None")
+      // Plant elements (issue 14).
+      .def_property(
+          "mode_f_hz", [](const DeviceModel& d) { return d.elements.mode_f_hz; },
+          [](DeviceModel& d, double v) { d.elements.mode_f_hz = v; },
+          "structural mode free-free frequency [Hz], 0 = rigid")
+      .def_property(
+          "mode_zeta", [](const DeviceModel& d) { return d.elements.mode_zeta; },
+          [](DeviceModel& d, double v) { d.elements.mode_zeta = v; },
+          "structural mode damping ratio")
+      .def_property(
+          "mode_mass_ratio", [](const DeviceModel& d) { return d.elements.mode_mass_ratio; },
+          [](DeviceModel& d, double v) { d.elements.mode_mass_ratio = v; },
+          "handle mass / total mass, in (0, 1) with a mode")
+      .def_property(
+          "amp_bw_hz", [](const DeviceModel& d) { return d.elements.amp_bw_hz; },
+          [](DeviceModel& d, double v) { d.elements.amp_bw_hz = v; },
+          "amplifier first-order lag bandwidth [Hz], 0 = none")
+      .def_property(
+          "c_static", [](const DeviceModel& d) { return d.elements.c_static_N; },
+          [](DeviceModel& d, std::optional<double> v) { d.elements.c_static_N = v; },
+          "breakaway (static) friction [N] >= c, or None (= c)")
+      .def_property(
+          "enc_jitter_counts", [](const DeviceModel& d) { return d.elements.enc_jitter_counts; },
+          [](DeviceModel& d, double v) { d.elements.enc_jitter_counts = v; },
+          "encoder noise sigma before the quantizer [counts], 0 = none")
+      .def_property_readonly(
+          "has_elements", [](const DeviceModel& d) { return d.elements.any(); },
+          "True when any plant element (mode, amplifier lag, stiction, jitter) is present")
       .def_readwrite("name", &DeviceModel::name)
       .def_readwrite("description", &DeviceModel::description)
       .def_property(

@@ -129,7 +129,16 @@ set_command(F) holds F [N] (ZOH) from now; advance() moves one period T.)doc")
       .def_property_readonly("command", &Plant::command_N, "held command after saturation [N]")
       .def_property_readonly("friction_events", &Plant::friction_events)
       .def_property_readonly("friction_work", &Plant::friction_work_J, "[J]")
-      .def_property_readonly("parameters", &Plant::parameters);
+      .def_property_readonly("parameters", &Plant::parameters)
+      // Plant elements (issue 14): with a structural mode position/velocity are the motor side.
+      .def_property_readonly("handle_position", &Plant::handle_position_m,
+                             "handle-side x2 [m] (x without a structural mode)")
+      .def_property_readonly("handle_velocity", &Plant::handle_velocity_m_s,
+                             "handle-side x2' [m/s] (x' without a structural mode)")
+      .def_property_readonly("actuator_force", &Plant::actuator_force_N,
+                             "amplifier output F_a [N] (the held command without amp_bw_hz)")
+      .def_property_readonly("general_path", &Plant::general_path,
+                             "True when integrated on the general (full linear state) path");
 
   m.def("quantize_position", &QuantizePosition, py::arg("x"), py::arg("delta"), py::arg("kappa"),
         "Encoder counts floor(x/delta + kappa) of Fig. 3.");

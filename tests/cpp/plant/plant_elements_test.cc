@@ -387,7 +387,7 @@ TEST(PlantJitter, FlickerNearAnEdgeFollowsTheGaussianSigma) {
     for (int i = 0; i < n; ++i) {
       plant.Advance();
       const auto c = plant.encoder_counts();
-      ASSERT_TRUE(c == 6 || c == 7 || std::abs(c - 7) <= 3) << c;
+      ASSERT_LE(std::abs(c - 7), 3) << "a 0.3-count jitter read " << c;
       low += c < 7;
     }
     EXPECT_EQ(plant.position_m(), p.x0_m);  // the true state is untouched
