@@ -218,13 +218,16 @@ void BM_ElementFullModelSliding(benchmark::State& state) {
 }
 BENCHMARK(BM_ElementFullModelSliding)->DenseRange(0, 4)->Unit(benchmark::kMicrosecond);
 
-// Worst case for events: the ±0.3 N 500 Hz stick-slip press of (d) with a
-// mode (the motor side stops and restarts inside every sample while the
-// handle rings) and with stiction on the rigid path.
+// Events: the ±0.3 N 500 Hz stick-slip press of (d) with stiction (rigid
+// path), and with a mode, where the handle filters a 500 Hz press, so the
+// press is a ±0.6 N 50 Hz square wave on the handle instead (the motor side
+// sticks, breaks away and stops again while the handle rings).
 void BM_ElementStickSlipEverySample(benchmark::State& state) {
   SimDeviceOptions o;
-  for (int i = 0; i < 1000; ++i) o.human.force_schedule_N.push_back(i % 2 ? -0.3 : 0.3);
   const int which = static_cast<int>(state.range(0));
+  for (int i = 0; i < 1000; ++i) {
+    o.human.force_schedule_N.push_back(which == 0 ? ((i / 10) % 2 ? -0.6 : 0.6) : (i % 2 ? -0.3 : 0.3));
+  }
   const DeviceModel base = Phantom(0.11, 52.5e-6, 0.005);
   const DeviceModel m = which == 0 ? WithElements(base, 80, 0, 0, 0) : WithElements(base, 0, 0, 0.2, 0);
   state.SetLabel(which == 0 ? "mode 80 Hz" : "stiction 0.2 N (rigid path)");

@@ -68,6 +68,48 @@ double Sign(double v) noexcept { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); 
 
 constexpr int kMaxEventsPerInterval = 64;
 
+// y(t) = expm(M t) y0 on [0, h] as its Taylor series Σ c_k t^k, c_k = M^k y0 / k!,
+// summed until every component's terms fall below 1e-17 of its largest: on
+// the general path h is at most π/(4 |λ|max), so the terms decay from the
+// start and each trial point of an event search costs one Horner sweep
+// instead of a matrix exponential.
+class TaylorSeries {
+ public:
+  static constexpr int kRows = 8, kMaxTerms = 60;
+  using Col = Eigen::Matrix<double, kRows, 1>;
+
+  template <typename Mat>
+  void Build(const Mat& m, const Col& y0, double h) noexcept {
+    c_.col(0) = y0;
+    n_ = 1;
+    Col term = y0, mag = y0.cwiseAbs();
+    double hk = 1.0;
+    int small = 0;
+    for (int k = 1; k < kMaxTerms; ++k) {
+      term = (m * term) * kInv.v[k];
+      c_.col(k) = term;
+      n_ = k + 1;
+      hk *= h;
+      const Col contrib = term.cwiseAbs() * hk;
+      mag = mag.cwiseMax(contrib);
+      if ((contrib.array() <= 1e-17 * mag.array()).all()) {
+        if (++small == 2) break;
+      } else {
+        small = 0;
+      }
+    }
+  }
+  Col At(double t) const noexcept {
+    Col y = c_.col(n_ - 1);
+    for (int k = n_ - 2; k >= 0; --k) y = y * t + c_.col(k);
+    return y;
+  }
+
+ private:
+  Eigen::Matrix<double, kRows, kMaxTerms> c_;
+  int n_ = 0;
+};
+
 // Illinois (modified regula falsi) on (0, tb]: f(0+) = fa is on the "a" side,
 // f(tb) = fb on the "b" side; returns the end of the final bracket on the b
 // side. The a side is f > 0, or f >= 0 when kZeroIsA.
@@ -767,20 +809,6 @@ void Plant::SetState(const Vec& z) noexcept {
   fa_ = z(4);
 }
 
-Plant::Vec Plant::Propagate(const Vec& z, double u, double g, double e, double t,
-                            bool stuck) const noexcept {
-  using Mat = Eigen::Matrix<double, kN + kW, kN + kW>;
-  const Mat ex = (Mat(stuck ? aug_stick_ : aug_slide_) * t).exp();
-  Eigen::Matrix<double, kN + kW, 1> y;
-  y << z, u, g, e;
-  Vec out = (ex * y).head<kN>();
-  if (stuck) {  // exactly, not to the rounding of the exponential
-    out(0) = z(0);
-    out(1) = 0.0;
-  }
-  return out;
-}
-
 double Plant::NetMotorForce(const Vec& z, double u, double e) const noexcept {
   const double acc = aug_slide_.block<1, kN>(1, 0).dot(z.transpose()) + aug_slide_(1, kN) * u +
                      aug_slide_(1, kN + 2) * e;
@@ -818,6 +846,7 @@ void Plant::GeneralSegment(double u, double e, const SegmentMaps& maps) noexcept
 }
 
 void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
+  static_assert(TaylorSeries::kRows == kN + kW, "series rows = augmented state");
   Vec z = StateVec();
   const auto apply = [](const LinearMap& lm, const Vec& z0, double u0, double g0, double e0) {
     Eigen::Matrix<double, kW, 1> w;
@@ -832,6 +861,24 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
   const double tol = opt_.event_tolerance_s > 0.0
                          ? opt_.event_tolerance_s
                          : 4.0 * std::numeric_limits<double>::epsilon() * h;
+  TaylorSeries series;  // exact propagation from the current z over (0, left]
+  const auto build = [&](const Vec& z0, double g, bool stuck, double len) {
+    TaylorSeries::Col y0;
+    y0 << z0, u, g, e;
+    if (stuck) {
+      series.Build(aug_stick_, y0, len);
+    } else {
+      series.Build(aug_slide_, y0, len);
+    }
+  };
+  const auto at = [&](double t, bool stuck, const Vec& z0) {
+    Vec out = series.At(t).head<kN>();
+    if (stuck) {  // exactly, not to the rounding of the series
+      out(0) = z0(0);
+      out(1) = 0.0;
+    }
+    return out;
+  };
   double left = h;
   bool pre = true;  // still at the sub-interval start: the precomputed maps apply
   for (int ev = 0; ev < kMaxEventsPerInterval && left > 4.0 * std::numeric_limits<double>::epsilon() * h; ++ev) {
@@ -839,7 +886,8 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
     if (z(1) == 0.0) {
       const double fnet = NetMotorForce(z, u, e);
       if (std::abs(fnet) <= cs_) {
-        Vec zt = pre ? apply(maps.stick, z, u, 0.0, e) : Propagate(z, u, 0.0, e, left, true);
+        if (!pre) build(z, 0.0, true, left);
+        Vec zt = pre ? apply(maps.stick, z, u, 0.0, e) : at(left, true, z);
         zt(0) = z(0);
         zt(1) = 0.0;
         const double fend = cs_ - std::abs(NetMotorForce(zt, u, e));
@@ -848,11 +896,10 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
           break;
         }
         // Breakaway: first t with |net force| > c_static.
-        const auto F = [&](double t) {
-          return cs_ - std::abs(NetMotorForce(Propagate(z, u, 0.0, e, t, true), u, e));
-        };
+        if (pre) build(z, 0.0, true, left);
+        const auto F = [&](double t) { return cs_ - std::abs(NetMotorForce(at(t, true, z), u, e)); };
         const double tb = IllinoisRoot<true>(F, cs_ - std::abs(fnet), left, fend, tol);
-        z = Propagate(z, u, 0.0, e, tb, true);
+        z = at(tb, true, z);
         ++events_;
         left -= tb;
         pre = false;
@@ -863,22 +910,24 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
       s = Sign(z(1));
     }
     const double g = -c_ * s;
-    const Vec zt = pre ? apply(maps.slide, z, u, g, e) : Propagate(z, u, g, e, left, false);
+    if (!pre) build(z, g, false, left);
+    const Vec zt = pre ? apply(maps.slide, z, u, g, e) : at(left, false, z);
     if (zt(1) * s > 0.0) {
       friction_work_ += c_ * std::abs(zt(0) - z(0));
       z = zt;
       break;
     }
     // The motor side stops inside: first zero of s x1'(t) (of s x1'(t)/t from rest).
+    if (pre) build(z, g, false, left);
     const bool from_rest = z(1) == 0.0;
     const auto F = [&](double t) {
-      const double vt = s * Propagate(z, u, g, e, t, false)(1);
+      const double vt = s * at(t, false, z)(1);
       return from_rest ? vt / t : vt;
     };
     const double fa0 = from_rest ? s * (NetMotorForce(z, u, e) + g) / m1_ : s * z(1);
     const double fb0 = from_rest ? s * zt(1) / left : s * zt(1);
     const double tz = fb0 == 0.0 ? left : IllinoisRoot<false>(F, fa0, left, fb0, tol);
-    Vec zs = tz == left ? zt : Propagate(z, u, g, e, tz, false);
+    Vec zs = tz == left ? zt : at(tz, false, z);
     friction_work_ += c_ * std::abs(zs(0) - z(0));
     zs(1) = 0.0;
     z = zs;

@@ -63,9 +63,11 @@
 /// while stuck) are bracketed by a sign test on sub-intervals of at most
 /// π/(4 |λ|max) (|λ|max the fastest eigenvalue of A, at least
 /// PlantOptions::event_substeps per interval) and refined by the Illinois
-/// method to rounding (or to event_tolerance_s when > 0), each trial point
-/// an exact matrix exponential. A pair of events closer than a sub-interval
-/// is not resolved (the sign test sees none).
+/// method to rounding (or to event_tolerance_s when > 0); the state at a
+/// trial point inside a sub-interval is the Taylor series of the exponential
+/// summed to rounding (its terms decay from the first: |λ|max h <= π/4).
+/// A pair of events closer than a sub-interval is not resolved (the sign
+/// test sees none).
 #include <cstdint>
 #include <random>
 #include <vector>
@@ -256,8 +258,6 @@ class Plant {
   void GeneralStep(double u, double e, const SegmentMaps& maps) noexcept;
   Vec StateVec() const noexcept;
   void SetState(const Vec& z) noexcept;
-  // Exact state after time t from z with inputs w, sliding or stuck.
-  Vec Propagate(const Vec& z, double u, double g, double e, double t, bool stuck) const noexcept;
   // Net force on the motor side, friction excluded [N].
   double NetMotorForce(const Vec& z, double u, double e) const noexcept;
   void ComputeHumanForceGeneral(double u, double e) noexcept;
