@@ -270,6 +270,10 @@ Plant::Plant(const PlantParameters& params, const PlantOptions& options)
     InitGeneral();
     advance_ = &Plant::AdvanceGeneral;
   }
+  if (jitter_) {  // a rigid scene's tick stays one indirect call
+    advance_inner_ = advance_;
+    advance_ = &Plant::AdvanceWithJitter;
+  }
   Reset();
 }
 
@@ -314,7 +318,7 @@ void Plant::ResetTo(double x_m, double v_m_s) {
   v2_ = v_m_s;
   fa_ = 0.0;
   if (jitter_) {
-    rng_.seed(p_.seed);  // every run from Reset draws the same jitter sequence
+    g_->rng.seed(p_.seed);  // every run from Reset draws the same jitter sequence
     DrawJitter();
   }
   if (human_) {
@@ -350,8 +354,8 @@ std::int64_t Plant::encoder_counts() const noexcept {
 
 void Plant::DrawJitter() noexcept {
   // Box-Muller from two 53-bit uniforms, u1 in (0, 1], u2 in [0, 1).
-  const double u1 = (static_cast<double>(rng_() >> 11) + 1.0) * 0x1p-53;
-  const double u2 = static_cast<double>(rng_() >> 11) * 0x1p-53;
+  const double u1 = (static_cast<double>(g_->rng() >> 11) + 1.0) * 0x1p-53;
+  const double u2 = static_cast<double>(g_->rng() >> 11) * 0x1p-53;
   noise_counts_ = p_.elements.enc_jitter_counts * std::sqrt(-2.0 * std::log(u1)) *
                   std::cos(2.0 * M_PI * u2);
 }
@@ -378,9 +382,11 @@ void Plant::ComputeHumanForce(double f_last) noexcept {
                  h.k_h_N_per_m * (x_ - hand_position_);
 }
 
-void Plant::Advance() noexcept {
-  (this->*advance_)();
-  if (jitter_) DrawJitter();
+void Plant::Advance() noexcept { (this->*advance_)(); }
+
+void Plant::AdvanceWithJitter() noexcept {
+  (this->*advance_inner_)();
+  DrawJitter();
 }
 
 template <bool kSpring, bool kFriction, int kDelay>
@@ -725,12 +731,12 @@ void Plant::InitGeneral() {
     const double mu = r * (1.0 - r) * m;  // reduced mass of the free-free pair
     const double w = 2.0 * M_PI * el.mode_f_hz;
     const double km = w * w * mu, bm = 2.0 * el.mode_zeta * w * mu;
-    m1_ = (1.0 - r) * m;
+    g_->m1 = (1.0 - r) * m;
     const double m2 = r * m + hu.m_h_kg;
-    a(1, 0) = -km / m1_;
-    a(1, 1) = -(b + bm) / m1_;
-    a(1, 2) = km / m1_;
-    a(1, 3) = bm / m1_;
+    a(1, 0) = -km / g_->m1;
+    a(1, 1) = -(b + bm) / g_->m1;
+    a(1, 2) = km / g_->m1;
+    a(1, 3) = bm / g_->m1;
     a(2, 3) = 1.0;
     a(3, 0) = km / m2;
     a(3, 1) = bm / m2;
@@ -738,32 +744,32 @@ void Plant::InitGeneral() {
     a(3, 3) = -(bm + hu.b_h_Ns_per_m) / m2;
     bw(3, 2) = 1.0 / m2;
   } else {
-    m1_ = M_;
+    g_->m1 = M_;
     a(1, 0) = -k_ / M_;
     a(1, 1) = -beta_ / M_;
     bw(1, 2) = 1.0 / M_;
   }
-  bw(1, 1) = 1.0 / m1_;
+  bw(1, 1) = 1.0 / g_->m1;
   if (amp_) {
     const double wa = 2.0 * M_PI * el.amp_bw_hz;
-    a(1, 4) = 1.0 / m1_;
+    a(1, 4) = 1.0 / g_->m1;
     a(4, 4) = -wa;
     bw(4, 0) = wa;
   } else {
-    bw(1, 0) = 1.0 / m1_;
+    bw(1, 0) = 1.0 / g_->m1;
   }
-  aug_slide_.setZero();
-  aug_slide_.topLeftCorner<kN, kN>() = a;
-  aug_slide_.topRightCorner<kN, kW>() = bw;
-  aug_stick_ = aug_slide_;
-  aug_stick_.topRows<2>().setZero();  // stuck motor side: x1 fixed, x1' = 0
+  g_->aug_slide.setZero();
+  g_->aug_slide.topLeftCorner<kN, kN>() = a;
+  g_->aug_slide.topRightCorner<kN, kW>() = bw;
+  g_->aug_stick = g_->aug_slide;
+  g_->aug_stick.topRows<2>().setZero();  // stuck motor side: x1 fixed, x1' = 0
 
   // Sub-intervals: at most π/4 of the fastest eigenvalue's rotation each, so
   // the sign test sees every velocity zero or breakaway a sub-interval apart.
   int n = 1;
   if (friction_) {
     double lam = 0.0;
-    Eigen::Matrix<double, kN, kN> as = aug_stick_.topLeftCorner<kN, kN>();
+    Eigen::Matrix<double, kN, kN> as = g_->aug_stick.topLeftCorner<kN, kN>();
     for (const auto* mat : {&a, &as}) {
       Eigen::EigenSolver<Eigen::Matrix<double, kN, kN>> es(*mat, false);
       for (int i = 0; i < kN; ++i) lam = std::max(lam, std::abs(es.eigenvalues()(i)));
@@ -775,14 +781,14 @@ void Plant::InitGeneral() {
   const auto maps = [&](double len) {
     SegmentMaps sm;
     sm.n = n;
-    sm.slide = MakeLinearMap(aug_slide_, len / n);
-    sm.stick = MakeLinearMap(aug_stick_, len / n);
+    sm.slide = MakeLinearMap(g_->aug_slide, len / n);
+    sm.stick = MakeLinearMap(g_->aug_stick, len / n);
     return sm;
   };
-  seg_full_ = maps(T_);
+  g_->seg_full = maps(T_);
   if (delay_mode_ == 2) {
-    seg_first_ = maps(delay_frac_ * T_);
-    seg_second_ = maps((1.0 - delay_frac_) * T_);
+    g_->seg_first = maps(delay_frac_ * T_);
+    g_->seg_second = maps((1.0 - delay_frac_) * T_);
   }
 }
 
@@ -810,16 +816,16 @@ void Plant::SetState(const Vec& z) noexcept {
 }
 
 double Plant::NetMotorForce(const Vec& z, double u, double e) const noexcept {
-  const double acc = aug_slide_.block<1, kN>(1, 0).dot(z.transpose()) + aug_slide_(1, kN) * u +
-                     aug_slide_(1, kN + 2) * e;
-  return m1_ * acc;
+  const double acc = g_->aug_slide.block<1, kN>(1, 0).dot(z.transpose()) + g_->aug_slide(1, kN) * u +
+                     g_->aug_slide(1, kN + 2) * e;
+  return g_->m1 * acc;
 }
 
 void Plant::AdvanceGeneral() noexcept {
   const double e = ExternalForce() + k_ * hand_position_;
   double u_last = command_;
   if (delay_mode_ == 0) {
-    GeneralSegment(u_last, e, seg_full_);
+    GeneralSegment(u_last, e, g_->seg_full);
   } else {
     const std::size_t size = history_.size();
     head_ = head_ + 1 == size ? 0 : head_ + 1;
@@ -830,11 +836,11 @@ void Plant::AdvanceGeneral() noexcept {
     };
     if (delay_mode_ == 1) {
       u_last = past(delay_k_);
-      GeneralSegment(u_last, e, seg_full_);
+      GeneralSegment(u_last, e, g_->seg_full);
     } else {
-      GeneralSegment(past(delay_k_ + 1), e, seg_first_);
+      GeneralSegment(past(delay_k_ + 1), e, g_->seg_first);
       u_last = past(delay_k_);
-      GeneralSegment(u_last, e, seg_second_);
+      GeneralSegment(u_last, e, g_->seg_second);
     }
   }
   ++sample_;
@@ -866,9 +872,9 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
     TaylorSeries::Col y0;
     y0 << z0, u, g, e;
     if (stuck) {
-      series.Build(aug_stick_, y0, len);
+      series.Build(g_->aug_stick, y0, len);
     } else {
-      series.Build(aug_slide_, y0, len);
+      series.Build(g_->aug_slide, y0, len);
     }
   };
   const auto at = [&](double t, bool stuck, const Vec& z0) {
@@ -924,7 +930,7 @@ void Plant::GeneralStep(double u, double e, const SegmentMaps& maps) noexcept {
       const double vt = s * at(t, false, z)(1);
       return from_rest ? vt / t : vt;
     };
-    const double fa0 = from_rest ? s * (NetMotorForce(z, u, e) + g) / m1_ : s * z(1);
+    const double fa0 = from_rest ? s * (NetMotorForce(z, u, e) + g) / g_->m1 : s * z(1);
     const double fb0 = from_rest ? s * zt(1) / left : s * zt(1);
     const double tz = fb0 == 0.0 ? left : IllinoisRoot<false>(F, fa0, left, fb0, tol);
     Vec zs = tz == left ? zt : at(tz, false, z);
@@ -943,7 +949,7 @@ void Plant::ComputeHumanForceGeneral(double u, double e) noexcept {
   Eigen::Matrix<double, kN + kW, 1> y;
   y << StateVec(), u, 0.0, e;
   if (mode_) {  // the hand holds the handle side
-    const double a2 = aug_slide_.row(3).dot(y.transpose());
+    const double a2 = g_->aug_slide.row(3).dot(y.transpose());
     human_force_ = ExternalForce() - h.m_h_kg * a2 - h.b_h_Ns_per_m * v2_ -
                    h.k_h_N_per_m * (x2_ - hand_position_);
     return;
@@ -951,7 +957,7 @@ void Plant::ComputeHumanForceGeneral(double u, double e) noexcept {
   double a1 = 0.0;
   if (!(friction_ && v_ == 0.0)) {
     y(kN + 1) = -c_ * Sign(v_);
-    a1 = aug_slide_.row(1).dot(y.transpose());
+    a1 = g_->aug_slide.row(1).dot(y.transpose());
   }
   human_force_ = ExternalForce() - h.m_h_kg * a1 - h.b_h_Ns_per_m * v_ -
                  h.k_h_N_per_m * (x_ - hand_position_);

@@ -69,6 +69,7 @@
 /// A pair of events closer than a sub-interval is not resolved (the sign
 /// test sees none).
 #include <cstdint>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -251,6 +252,7 @@ class Plant {
     LinearMap slide, stick;
     int n = 1;
   };
+  void AdvanceWithJitter() noexcept;
   void InitGeneral();
   LinearMap MakeLinearMap(const Aug& aug, double h) const;
   void AdvanceGeneral() noexcept;
@@ -267,16 +269,10 @@ class Plant {
   PlantOptions opt_;
   AdvanceFn advance_ = nullptr;
 
-  // Elements.
+  // Elements: the flags and c_static with the hot members, the general
+  // path's matrices and the jitter generator (cold for a rigid scene) last.
   double cs_ = 0;                  // breakaway force c_static (= c without stiction)
   bool general_ = false, mode_ = false, amp_ = false, jitter_ = false;
-  int delay_mode_ = 0;             // 0 none, 1 integer, 2 fractional
-  int gen_substeps_ = 1;
-  Aug aug_slide_ = Aug::Zero(), aug_stick_ = Aug::Zero();
-  double m1_ = 0;                  // motor-side mass (M without a mode)
-  SegmentMaps seg_full_, seg_first_, seg_second_;
-  double x2_ = 0, v2_ = 0, fa_ = 0;
-  std::mt19937_64 rng_;
   double noise_counts_ = 0;        // this sample's jitter draw [counts]
 
   // Derived constants.
@@ -303,6 +299,34 @@ class Plant {
   double human_force_ = 0;
   double friction_work_ = 0;
   std::uint64_t events_ = 0;
+
+  // Elements.
+  int delay_mode_ = 0;             // 0 none, 1 integer, 2 fractional
+  int gen_substeps_ = 1;
+  double x2_ = 0, v2_ = 0, fa_ = 0;
+  AdvanceFn advance_inner_ = nullptr;  // wrapped by AdvanceWithJitter
+  // The general path's maps and the jitter generator live on the heap
+  // (allocated at construction, copied deeply), so a rigid scene's Plant
+  // keeps its size and layout.
+  struct Cold {
+    Aug aug_slide = Aug::Zero(), aug_stick = Aug::Zero();
+    double m1 = 0;  // motor-side mass (M without a mode)
+    SegmentMaps seg_full, seg_first, seg_second;
+    std::mt19937_64 rng;
+  };
+  struct ColdBox {
+    std::unique_ptr<Cold> p = std::make_unique<Cold>();
+    ColdBox() = default;
+    ColdBox(const ColdBox& o) : p(std::make_unique<Cold>(*o.p)) {}
+    ColdBox& operator=(const ColdBox& o) {
+      if (this != &o) p = std::make_unique<Cold>(*o.p);
+      return *this;
+    }
+    ColdBox(ColdBox&&) noexcept = default;
+    ColdBox& operator=(ColdBox&&) noexcept = default;
+    Cold* operator->() const noexcept { return p.get(); }
+  };
+  ColdBox g_;
 };
 
 }  // namespace hapticrig
