@@ -63,7 +63,8 @@ TEST(SimDevice, BadUrisNameKeyAndValue) {
   EXPECT_EQ(message("sim://phantom?mass=1"),
             "device URI 'sim://phantom?mass=1': unknown key 'mass' (value '1'); accepted keys: m, "
             "b, c, delta, T, td, max_force, kappa, m_h, b_h, k_h, x_hand, F_ext, x0, v0, "
-            "event_substeps, event_tolerance");
+            "event_substeps, event_tolerance, mode_f_hz, mode_zeta, mode_mass_ratio, amp_bw_hz, "
+            "c_static, enc_jitter_counts, seed");
   EXPECT_EQ(message("sim://phantom?m=abc"),
             "device URI 'sim://phantom?m=abc': value 'abc' of key 'm' is not a finite number");
   EXPECT_EQ(message("sim://phantom?delta=-1e-3"),
