@@ -319,6 +319,7 @@ void Plant::ResetTo(double x_m, double v_m_s) {
   fa_ = 0.0;
   if (jitter_) {
     g_->rng.seed(p_.seed);  // every run from Reset draws the same jitter sequence
+    has_spare_ = false;
     DrawJitter();
   }
   if (human_) {
@@ -353,11 +354,19 @@ std::int64_t Plant::encoder_counts() const noexcept {
 }
 
 void Plant::DrawJitter() noexcept {
-  // Box-Muller from two 53-bit uniforms, u1 in (0, 1], u2 in [0, 1).
+  // Box-Muller from two 53-bit uniforms, u1 in (0, 1], u2 in [0, 1): a pair
+  // of independent normals, the second kept for the next sample.
+  if (has_spare_) {
+    has_spare_ = false;
+    noise_counts_ = spare_counts_;
+    return;
+  }
   const double u1 = (static_cast<double>(g_->rng() >> 11) + 1.0) * 0x1p-53;
   const double u2 = static_cast<double>(g_->rng() >> 11) * 0x1p-53;
-  noise_counts_ = p_.elements.enc_jitter_counts * std::sqrt(-2.0 * std::log(u1)) *
-                  std::cos(2.0 * M_PI * u2);
+  const double rad = p_.elements.enc_jitter_counts * std::sqrt(-2.0 * std::log(u1));
+  noise_counts_ = rad * std::cos(2.0 * M_PI * u2);
+  spare_counts_ = rad * std::sin(2.0 * M_PI * u2);
+  has_spare_ = true;
 }
 
 double Plant::measured_position_m() const noexcept {

@@ -274,6 +274,8 @@ class Plant {
   double cs_ = 0;                  // breakaway force c_static (= c without stiction)
   bool general_ = false, mode_ = false, amp_ = false, jitter_ = false;
   double noise_counts_ = 0;        // this sample's jitter draw [counts]
+  double spare_counts_ = 0;        // the second normal of the last Box-Muller pair
+  bool has_spare_ = false;
 
   // Derived constants.
   double T_ = 0, M_ = 0, beta_ = 0, k_ = 0, c_ = 0;
