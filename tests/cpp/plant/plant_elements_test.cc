@@ -540,6 +540,34 @@ TEST(PlantGeneralPath, ModeWithFrictionDissipatesExactlyTheLostEnergy) {
   EXPECT_GT(plant.friction_events(), 10u);
 }
 
+TEST(PlantGeneralPath, ModeStickSlipEventsDoNotDependOnTheSubIntervals) {
+  // Mode 80 Hz, stiction, a ±0.6 N 50 Hz square press on the handle and a
+  // spring-damper law: the motor side sticks, breaks away and stops again
+  // while the handle rings. Bracketing on the default sub-intervals and on
+  // 64 per sample finds the same events: trajectories equal to 1e-9 of their
+  // scale (a missed pair of events would show as a jump).
+  PlantParameters p = ModeDevice(80.0, 0.05, 0.3);
+  p.b_Ns_per_m = 0.1;
+  p.c_N = 0.11;
+  p.elements.c_static_N = 0.15;
+  p.td_s = 2e-3;
+  for (int i = 0; i < 1500; ++i) p.human.force_schedule_N.push_back((i / 10) % 2 ? -0.6 : 0.6);
+  PlantOptions fine;
+  fine.event_substeps = 64;
+  Plant a(p), b(p, fine);
+  EXPECT_EQ(a.general_substeps(), 2);
+  EXPECT_EQ(b.general_substeps(), 64);
+  const Trace ta = RunScene(a, 150.0, 0.3, 1500), tb = RunScene(b, 150.0, 0.3, 1500);
+  double scale = 0.0, err = 0.0;
+  for (std::size_t k = 0; k < ta.x.size(); ++k) {
+    scale = std::max(scale, std::abs(ta.x[k]));
+    err = std::max(err, std::abs(ta.x[k] - tb.x[k]));
+  }
+  EXPECT_LE(err, 1e-9 * scale);
+  EXPECT_GT(ta.events.back(), 50u);
+  EXPECT_EQ(ta.events.back(), tb.events.back());
+}
+
 TEST(PlantElementsValidation, BadKeysNameTheValueAndTheFix) {
   const auto msg = [](const PlantParameters& p) {
     try {
