@@ -1,0 +1,127 @@
+/* hapticrig rig firmware for the ATmega32u4 at 16 MHz (Arduino Leonardo,
+ * Micro, Pro Micro): the HID rig of rig/protocol.md on 1209:4852.
+ *
+ * All decisions (command validation, sequence numbers, enable, clamp, e-stop
+ * and the watchdog) are made by the portable logic in ../src/hapticrig_firmware.c,
+ * the same C the host tests and the RP2040 firmware use; this file is glue:
+ *
+ *   COMMAND on the OUT endpoint (USB_COM ISR):
+ *       hr_fw_on_command(now); if valid: u = hr_fw_update_output(now) -> PWM at once
+ *   every 1 ms (TIMER0_COMPA ISR; PF0 [A5] is high while it runs):
+ *       counts = encoder; u = hr_fw_update_output(now) -> PWM (the watchdog
+ *       acts here: force zero within 1 ms of the timeout);
+ *       if the host read the previous report: STATE(now, counts) -> IN endpoint
+ *   DESCRIPTION: GET_REPORT(feature, 3) on endpoint 0.
+ *
+ * Between interrupts the CPU sleeps (idle mode). Board constants are set at
+ * build time (CMake cache variables, see CMakeLists.txt). */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include <avr/power.h>
+#include <avr/sleep.h>
+#include <avr/wdt.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "hal_avr32u4.h"
+#include "hapticrig_firmware.h"
+#include "hapticrig_hal.h"
+#include "usb_hid.h"
+
+#ifndef HR_AVR_COUNTS_PER_M
+#define HR_AVR_COUNTS_PER_M 40000.0f
+#endif
+#ifndef HR_AVR_NEWTONS_PER_UNIT
+#define HR_AVR_NEWTONS_PER_UNIT 0.001f
+#endif
+#ifndef HR_AVR_MAX_FORCE_UNITS
+#define HR_AVR_MAX_FORCE_UNITS 8000u
+#endif
+#ifndef HR_AVR_SERIAL
+#define HR_AVR_SERIAL "AVR32U4-0001"
+#endif
+#define HR_AVR_REPORT_PERIOD_US 1000u
+
+/* The firmware state; global (not static) so a debugger or the simulator
+ * harness (tests/avr) can find it by name in the ELF. */
+hr_fw g_fw;
+
+/* Where the harness finds fields of g_fw (AVR layout: no padding, 2-byte int).
+ * 9 bytes of flash. */
+const uint8_t hr_avr_fw_layout[] PROGMEM __attribute__((used)) = {
+    (uint8_t)sizeof(hr_fw),
+    (uint8_t)offsetof(hr_fw, command_rx),
+    (uint8_t)offsetof(hr_fw, last_host_sequence),
+    (uint8_t)offsetof(hr_fw, requested_units),
+    (uint8_t)offsetof(hr_fw, enabled),
+    (uint8_t)offsetof(hr_fw, watchdog_tripped),
+    (uint8_t)offsetof(hr_fw, output_units),
+    (uint8_t)offsetof(hr_fw, next_state_sequence),
+    (uint8_t)sizeof(int),
+};
+
+static void apply_output(uint64_t now_us) {
+  hr_hal_force_write(hr_fw_update_output(&g_fw, now_us, hr_hal_estop_active()));
+}
+
+static void on_out_report(const uint8_t* buf, uint8_t n) {
+  const uint64_t now_us = hr_hal_time_us();
+  if (hr_fw_on_command(&g_fw, buf, n, now_us) == HR_OK) apply_output(now_us);
+}
+
+static uint8_t get_feature_report(uint8_t report_id, uint8_t out[HR_REPORT_SIZE]) {
+  if (report_id != HR_REPORT_ID_DESCRIPTION) return 0;
+  return hr_fw_make_description(&g_fw, out) == HR_OK;
+}
+
+static const hr_usb_callbacks kCallbacks = {on_out_report, get_feature_report};
+
+ISR(TIMER0_COMPA_vect) {
+  PORTF |= (1 << PF0);
+  const uint64_t now_us = (uint64_t)hr_avr_hal_tick() * HR_AVR_REPORT_PERIOD_US;
+  const int32_t counts = hr_hal_encoder_count();
+  apply_output(now_us);
+  if (hr_usb_in_ready()) { /* else the host is not polling: the watchdog keeps force safe */
+    uint8_t report[HR_REPORT_SIZE];
+    int32_t measured = 0;
+    const int measured_valid = hr_hal_measured_force(&measured);
+    if (hr_fw_make_state(&g_fw, now_us, counts, measured_valid, measured, report) == HR_OK) {
+      hr_usb_send_in_report(report);
+    }
+  }
+  PORTF &= (uint8_t) ~(1 << PF0);
+}
+
+int main(void) {
+  MCUSR = 0;
+  wdt_disable();
+  clock_prescale_set(clock_div_1); /* 16 MHz (the fuses may leave CKDIV8 set) */
+  DDRF |= (1 << DDF0);
+  hr_description_report d;
+  memset(&d, 0, sizeof d);
+  d.report_period_us = HR_AVR_REPORT_PERIOD_US;
+  d.counts_per_m = HR_AVR_COUNTS_PER_M;
+  d.newtons_per_unit = HR_AVR_NEWTONS_PER_UNIT;
+  d.max_force_units = HR_AVR_MAX_FORCE_UNITS;
+  strncpy(d.serial, HR_AVR_SERIAL, HR_SERIAL_LEN);
+  d.firmware_major = 1;
+  d.firmware_minor = 0;
+  d.firmware_patch = 0;
+  hr_avr_hal_set_full_scale(HR_AVR_MAX_FORCE_UNITS);
+  if (hr_fw_init(&g_fw, &d) != HR_OK) {
+    hr_hal_init();
+    hr_hal_force_write(0);
+    for (;;) {
+    } /* bad build constants: never drive the motor */
+  }
+  hr_hal_init();
+  hr_usb_init(&kCallbacks, HR_AVR_SERIAL);
+  set_sleep_mode(SLEEP_MODE_IDLE);
+  sei();
+  for (;;) {
+    sleep_enable();
+    sleep_cpu();
+    sleep_disable();
+  }
+}

@@ -1,0 +1,47 @@
+/*
+ * A small USB device stack for the ATmega32u4's USB controller: one HID
+ * interface (1209:4852) with an interrupt IN endpoint (STATE reports) and an
+ * interrupt OUT endpoint (COMMAND reports), both 64 bytes, polled every 1 ms
+ * frame; the DESCRIPTION report is the interface's feature report (GET_REPORT
+ * on endpoint 0). Everything runs in interrupt context (USB_GEN, USB_COM and
+ * the caller's tick ISR), which do not nest on the AVR, so endpoint selection
+ * (UENUM) is never raced.
+ *
+ * Endpoint 0 answers the standard requests a host makes while enumerating
+ * (GET_DESCRIPTOR device / configuration / string / HID report, SET_ADDRESS,
+ * SET_CONFIGURATION, GET_CONFIGURATION, GET_STATUS) and the HID class
+ * requests GET_REPORT (feature, DESCRIPTION) and SET_IDLE; anything else is
+ * stalled. Every descriptor fits one 64-byte control packet.
+ */
+#ifndef HAPTICRIG_AVR_USB_HID_H_
+#define HAPTICRIG_AVR_USB_HID_H_
+
+#include <stdint.h>
+
+#include "hapticrig_protocol.h"
+
+#define HR_AVR_EP_IN 1u  /* interrupt IN 0x81: STATE */
+#define HR_AVR_EP_OUT 2u /* interrupt OUT 0x02: COMMAND */
+
+/* What the stack calls back, in interrupt context. */
+typedef struct hr_usb_callbacks {
+  /* A 64-byte report arrived on the OUT endpoint (n bytes, report ID first). */
+  void (*on_out_report)(const uint8_t* buf, uint8_t n);
+  /* Fill the DESCRIPTION feature report; returns 0 if there is none. */
+  uint8_t (*get_feature_report)(uint8_t report_id, uint8_t out[HR_REPORT_SIZE]);
+} hr_usb_callbacks;
+
+/* Starts the USB PLL and pads and attaches to the bus (16 MHz crystal).
+ * serial: the iSerialNumber string, ASCII, at most HR_SERIAL_LEN bytes. */
+void hr_usb_init(const hr_usb_callbacks* callbacks, const char* serial);
+/* Nonzero once the host has set configuration 1. */
+uint8_t hr_usb_configured(void);
+/* Nonzero if the IN endpoint's bank is free (the host read the last report). */
+uint8_t hr_usb_in_ready(void);
+/* Queues one 64-byte report on the IN endpoint if its bank is free (the host
+ * read the previous one); returns 1 if queued, 0 if the bank is busy or the
+ * device is not configured (the report is then dropped by the caller: the
+ * host is not polling). Call only with interrupts disabled (from an ISR). */
+uint8_t hr_usb_send_in_report(const uint8_t report[HR_REPORT_SIZE]);
+
+#endif /* HAPTICRIG_AVR_USB_HID_H_ */
