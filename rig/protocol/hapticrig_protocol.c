@@ -2,28 +2,33 @@
 #include "hapticrig_protocol.h"
 
 #include <string.h>
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
 
 /* ---- byte order helpers (little-endian on the wire) --------------------- */
 static void put_u16(uint8_t* p, uint16_t v) {
   p[0] = (uint8_t)(v & 0xFFu);
   p[1] = (uint8_t)(v >> 8);
 }
+/* Constant shifts only: on an 8-bit MCU (the ATmega32u4 firmware) a shift by
+ * a variable amount of a 32/64-bit value is a library loop per byte. */
 static void put_u32(uint8_t* p, uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = (uint8_t)(v >> (8 * i));
+  p[0] = (uint8_t)v;
+  p[1] = (uint8_t)(v >> 8);
+  p[2] = (uint8_t)(v >> 16);
+  p[3] = (uint8_t)(v >> 24);
 }
 static void put_u64(uint8_t* p, uint64_t v) {
-  for (int i = 0; i < 8; ++i) p[i] = (uint8_t)(v >> (8 * i));
+  put_u32(p, (uint32_t)v);
+  put_u32(p + 4, (uint32_t)(v >> 32));
 }
 static uint16_t get_u16(const uint8_t* p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 static uint32_t get_u32(const uint8_t* p) {
-  uint32_t v = 0;
-  for (int i = 3; i >= 0; --i) v = (v << 8) | p[i];
-  return v;
+  return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 static uint64_t get_u64(const uint8_t* p) {
-  uint64_t v = 0;
-  for (int i = 7; i >= 0; --i) v = (v << 8) | p[i];
-  return v;
+  return (uint64_t)get_u32(p) | ((uint64_t)get_u32(p + 4) << 32);
 }
 static void put_f32(uint8_t* p, float f) {
   uint32_t bits;
@@ -126,12 +131,18 @@ const char* hr_reason_name(hr_reason reason) {
 
 uint16_t hr_crc16(const uint8_t* data, size_t n) {
   uint16_t crc = 0xFFFFu;
+#ifdef __AVR__
+  /* avr-libc's hand-written CRC-16/XMODEM step (polynomial 0x1021, MSB first):
+   * the same result as the loop below at ~1/6 of its cycles on the 8-bit core. */
+  for (size_t i = 0; i < n; ++i) crc = _crc_xmodem_update(crc, data[i]);
+#else
   for (size_t i = 0; i < n; ++i) {
     crc ^= (uint16_t)((uint16_t)data[i] << 8);
     for (int b = 0; b < 8; ++b) {
       crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
     }
   }
+#endif
   return crc;
 }
 

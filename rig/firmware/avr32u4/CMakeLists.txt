@@ -30,7 +30,9 @@ target_compile_definitions(hapticrig_avr32u4 PRIVATE
 target_compile_options(hapticrig_avr32u4 PRIVATE
   -mmcu=${HAPTICRIG_AVR_MCU} -Os -std=gnu11 -Wall -Wextra -Werror
   -ffunction-sections -fdata-sections)
-target_link_options(hapticrig_avr32u4 PRIVATE -mmcu=${HAPTICRIG_AVR_MCU} -Wl,--gc-sections)
+# hr_avr_fw_layout is read only by debuggers and the simulator harness: keep it.
+target_link_options(hapticrig_avr32u4 PRIVATE -mmcu=${HAPTICRIG_AVR_MCU} -Wl,--gc-sections
+  -Wl,--undefined=hr_avr_fw_layout)
 add_custom_command(TARGET hapticrig_avr32u4 POST_BUILD
   COMMAND ${AVR_OBJCOPY} -O ihex -j .text -j .data hapticrig_avr32u4.elf hapticrig_avr32u4.hex
   COMMAND ${AVR_SIZE} --format=avr --mcu=${HAPTICRIG_AVR_MCU} hapticrig_avr32u4.elf

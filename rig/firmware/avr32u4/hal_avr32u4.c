@@ -20,12 +20,18 @@
 
 static volatile int32_t g_counts;
 static volatile uint8_t g_ab;          /* last A/B levels: (A << 1) | B */
-static volatile uint32_t g_ticks;      /* 1 ms ticks since boot */
+static volatile uint64_t g_tick_us;    /* time of the last 1 ms tick [us] */
 static uint16_t g_max_force_units = 1; /* set by hr_avr_hal_set_full_scale */
 
 /* Quadrature x4, index (old << 2) | new with levels (A << 1) | B: the sequence
- * 00 -> 01 -> 11 -> 10 counts up; no change or an invalid double step is 0. */
-static const int8_t kQuadrature[16] = {0, +1, -1, 0, -1, 0, 0, +1, +1, 0, 0, -1, 0, -1, +1, 0};
+ * 00 -> 01 -> 11 -> 10 counts up; no change is 0. Both levels changed (2:
+ * two edges came while interrupts were held off, e.g. by the USB interrupt
+ * copying a packet) is taken as two steps in the direction of the last step:
+ * the handle cannot reverse within the ~50 us such a window lasts. */
+#define QUAD_DOUBLE 2
+static const int8_t kQuadrature[16] = {0, +1, -1, QUAD_DOUBLE, -1, 0, QUAD_DOUBLE, +1,
+                                       +1, QUAD_DOUBLE, 0, -1, QUAD_DOUBLE, -1, +1, 0};
+static int8_t g_last_step = +1;
 
 static inline uint8_t read_ab(void) {
   const uint8_t pins = PIND;
@@ -34,7 +40,13 @@ static inline uint8_t read_ab(void) {
 
 ISR(INT0_vect) {
   const uint8_t ab = read_ab();
-  g_counts += kQuadrature[(uint8_t)(g_ab << 2) | ab];
+  const int8_t step = kQuadrature[(uint8_t)(g_ab << 2) | ab];
+  if (step == QUAD_DOUBLE) {
+    g_counts += 2 * g_last_step;
+  } else if (step != 0) {
+    g_counts += step;
+    g_last_step = step;
+  }
   g_ab = ab;
 }
 ISR(INT1_vect, ISR_ALIASOF(INT0_vect));
@@ -43,7 +55,7 @@ void hr_avr_hal_set_full_scale(uint16_t max_force_units) {
   g_max_force_units = max_force_units ? max_force_units : 1u;
 }
 
-uint32_t hr_avr_hal_tick(void) { return ++g_ticks; }
+uint64_t hr_avr_hal_tick(void) { return g_tick_us += 1000u; /* an add, not a 64-bit multiply */ }
 
 void hr_hal_init(void) {
   /* Amplifier first, at zero: PWM low, DIR defined. */
@@ -73,11 +85,11 @@ void hr_hal_init(void) {
 uint64_t hr_hal_time_us(void) {
   const uint8_t sreg = SREG;
   cli();
-  uint32_t ticks = g_ticks;
-  uint8_t count = TCNT0;
-  if ((TIFR0 & (1 << OCF0A)) && count < 125u) ++ticks; /* wrapped, ISR not run yet */
+  uint64_t t = g_tick_us;
+  const uint8_t count = TCNT0;
+  if ((TIFR0 & (1 << OCF0A)) && count < 125u) t += 1000u; /* wrapped, ISR not run yet */
   SREG = sreg;
-  return (uint64_t)ticks * 1000u + (uint64_t)count * 4u;
+  return t + (uint16_t)(count * 4u);
 }
 
 int32_t hr_hal_encoder_count(void) {
@@ -89,10 +101,18 @@ int32_t hr_hal_encoder_count(void) {
 }
 
 void hr_hal_force_write(int16_t units) {
-  const uint16_t magnitude = (uint16_t)(units < 0 ? -(int32_t)units : units);
-  uint32_t duty = ((uint32_t)magnitude * HR_AVR_PWM_TOP + g_max_force_units / 2u) /
-                  g_max_force_units;
-  if (duty > HR_AVR_PWM_TOP) duty = HR_AVR_PWM_TOP;
+  /* The division (a ~1000-cycle library call) only when the force changes:
+   * the tick rewrites the same force every 1 ms. */
+  static int16_t last_units = 0;
+  static uint16_t last_duty = 0;
+  if (units != last_units) {
+    const uint16_t magnitude = (uint16_t)(units < 0 ? -(int32_t)units : units);
+    uint32_t d = ((uint32_t)magnitude * HR_AVR_PWM_TOP + g_max_force_units / 2u) /
+                 g_max_force_units;
+    last_duty = (uint16_t)(d > HR_AVR_PWM_TOP ? HR_AVR_PWM_TOP : d);
+    last_units = units;
+  }
+  const uint16_t duty = last_duty;
   if (units >= 0) {
     PORTB = (uint8_t)((PORTB | (1 << PB4)) & ~(1 << PB6));
   } else {

@@ -9,7 +9,7 @@
 
 /* Full duty corresponds to max_force_units (the description's clamp). */
 void hr_avr_hal_set_full_scale(uint16_t max_force_units);
-/* Counts one 1 ms tick (called from the Timer0 ISR); returns the new count. */
-uint32_t hr_avr_hal_tick(void);
+/* Counts one 1 ms tick (called from the Timer0 ISR); returns its time [us]. */
+uint64_t hr_avr_hal_tick(void);
 
 #endif /* HAPTICRIG_HAL_AVR32U4_H_ */

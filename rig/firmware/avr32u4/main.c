@@ -5,12 +5,13 @@
  * and the watchdog) are made by the portable logic in ../src/hapticrig_firmware.c,
  * the same C the host tests and the RP2040 firmware use; this file is glue:
  *
- *   COMMAND on the OUT endpoint (USB_COM ISR):
- *       hr_fw_on_command(now); if valid: u = hr_fw_update_output(now) -> PWM at once
- *   every 1 ms (TIMER0_COMPA ISR; PF0 [A5] is high while it runs):
- *       counts = encoder; u = hr_fw_update_output(now) -> PWM (the watchdog
- *       acts here: force zero within 1 ms of the timeout);
- *       if the host read the previous report: STATE(now, counts) -> IN endpoint
+ *   COMMAND on the OUT endpoint: the USB_COM ISR copies it (with its arrival
+ *       time) into a 2-slot queue; the main loop runs hr_fw_on_command(t) and,
+ *       if valid, u = hr_fw_update_output(t) -> PWM at once;
+ *   every 1 ms: the TIMER0_COMPA ISR samples time and encoder; the main loop
+ *       (PF0 [A5] high meanwhile) runs u = hr_fw_update_output(t) -> PWM (the
+ *       watchdog acts here: force zero within 1 ms of the timeout) and, if the
+ *       host read the previous report, STATE(t, counts) -> IN endpoint
  *   DESCRIPTION: GET_REPORT(feature, 3) on endpoint 0.
  *
  * Between interrupts the CPU sleeps (idle mode). Board constants are set at
@@ -65,28 +66,84 @@ static void apply_output(uint64_t now_us) {
   hr_hal_force_write(hr_fw_update_output(&g_fw, now_us, hr_hal_estop_active()));
 }
 
-static void on_out_report(const uint8_t* buf, uint8_t n) {
-  const uint64_t now_us = hr_hal_time_us();
-  if (hr_fw_on_command(&g_fw, buf, n, now_us) == HR_OK) apply_output(now_us);
+/* Interrupt -> main loop hand-over. The ISRs only copy: every decision (and
+ * the CRC work) runs in the main loop with interrupts enabled, so encoder
+ * edges are never held off by more than the longest copy (a 64-byte OUT
+ * packet, ~35 us). */
+#define HR_AVR_COMMAND_SLOTS 2u
+static uint8_t g_command[HR_AVR_COMMAND_SLOTS][HR_REPORT_SIZE];
+static uint8_t g_command_len[HR_AVR_COMMAND_SLOTS];
+static uint64_t g_command_us[HR_AVR_COMMAND_SLOTS];
+static volatile uint8_t g_command_head, g_command_count;
+static volatile uint8_t g_tick_pending;
+static uint64_t g_tick_us;
+static int32_t g_tick_counts;
+/* Ticks whose processing had not started when the next one came (the main
+ * loop overran a period); for a debugger. */
+volatile uint16_t g_tick_overruns;
+
+/* USB_COM ISR: the free slot, if any, and its arrival time. */
+static uint8_t* out_buffer(void) {
+  if (g_command_count >= HR_AVR_COMMAND_SLOTS) return 0;
+  return g_command[(uint8_t)((g_command_head + g_command_count) % HR_AVR_COMMAND_SLOTS)];
+}
+
+static void out_done(uint8_t n) {
+  const uint8_t slot = (uint8_t)((g_command_head + g_command_count) % HR_AVR_COMMAND_SLOTS);
+  g_command_len[slot] = n;
+  g_command_us[slot] = hr_hal_time_us();
+  ++g_command_count;
 }
 
 static uint8_t get_feature_report(uint8_t report_id, uint8_t out[HR_REPORT_SIZE]) {
   if (report_id != HR_REPORT_ID_DESCRIPTION) return 0;
-  return hr_fw_make_description(&g_fw, out) == HR_OK;
+  return hr_fw_make_description(&g_fw, out) == HR_OK; /* the description never changes */
 }
 
-static const hr_usb_callbacks kCallbacks = {on_out_report, get_feature_report};
+static const hr_usb_callbacks kCallbacks = {out_buffer, out_done, get_feature_report};
 
 ISR(TIMER0_COMPA_vect) {
+  if (g_tick_pending) ++g_tick_overruns;
+  g_tick_us = hr_avr_hal_tick();
+  g_tick_counts = hr_hal_encoder_count();
+  g_tick_pending = 1;
+}
+
+/* COMMAND: validated and applied at once (PWM updated before the next tick). */
+static void process_commands(void) {
+  while (g_command_count != 0) {
+    /* The head slot is the main loop's until it is released: the ISR only
+     * fills the slot after the queued ones. */
+    const uint8_t slot = g_command_head;
+    cli();
+    const uint64_t t_us = g_command_us[slot];
+    sei();
+    if (hr_fw_on_command(&g_fw, g_command[slot], g_command_len[slot], t_us) == HR_OK) {
+      apply_output(t_us);
+    }
+    cli();
+    g_command_head = (uint8_t)((slot + 1u) % HR_AVR_COMMAND_SLOTS);
+    --g_command_count;
+    hr_usb_out_resume(); /* a packet held back for lack of room comes in now */
+    sei();
+  }
+}
+
+/* The 1 ms tick (PF0 [A5] is high while it runs): watchdog, e-stop and clamp
+ * at the tick's time, then the STATE report of the encoder sampled at it. */
+static void process_tick(void) {
+  cli();
+  const uint64_t t_us = g_tick_us;
+  const int32_t counts = g_tick_counts;
+  g_tick_pending = 0;
+  sei();
   PORTF |= (1 << PF0);
-  const uint64_t now_us = (uint64_t)hr_avr_hal_tick() * HR_AVR_REPORT_PERIOD_US;
-  const int32_t counts = hr_hal_encoder_count();
-  apply_output(now_us);
+  apply_output(t_us);
   if (hr_usb_in_ready()) { /* else the host is not polling: the watchdog keeps force safe */
     uint8_t report[HR_REPORT_SIZE];
     int32_t measured = 0;
     const int measured_valid = hr_hal_measured_force(&measured);
-    if (hr_fw_make_state(&g_fw, now_us, counts, measured_valid, measured, report) == HR_OK) {
+    if (hr_fw_make_state(&g_fw, t_us, counts, measured_valid, measured, report) == HR_OK) {
       hr_usb_send_in_report(report);
     }
   }
@@ -120,8 +177,15 @@ int main(void) {
   set_sleep_mode(SLEEP_MODE_IDLE);
   sei();
   for (;;) {
-    sleep_enable();
-    sleep_cpu();
-    sleep_disable();
+    process_commands();
+    if (g_tick_pending) process_tick();
+    cli();
+    if (g_command_count == 0 && !g_tick_pending) {
+      sleep_enable();
+      sei(); /* the instruction after SEI runs first: no wake-up is lost */
+      sleep_cpu();
+      sleep_disable();
+    }
+    sei();
   }
 }

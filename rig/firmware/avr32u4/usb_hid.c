@@ -38,7 +38,7 @@ static const uint8_t configuration_descriptor[CONFIG_TOTAL] PROGMEM = {
 };
 
 static const char manufacturer_string[] PROGMEM = "hapticrig";
-static const char product_string[] PROGMEM = "hapticrig haptic rig (ATmega32u4)";
+static const char product_string[] PROGMEM = "hapticrig rig (ATmega32u4)";
 
 static const hr_usb_callbacks* g_callbacks;
 static char g_serial[HR_SERIAL_LEN + 1];
@@ -180,14 +180,42 @@ static void handle_setup(void) {
   ep0_stall();
 }
 
+/* With the OUT endpoint selected: reads a received packet into the caller's
+ * buffer and releases the bank; if the caller has no room, masks the endpoint's
+ * interrupt and leaves the packet (the host is NAKed) for hr_usb_out_resume. */
+static void take_out_report(void) {
+  if (!(UEINTX & (1 << RXOUTI))) return;
+  uint8_t* buf = g_callbacks->out_buffer();
+  if (buf == 0) {
+    UEIENX = 0;
+    return;
+  }
+  uint8_t n = UEBCLX;
+  if (n > HR_REPORT_SIZE) n = HR_REPORT_SIZE;
+  for (uint8_t i = 0; i < n; ++i) buf[i] = UEDATX; /* straight into the caller's slot */
+  UEINTX &= (uint8_t) ~((1 << RXOUTI) | (1 << FIFOCON)); /* release the bank */
+  UEIENX = (1 << RXOUTE);
+  g_callbacks->out_done(n);
+}
+
+void hr_usb_out_resume(void) {
+  if (!g_configuration) return;
+  const uint8_t saved = UENUM;
+  UENUM = HR_AVR_EP_OUT;
+  if (UEIENX == 0) take_out_report();
+  UENUM = saved;
+}
+
 /* Bus reset: endpoint 0 is configured again, the device is unconfigured. */
 ISR(USB_GEN_vect) {
   const uint8_t flags = UDINT;
   UDINT = 0;
   if (flags & (1 << EORSTI)) {
+    const uint8_t saved = UENUM; /* every ISR restores UENUM: the main loop may be mid-access */
     g_configuration = 0;
     configure_endpoint(0, 0, (1 << EPSIZE1) | (1 << EPSIZE0) | (1 << ALLOC));
     UEIENX = (1 << RXSTPE) | (1 << RXOUTE);
+    UENUM = saved;
   }
 }
 
@@ -203,14 +231,7 @@ ISR(USB_COM_vect) {
   }
   if (g_configuration) {
     UENUM = HR_AVR_EP_OUT;
-    if (UEINTX & (1 << RXOUTI)) {
-      uint8_t buf[HR_REPORT_SIZE];
-      uint8_t n = UEBCLX;
-      if (n > HR_REPORT_SIZE) n = HR_REPORT_SIZE;
-      for (uint8_t i = 0; i < n; ++i) buf[i] = UEDATX;
-      UEINTX &= (uint8_t) ~((1 << RXOUTI) | (1 << FIFOCON)); /* release the bank */
-      g_callbacks->on_out_report(buf, n);
-    }
+    take_out_report();
   }
   UENUM = saved;
 }

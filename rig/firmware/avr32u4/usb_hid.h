@@ -3,9 +3,9 @@
  * interface (1209:4852) with an interrupt IN endpoint (STATE reports) and an
  * interrupt OUT endpoint (COMMAND reports), both 64 bytes, polled every 1 ms
  * frame; the DESCRIPTION report is the interface's feature report (GET_REPORT
- * on endpoint 0). Everything runs in interrupt context (USB_GEN, USB_COM and
- * the caller's tick ISR), which do not nest on the AVR, so endpoint selection
- * (UENUM) is never raced.
+ * on endpoint 0). Endpoint 0 and the OUT endpoint are served in the USB
+ * interrupts (USB_GEN, USB_COM), which save and restore the endpoint
+ * selection (UENUM); the IN endpoint is written from the main loop.
  *
  * Endpoint 0 answers the standard requests a host makes while enumerating
  * (GET_DESCRIPTOR device / configuration / string / HID report, SET_ADDRESS,
@@ -25,8 +25,12 @@
 
 /* What the stack calls back, in interrupt context. */
 typedef struct hr_usb_callbacks {
-  /* A 64-byte report arrived on the OUT endpoint (n bytes, report ID first). */
-  void (*on_out_report)(const uint8_t* buf, uint8_t n);
+  /* Where the next OUT report goes (HR_REPORT_SIZE bytes), or 0 if there is
+   * no room now: the packet then stays in the endpoint (the host is NAKed)
+   * until hr_usb_out_resume. */
+  uint8_t* (*out_buffer)(void);
+  /* The buffer from out_buffer now holds a report of n bytes (report ID first). */
+  void (*out_done)(uint8_t n);
   /* Fill the DESCRIPTION feature report; returns 0 if there is none. */
   uint8_t (*get_feature_report)(uint8_t report_id, uint8_t out[HR_REPORT_SIZE]);
 } hr_usb_callbacks;
@@ -36,12 +40,15 @@ typedef struct hr_usb_callbacks {
 void hr_usb_init(const hr_usb_callbacks* callbacks, const char* serial);
 /* Nonzero once the host has set configuration 1. */
 uint8_t hr_usb_configured(void);
+/* The caller can take OUT reports again: delivers a packet held back by a
+ * refused on_out_report. Call with interrupts disabled. */
+void hr_usb_out_resume(void);
 /* Nonzero if the IN endpoint's bank is free (the host read the last report). */
 uint8_t hr_usb_in_ready(void);
 /* Queues one 64-byte report on the IN endpoint if its bank is free (the host
  * read the previous one); returns 1 if queued, 0 if the bank is busy or the
  * device is not configured (the report is then dropped by the caller: the
- * host is not polling). Call only with interrupts disabled (from an ISR). */
+ * host is not polling). Main loop only (not reentrant). */
 uint8_t hr_usb_send_in_report(const uint8_t report[HR_REPORT_SIZE]);
 
 #endif /* HAPTICRIG_AVR_USB_HID_H_ */

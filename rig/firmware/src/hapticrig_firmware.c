@@ -33,7 +33,8 @@ int16_t hr_fw_update_output(hr_fw* fw, uint64_t now_us, int estop_active) {
   fw->saturated = 0;
   if (fw->have_command && fw->enabled && !fw->watchdog_tripped) {
     uint64_t elapsed_us = now_us >= fw->last_command_us ? now_us - fw->last_command_us : 0u;
-    if (elapsed_us > (uint64_t)fw->watchdog_timeout_ms * 1000u) fw->watchdog_tripped = 1;
+    /* 32-bit product (<= 65535000): a 64-bit multiply is a library call on an 8-bit MCU. */
+    if (elapsed_us > (uint64_t)((uint32_t)fw->watchdog_timeout_ms * 1000u)) fw->watchdog_tripped = 1;
   }
   int16_t u = 0;
   if (fw->have_command && fw->enabled && !fw->watchdog_tripped && !fw->estop) {

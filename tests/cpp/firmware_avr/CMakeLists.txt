@@ -1,0 +1,42 @@
+# The compiled ATmega32u4 firmware (rig/firmware/avr32u4) on simavr.
+# 1. The firmware is cross-compiled with Debian's gcc-avr as an external
+#    project (its own configure with the AVR toolchain file); the build prints
+#    avr-size.
+# 2. A harness (avr_rig.*) links libsimavr, loads that ELF on a simulated
+#    ATmega32u4 at 16 MHz, plays the USB host through simavr's USB controller
+#    and the plant at the pins.
+# 3. The tests run it directly and behind the umockdev-emulated hidraw node.
+find_program(HR_AVR_GCC avr-gcc)
+# Not pkg_check_modules: simavr.pc lists libelf (for the static library), whose
+# .pc file only libelf-dev has; the shared libsimavr links libelf itself.
+find_path(HR_SIMAVR_INCLUDE_DIR sim_avr.h PATH_SUFFIXES simavr)
+find_library(HR_SIMAVR_LIBRARY NAMES libsimavr.so simavr)
+if(NOT HR_AVR_GCC OR NOT HR_SIMAVR_INCLUDE_DIR OR NOT HR_SIMAVR_LIBRARY)
+  message(STATUS "gcc-avr or libsimavr-dev not found: the ATmega32u4 firmware and its simavr "
+                 "tests are not built (apt-get install gcc-avr avr-libc simavr libsimavr-dev)")
+  return()
+endif()
+
+include(ExternalProject)
+set(HR_AVR_BUILD_DIR ${CMAKE_CURRENT_BINARY_DIR}/avr32u4)
+set(HR_AVR_ELF ${HR_AVR_BUILD_DIR}/hapticrig_avr32u4.elf)
+ExternalProject_Add(hapticrig_avr32u4_firmware
+  SOURCE_DIR ${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4
+  BINARY_DIR ${HR_AVR_BUILD_DIR}
+  CMAKE_ARGS -DCMAKE_TOOLCHAIN_FILE=${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4/toolchain-avr.cmake
+             -DCMAKE_BUILD_TYPE=MinSizeRel
+  BUILD_ALWAYS ON
+  INSTALL_COMMAND ""
+  BUILD_BYPRODUCTS ${HR_AVR_ELF})
+
+add_library(hapticrig_avr_rig STATIC ${CMAKE_CURRENT_SOURCE_DIR}/avr_rig.cc)
+target_include_directories(hapticrig_avr_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(hapticrig_avr_rig PUBLIC hapticrig_core ${HR_SIMAVR_LIBRARY})
+target_include_directories(hapticrig_avr_rig SYSTEM PUBLIC ${HR_SIMAVR_INCLUDE_DIR})
+add_dependencies(hapticrig_avr_rig hapticrig_avr32u4_firmware)
+
+add_executable(firmware_avr_simavr ${CMAKE_CURRENT_SOURCE_DIR}/avr_firmware_session.cc)
+target_link_libraries(firmware_avr_simavr PRIVATE hapticrig_avr_rig GTest::gtest GTest::gtest_main)
+target_compile_definitions(firmware_avr_simavr PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}")
+add_test(NAME firmware_avr_simavr COMMAND firmware_avr_simavr)
+set_tests_properties(firmware_avr_simavr PROPERTIES LABELS "firmware_avr" TIMEOUT 120)
