@@ -95,9 +95,14 @@ static void out_done(uint8_t n) {
   ++g_command_count;
 }
 
+/* The DESCRIPTION never changes: encoded once at start, so GET_REPORT (in the
+ * USB interrupt) is a copy, not a CRC that would hold off encoder edges. */
+static uint8_t g_description[HR_REPORT_SIZE];
+
 static uint8_t get_feature_report(uint8_t report_id, uint8_t out[HR_REPORT_SIZE]) {
   if (report_id != HR_REPORT_ID_DESCRIPTION) return 0;
-  return hr_fw_make_description(&g_fw, out) == HR_OK; /* the description never changes */
+  memcpy(out, g_description, HR_REPORT_SIZE);
+  return 1;
 }
 
 static const hr_usb_callbacks kCallbacks = {out_buffer, out_done, get_feature_report};
@@ -166,7 +171,7 @@ int main(void) {
   d.firmware_minor = 0;
   d.firmware_patch = 0;
   hr_avr_hal_set_full_scale(HR_AVR_MAX_FORCE_UNITS);
-  if (hr_fw_init(&g_fw, &d) != HR_OK) {
+  if (hr_fw_init(&g_fw, &d) != HR_OK || hr_fw_make_description(&g_fw, g_description) != HR_OK) {
     hr_hal_init();
     hr_hal_force_write(0);
     for (;;) {

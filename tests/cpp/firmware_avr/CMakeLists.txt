@@ -29,6 +29,18 @@ ExternalProject_Add(hapticrig_avr32u4_firmware
   INSTALL_COMMAND ""
   BUILD_BYPRODUCTS ${HR_AVR_ELF})
 
+# The same firmware built as a board flashed with serial EMU0001: the serial
+# the existing emulated-rig tests address.
+set(HR_AVR_EMU_ELF ${CMAKE_CURRENT_BINARY_DIR}/avr32u4_emu/hapticrig_avr32u4.elf)
+ExternalProject_Add(hapticrig_avr32u4_firmware_emu
+  SOURCE_DIR ${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4
+  BINARY_DIR ${CMAKE_CURRENT_BINARY_DIR}/avr32u4_emu
+  CMAKE_ARGS -DCMAKE_TOOLCHAIN_FILE=${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4/toolchain-avr.cmake
+             -DCMAKE_BUILD_TYPE=MinSizeRel -DHAPTICRIG_AVR_SERIAL=EMU0001
+  BUILD_ALWAYS ON
+  INSTALL_COMMAND ""
+  BUILD_BYPRODUCTS ${HR_AVR_EMU_ELF})
+
 add_library(hapticrig_avr_rig STATIC ${CMAKE_CURRENT_SOURCE_DIR}/avr_rig.cc)
 target_include_directories(hapticrig_avr_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hapticrig_avr_rig PUBLIC hapticrig_core ${HR_SIMAVR_LIBRARY})
@@ -40,3 +52,37 @@ target_link_libraries(firmware_avr_simavr PRIVATE hapticrig_avr_rig GTest::gtest
 target_compile_definitions(firmware_avr_simavr PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}")
 add_test(NAME firmware_avr_simavr COMMAND firmware_avr_simavr)
 set_tests_properties(firmware_avr_simavr PROPERTIES LABELS "firmware_avr" TIMEOUT 120)
+
+# Behind the umockdev-emulated hidraw node: hidapi and the host loop against
+# the compiled firmware.
+pkg_check_modules(HR_AVR_UMOCKDEV IMPORTED_TARGET umockdev-1.0)
+find_program(HR_AVR_UMOCKDEV_WRAPPER umockdev-wrapper)
+if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmware_logic)
+  set(HR_EMU_RIG ${PROJECT_SOURCE_DIR}/tests/cpp/transport/emulated_hid_rig.cc)
+  add_executable(firmware_avr_hid_emulated
+    ${CMAKE_CURRENT_SOURCE_DIR}/avr_hid_emulated_session.cc ${HR_EMU_RIG})
+  target_include_directories(firmware_avr_hid_emulated PRIVATE ${PROJECT_SOURCE_DIR}/tests/cpp/transport)
+  target_link_libraries(firmware_avr_hid_emulated PRIVATE hapticrig_avr_rig hapticrig_firmware_logic
+    PkgConfig::HR_AVR_UMOCKDEV PkgConfig::HIDAPI GTest::gtest GTest::gtest_main)
+  target_compile_definitions(firmware_avr_hid_emulated PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}"
+    HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME firmware_avr_hid_emulated
+    COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} $<TARGET_FILE:firmware_avr_hid_emulated>)
+  set_tests_properties(firmware_avr_hid_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 180
+    ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
+
+  # The existing emulated-rig tests, unchanged, against the compiled firmware.
+  add_executable(firmware_avr_existing_emulated_tests
+    ${CMAKE_CURRENT_SOURCE_DIR}/existing_tests_main.cc
+    ${PROJECT_SOURCE_DIR}/tests/cpp/transport/hid_emulated_session.cc
+    ${PROJECT_SOURCE_DIR}/tests/cpp/loop/hid_emulated_faults.cc
+    ${PROJECT_SOURCE_DIR}/tests/cpp/loop/hid_emulated_loop.cc
+    ${HR_EMU_RIG})
+  target_include_directories(firmware_avr_existing_emulated_tests PRIVATE
+    ${PROJECT_SOURCE_DIR}/tests/cpp/transport ${PROJECT_SOURCE_DIR}/tests/cpp/loop)
+  target_link_libraries(firmware_avr_existing_emulated_tests PRIVATE hapticrig_avr_rig
+    hapticrig_firmware_logic PkgConfig::HR_AVR_UMOCKDEV PkgConfig::HIDAPI GTest::gtest)
+  target_compile_definitions(firmware_avr_existing_emulated_tests PRIVATE
+    HAPTICRIG_AVR_EMU_ELF="${HR_AVR_EMU_ELF}" HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(firmware_avr_existing_emulated_tests hapticrig_avr32u4_firmware_emu)
+endif()

@@ -78,8 +78,8 @@ AvrRig::AvrRig(const DeviceModel& model, Options options)
   pin_a_ = avr_io_getirq(avr_, AVR_IOCTL_IOPORT_GETIRQ('D'), 1);
   pin_b_ = avr_io_getirq(avr_, AVR_IOCTL_IOPORT_GETIRQ('D'), 0);
   pin_estop_ = avr_io_getirq(avr_, AVR_IOCTL_IOPORT_GETIRQ('D'), 4);
-  avr_raise_irq(pin_a_, 0);
-  avr_raise_irq(pin_b_, 0);
+  avr_raise_irq(pin_a_, 1);  // encoder at rest on state 11 (what the pull-ups read)
+  avr_raise_irq(pin_b_, 1);
   avr_raise_irq(pin_estop_, 0);  // loop closed: no stop
   avr_irq_register_notify(avr_io_getirq(avr_, AVR_IOCTL_IOPORT_GETIRQ('F'), 0), OnTickPin, this);
 
@@ -90,6 +90,13 @@ AvrRig::AvrRig(const DeviceModel& model, Options options)
   substep_cycles_ = static_cast<std::uint32_t>(std::lround(p.T_s * kCpuHz));
 
   Boot();
+  // The handle sits at x0: walk the encoder there (before the bus is busy,
+  // at one edge per 50 us), so the board counts from the plant's zero.
+  const std::int64_t start_counts = plant_->encoder_counts();
+  while (edge_count_ != start_counts) {
+    DriveEdge(start_counts > edge_count_ ? 1 : -1);
+    RunCycles(800);
+  }
   Enumerate();
   std::uint8_t d[HR_REPORT_SIZE];
   if (!ReadDescription(d) || hr_decode_description(d, HR_REPORT_SIZE, &description_) != HR_OK) {
@@ -103,15 +110,7 @@ AvrRig::AvrRig(const DeviceModel& model, Options options)
         " counts/m but the plant model's delta gives " + std::to_string(plant_counts_per_m) +
         "; build the firmware with HAPTICRIG_AVR_COUNTS_PER_M matching the model"));
   }
-  // The handle sits at x0: walk the encoder there, then start the plant clock.
-  edge_target_ = plant_->encoder_counts();
-  edge_interval_ = options_.min_edge_interval_cycles;
-  if (edge_target_ != edge_count_) {
-    edge_timer_armed_ = true;
-    avr_cycle_timer_register(avr_, edge_interval_, OnEdge, this);
-  }
-  avr_cycle_timer_register(avr_, substep_cycles_, OnSubstep, this);
-  RunCycles(2 * 16000);
+  avr_cycle_timer_register(avr_, substep_cycles_, OnSubstep, this);  // the plant's clock starts
 }
 
 AvrRig::~AvrRig() {
@@ -146,10 +145,10 @@ void AvrRig::Boot() {
     RunCycles(1600);  // 100 µs
     if ((avr_->data[kUdcon] & 1u) == 0 && (avr_->data[kUdien] & (1u << 3))) {
       // simavr drives an input high when the firmware enables its pull-up;
-      // what is wired to the pins drives them again: encoder at 00, e-stop
-      // loop closed (low).
-      avr_raise_irq(pin_a_, 0);
-      avr_raise_irq(pin_b_, 0);
+      // what is wired to the pins drives them again: the encoder where it
+      // was (11, no edge), the e-stop loop closed (low).
+      avr_raise_irq(pin_a_, (ab_ >> 1) & 1u);
+      avr_raise_irq(pin_b_, ab_ & 1u);
       avr_raise_irq(pin_estop_, 0);
       return;
     }
@@ -357,6 +356,8 @@ AvrRig::FirmwareView AvrRig::firmware() const {
   v.next_state_sequence = u32(layout_[7]);
   return v;
 }
+
+void AvrRig::ResetMetrics() { metrics_ = Metrics{}; }
 
 std::int64_t AvrRig::encoder_lag_counts() const {
   return plant_->encoder_counts() + pushed_counts_ - edge_count_;

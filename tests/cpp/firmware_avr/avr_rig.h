@@ -135,6 +135,7 @@ class AvrRig {
     std::uint64_t last_tick_to_read_cycles = 0;
   };
   const Metrics& metrics() const { return metrics_; }
+  void ResetMetrics();
   avr_t* simulator() { return avr_; }  ///< the simavr instance (for tracing)
   /// The plant behind the pins.
   const Plant& plant() const { return *plant_; }
@@ -174,7 +175,7 @@ class AvrRig {
   avr_irq_t* pin_a_ = nullptr;
   avr_irq_t* pin_b_ = nullptr;
   avr_irq_t* pin_estop_ = nullptr;
-  std::uint8_t ab_ = 0;            // levels driven: (A << 1) | B
+  std::uint8_t ab_ = 3;            // levels driven: (A << 1) | B
   std::int64_t edge_count_ = 0;    // count the driven edges represent
   std::int64_t edge_target_ = 0;   // plant count (+ pushed offset) to reach
   std::int64_t pushed_counts_ = 0; // PushEncoder offsets

@@ -69,6 +69,11 @@ std::string DeviceDescription(const EmulatedHidRig::Options& o) {
   return d;
 }
 
+EmulatedHidRig::FirmwareFactory& Factory() {
+  static EmulatedHidRig::FirmwareFactory factory;
+  return factory;
+}
+
 gboolean OnIoctl(UMockdevIoctlBase* /*handler*/, UMockdevIoctlClient* client, gpointer self) {
   return static_cast<EmulatedHidRig*>(self)->HandleIoctl(client) ? TRUE : FALSE;
 }
@@ -94,9 +99,20 @@ void EmulatedHidRig::Reseal(std::uint8_t* report) {
   report[HR_REPORT_SIZE - 1] = static_cast<std::uint8_t>(crc >> 8);
 }
 
+void EmulatedHidRig::SetFirmwareFactory(FirmwareFactory factory) { Factory() = std::move(factory); }
+
 EmulatedHidRig::EmulatedHidRig(Options options, EmulatedPlant plant)
     : options_(std::move(options)), plant_(std::move(plant)) {
-  if (!plant_.step) throw std::invalid_argument("emulated rig: the plant needs a step function");
+  if (!options_.firmware && Factory()) options_.firmware = Factory()(options_, plant_);
+  if (options_.firmware) {
+    std::uint8_t d[HR_REPORT_SIZE];
+    if (!options_.firmware->Description(d) ||
+        hr_decode_description(d, HR_REPORT_SIZE, &options_.description) != HR_OK) {
+      throw std::invalid_argument("emulated rig: the firmware's DESCRIPTION report is invalid");
+    }
+  } else if (!plant_.step) {
+    throw std::invalid_argument("emulated rig: the plant needs a step function");
+  }
   if (hr_fw_init(&fw_, &options_.description) != HR_OK) {
     throw std::invalid_argument("emulated rig: the description report is invalid");
   }
@@ -212,13 +228,17 @@ int EmulatedHidRig::HandleIoctl(void* client_ptr) {
     }
     std::uint8_t report[HR_REPORT_SIZE];
     bool gone = false;
+    bool described = false;
     {
       std::lock_guard<std::mutex> lock(mu_);
       gone = unplugged_;
-      hr_fw_make_description(&fw_, report);
+      described = options_.firmware ? options_.firmware->Description(report)
+                                    : hr_fw_make_description(&fw_, report) == HR_OK;
       if (options_.description_filter) options_.description_filter(report);
     }
     if (gone) {
+      umockdev_ioctl_client_complete(client, -1, ENODEV);
+    } else if (!described) {
       umockdev_ioctl_client_complete(client, -1, ENODEV);
     } else if (len < 1 || data->data[0] != HR_REPORT_ID_DESCRIPTION) {
       umockdev_ioctl_client_complete(client, -1, EPIPE);  // what usbhid returns for a STALL
@@ -235,7 +255,15 @@ int EmulatedHidRig::HandleIoctl(void* client_ptr) {
 }
 
 void EmulatedHidRig::Start() {
-  if (options_.clock == Clock::kLockstep) {
+  if (options_.firmware) {
+    std::lock_guard<std::mutex> lock(mu_);
+    options_.firmware->Open();
+    EmulatedRigFirmware::Report r;
+    if (options_.clock == Clock::kLockstep && options_.firmware->NextState(&r)) SendState(r.data());
+  }
+  if (options_.firmware && options_.clock == Clock::kLockstep) {
+    thread_ = std::thread([this] { RunLockstep(); });
+  } else if (options_.clock == Clock::kLockstep) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       std::uint8_t report[HR_REPORT_SIZE];
@@ -286,7 +314,16 @@ void EmulatedHidRig::HandleCommandBytes(std::uint64_t now_us) {
     frame_have_ += static_cast<std::size_t>(r);
     if (frame_have_ < HR_REPORT_SIZE) continue;
     frame_have_ = 0;
-    if (options_.clock == Clock::kLockstep) {
+    if (options_.firmware) {
+      options_.firmware->Command(frame_, HR_REPORT_SIZE);
+      if (options_.clock == Clock::kLockstep) {
+        // The device runs until it answers: its next STATE report.
+        ++lockstep_k_;
+        ++stats_.ticks;
+        EmulatedRigFirmware::Report r;
+        if (options_.firmware->NextState(&r)) SendState(r.data());
+      }
+    } else if (options_.clock == Clock::kLockstep) {
       // Lockstep time is the command count: COMMAND k arrives in period k+1.
       const std::uint64_t t_us = (lockstep_k_ + 1) * options_.description.report_period_us;
       hr_fw_on_command(&fw_, frame_, HR_REPORT_SIZE, t_us);
@@ -299,6 +336,13 @@ void EmulatedHidRig::HandleCommandBytes(std::uint64_t now_us) {
 }
 
 void EmulatedHidRig::StepAndSend(std::uint64_t now_us) {
+  if (options_.firmware) {
+    std::vector<EmulatedRigFirmware::Report> states;
+    options_.firmware->RunPeriod(&states);
+    ++stats_.ticks;
+    for (auto& r : states) SendState(r.data());
+    return;
+  }
   const std::int16_t u = hr_fw_update_output(&fw_, now_us, estop_);
   const std::int32_t counts = plant_.step(u * static_cast<double>(fw_.description.newtons_per_unit));
   ++stats_.ticks;
@@ -402,6 +446,10 @@ void EmulatedHidRig::AdvanceUnattended(std::uint64_t duration_us) {
     throw std::logic_error("emulated rig: AdvanceUnattended is for the lockstep clock");
   }
   std::lock_guard<std::mutex> lock(mu_);
+  if (options_.firmware) {
+    options_.firmware->RunUnattended(duration_us);
+    return;
+  }
   const std::uint64_t t_us = lockstep_k_ * options_.description.report_period_us + duration_us;
   hr_fw_update_output(&fw_, t_us, estop_);
 }
@@ -409,6 +457,7 @@ void EmulatedHidRig::AdvanceUnattended(std::uint64_t duration_us) {
 void EmulatedHidRig::SetEmergencyStop(bool active) {
   std::lock_guard<std::mutex> lock(mu_);
   estop_ = active;
+  if (options_.firmware) options_.firmware->SetEmergencyStop(active);
 }
 
 EmulatedHidRig::Stats EmulatedHidRig::stats() const {
@@ -421,6 +470,15 @@ EmulatedHidRig::Stats EmulatedHidRig::stats() const {
   s.requested_units = fw_.requested_units;
   s.command_enabled = fw_.enabled != 0;
   s.last_host_sequence = fw_.last_host_sequence;
+  if (options_.firmware) {
+    const EmulatedRigFirmware::View v = options_.firmware->view();
+    s.commands = v.commands;
+    s.output_units = v.output_units;
+    s.watchdog_tripped = v.watchdog_tripped;
+    s.requested_units = v.requested_units;
+    s.command_enabled = v.command_enabled;
+    s.last_host_sequence = v.last_host_sequence;
+  }
   return s;
 }
 

@@ -59,6 +59,9 @@
 #include <thread>
 #include <vector>
 
+#include <memory>
+
+#include "emulated_rig_firmware.h"
 #include "hapticrig/control/spring_damper_law.h"
 #include "hapticrig/model/device_model.h"
 #include "hapticrig/plant/plant.h"
@@ -157,7 +160,17 @@ class EmulatedHidRig {
     /// Changes the DESCRIPTION feature report (64 bytes) in place before the
     /// host gets it (a device describing itself wrongly); empty: as made.
     std::function<void(std::uint8_t* report)> description_filter;
+    /// Who answers behind the node: empty = the portable firmware logic on
+    /// the plant; else this device (e.g. the compiled firmware on simavr,
+    /// which owns its plant), see emulated_rig_firmware.h.
+    std::shared_ptr<EmulatedRigFirmware> firmware;
   };
+  /// Makes Options::firmware for rigs constructed without one (a test main
+  /// that runs these tests against another device side installs it); empty:
+  /// the portable logic. May change the options (e.g. the USB strings).
+  using FirmwareFactory =
+      std::function<std::shared_ptr<EmulatedRigFirmware>(Options& options, const EmulatedPlant& plant)>;
+  static void SetFirmwareFactory(FirmwareFactory factory);
   static hr_description_report DefaultDescription();
   /// Recomputes the CRC of a 64-byte report (bytes 62..63 over 0..61).
   static void Reseal(std::uint8_t* report);
