@@ -85,4 +85,14 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
   target_compile_definitions(firmware_avr_existing_emulated_tests PRIVATE
     HAPTICRIG_AVR_EMU_ELF="${HR_AVR_EMU_ELF}" HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(firmware_avr_existing_emulated_tests hapticrig_avr32u4_firmware_emu)
+  # Two of them check what only the x86 device side can give, and are left out:
+  # the sysfs product string (the board says "hapticrig rig (ATmega32u4)"), and
+  # sample-for-sample equality with the sim transport (the firmware adds PWM
+  # quantization and its own command latency; avr_hid_emulated_session.cc
+  # compares within tolerance instead).
+  add_test(NAME firmware_avr_existing_emulated_tests
+    COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} $<TARGET_FILE:firmware_avr_existing_emulated_tests>
+      --gtest_filter=-HidEmulated.ListAttachedRigsDescribesTheEmulatedRig:HidEmulated.TwoSecondSessionMatchesTheSimTransportSampleForSample)
+  set_tests_properties(firmware_avr_existing_emulated_tests PROPERTIES LABELS "firmware_avr"
+    TIMEOUT 240 ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
 endif()

@@ -23,13 +23,10 @@ class AvrRigFirmware final : public EmulatedRigFirmware {
   std::string manufacturer() const override { return rig_.identity().manufacturer; }
   std::string product() const override { return rig_.identity().product; }
   bool Description(std::uint8_t out[HR_REPORT_SIZE]) override { return rig_.ReadDescription(out); }
-  /// The report the firmware queued when it was configured is old by now:
-  /// the host's first poll takes it and it is dropped here, so the first
-  /// report the host sees was sampled at the tick it is read after.
-  void Open() override {
-    AvrRig::Report r;
-    rig_.RunUntilState(&r, 1500);
-  }
+  /// Nothing to do: the report the firmware queued in its IN endpoint when it
+  /// was configured (STATE 0) is what the host's first poll takes, as on a
+  /// real board.
+  void Open() override {}
   void Command(const std::uint8_t* frame, std::size_t n) override { rig_.WriteCommand(frame, n); }
   bool NextState(Report* out) override { return rig_.RunUntilState(out, 5000); }
   void RunPeriod(std::vector<Report>* out) override { rig_.RunFor(1000, out); }
