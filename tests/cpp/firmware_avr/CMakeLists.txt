@@ -96,3 +96,25 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
   set_tests_properties(firmware_avr_existing_emulated_tests PROPERTIES LABELS "firmware_avr"
     TIMEOUT 240 ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
 endif()
+
+# hid:// end to end from Python (hapticrig identify, validate --experiment
+# stability) through the compiled firmware: the hr_emu_rig_* ctypes library of
+# tests/cpp/experiments with the firmware on simavr behind the node.
+if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmware_logic)
+  add_library(hr_emulated_avr_rig_c SHARED ${CMAKE_CURRENT_SOURCE_DIR}/avr_rig_c.cc ${HR_EMU_RIG})
+  target_include_directories(hr_emulated_avr_rig_c PRIVATE ${PROJECT_SOURCE_DIR}/tests/cpp/transport)
+  target_link_libraries(hr_emulated_avr_rig_c PRIVATE hapticrig_avr_rig hapticrig_firmware_logic
+    PkgConfig::HR_AVR_UMOCKDEV)
+  target_compile_definitions(hr_emulated_avr_rig_c PRIVATE HAPTICRIG_AVR_EMU_ELF="${HR_AVR_EMU_ELF}")
+  add_dependencies(hr_emulated_avr_rig_c hapticrig_avr32u4_firmware_emu)
+  set_target_properties(hr_emulated_avr_rig_c PROPERTIES CXX_VISIBILITY_PRESET hidden)
+  target_link_options(hr_emulated_avr_rig_c PRIVATE "LINKER:--exclude-libs,ALL")
+  if(TARGET _core)
+    add_test(NAME firmware_avr_hid_experiments
+      COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} ${Python_EXECUTABLE} -m pytest -q -s -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/avr_hid_experiments.py
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    set_tests_properties(firmware_avr_hid_experiments PROPERTIES LABELS "firmware_avr" TIMEOUT 300
+      ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${CMAKE_BINARY_DIR}/python;HAPTICRIG_EMULATED_RIG_LIB=$<TARGET_FILE:hr_emulated_avr_rig_c>;ASAN_OPTIONS=verify_asan_link_order=0")
+  endif()
+endif()
