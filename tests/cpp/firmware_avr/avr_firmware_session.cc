@@ -92,9 +92,22 @@ TEST(AvrFirmware, ForceAtThePinsIsTheCommandQuantizedToThePwmStep) {
   ASSERT_TRUE(rig.RunUntilState(&r));  // a fresh one: the next command lands early in a tick
   const double step_N = 8.0 / 799.0;
   std::uint32_t seq = 0;
+  std::uint64_t latency_max = 0, latency_sum = 0;
+  int changes = 0;
+  std::int16_t previous = 0;
   for (const std::int16_t units : {0, 1, 6, 2000, -2000, 7999, -8000, 123}) {
     const auto c = Command(++seq, units);
     ASSERT_TRUE(rig.WriteCommand(c.data(), c.size()));
+    if (std::lround(std::abs(units) * 799.0 / 8000.0) != std::lround(std::abs(previous) * 799.0 / 8000.0)) {
+      const long want = std::lround(std::abs(units) * 799.0 / 8000.0);
+      const std::uint64_t cycles =
+          rig.RunUntilPins([want](const AvrRig::Pins& p) { return p.pwm_duty == want; }, 16000);
+      ASSERT_LE(cycles, 16000u) << units;
+      latency_max = std::max(latency_max, cycles);
+      latency_sum += cycles;
+      ++changes;
+    }
+    previous = units;
     ASSERT_TRUE(rig.RunUntilState(&r));
     const hr_state_report s = Decode(r);
     EXPECT_EQ(s.echoed_host_sequence, seq);
@@ -110,6 +123,10 @@ TEST(AvrFirmware, ForceAtThePinsIsTheCommandQuantizedToThePwmStep) {
     }
     EXPECT_EQ(rig.firmware().output_units, units);
   }
+  std::printf("COMMAND written to the OUT endpoint -> new PWM duty: %.0f cycles mean, %llu max "
+              "(%.0f us)\n",
+              static_cast<double>(latency_sum) / changes,
+              static_cast<unsigned long long>(latency_max), latency_max / 16.0);
   const auto over = Command(++seq, 9000);
   ASSERT_TRUE(rig.WriteCommand(over.data(), over.size()));
   ASSERT_TRUE(rig.RunUntilState(&r));

@@ -127,6 +127,9 @@ TEST(AvrHidEmulated, TwoSecondSpringSessionThroughTheCompiledFirmwareTracksTheSi
               tick_avg, static_cast<unsigned long long>(m.tick_cycles_max), 100.0 * tick_avg / 16000,
               100.0 * busy, static_cast<unsigned long long>(m.edges_sent - before.edges_sent));
 
+  std::printf("RAM: deepest stack leaves %lld bytes above static data (of 2560 B SRAM)\n",
+              static_cast<long long>(fw->rig().stack_margin_bytes()));
+  EXPECT_GT(fw->rig().stack_margin_bytes(), 512);
   EXPECT_EQ(d.commands.received, c.commands_sent);
   EXPECT_EQ(d.commands.accepted, c.commands_sent);
   EXPECT_EQ(d.commands.rejected_total, 0u);

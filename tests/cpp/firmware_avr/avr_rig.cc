@@ -62,6 +62,9 @@ AvrRig::AvrRig(const DeviceModel& model, Options options)
   for (std::uint32_t i = 0; i < fw.symbolcount; ++i) {
     const char* name = fw.symbol[i]->symbol;
     if (std::strcmp(name, "g_fw") == 0) fw_addr_ = fw.symbol[i]->addr & 0xFFFFu;
+    if (std::strcmp(name, "__bss_end") == 0 || std::strcmp(name, "_end") == 0) {
+      bss_end_ = std::max(bss_end_, fw.symbol[i]->addr & 0xFFFFu);
+    }
     if (std::strcmp(name, "hr_avr_fw_layout") == 0) {
       for (std::size_t k = 0; k < layout_.size(); ++k) layout_[k] = avr_->flash[fw.symbol[i]->addr + k];
     }
@@ -130,6 +133,8 @@ void AvrRig::RunCycles(std::uint64_t n) {
     const int before = avr_->state;
     const int s = avr_run(avr_);
     if (before == cpu_Running) metrics_.busy_cycles += avr_->cycle - c0;
+    const std::uint16_t sp = static_cast<std::uint16_t>(avr_->data[0x5D] | (avr_->data[0x5E] << 8));
+    if (sp < metrics_.min_stack_pointer && sp > 0x100) metrics_.min_stack_pointer = sp;
     if (s == cpu_Done || s == cpu_Crashed) {
       throw std::runtime_error(StepError("the firmware stopped (simavr state " + std::to_string(s) +
                                          ") at cycle " + std::to_string(avr_->cycle)));

@@ -131,6 +131,7 @@ class AvrRig {
     std::uint64_t edges_sent = 0;       ///< quadrature transitions driven
     std::uint64_t states_polled = 0;    ///< STATE reports the host read
     std::uint64_t in_naks = 0;          ///< IN polls with nothing ready
+    std::uint16_t min_stack_pointer = 0xFFFF;  ///< lowest SP seen (RAM ends at 0x0AFF)
     /// Cycles from the start of the last tick ISR to its STATE being read.
     std::uint64_t last_tick_to_read_cycles = 0;
   };
@@ -141,6 +142,10 @@ class AvrRig {
   const Plant& plant() const { return *plant_; }
   /// Plant encoder count minus firmware count now (edges not yet delivered).
   std::int64_t encoder_lag_counts() const;
+  /// Bytes between the end of static RAM and the deepest stack seen.
+  std::int64_t stack_margin_bytes() const {
+    return static_cast<std::int64_t>(metrics_.min_stack_pointer) - bss_end_;
+  }
   /// Cycle at which the last WriteCommand was accepted.
   std::uint64_t last_command_cycle() const { return last_command_cycle_; }
 
@@ -157,7 +162,7 @@ class AvrRig {
   std::string ReadString(std::uint8_t index);
   bool PollIn(Report* out);
   void DriveEdge(int direction);
-  std::uint32_t SymbolAddress(const char* name, bool data) const;
+  std::uint32_t bss_end_ = 0;  // __bss_end / _end: top of static RAM
 
   static std::uint64_t OnSubstep(avr_t* avr, std::uint64_t when, void* self);
   static std::uint64_t OnEdge(avr_t* avr, std::uint64_t when, void* self);
