@@ -38,7 +38,7 @@ static const uint8_t configuration_descriptor[CONFIG_TOTAL] PROGMEM = {
 };
 
 static const char manufacturer_string[] PROGMEM = "hapticrig";
-static const char product_string[] PROGMEM = "hapticrig rig (ATmega32u4)";
+static const char product_string[] PROGMEM = "haptic rig (ATmega32u4)";
 
 static const hr_usb_callbacks* g_callbacks;
 static char g_serial[HR_SERIAL_LEN + 1];

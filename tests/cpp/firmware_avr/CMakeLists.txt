@@ -87,7 +87,7 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
     HAPTICRIG_AVR_EMU_ELF="${HR_AVR_EMU_ELF}" HAPTICRIG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(firmware_avr_existing_emulated hapticrig_avr32u4_firmware_emu)
   # Three are left out: two check what only the x86 device side can give, the
-  # sysfs product string (the board says "hapticrig rig (ATmega32u4)") and
+  # sysfs product string (the board says "haptic rig (ATmega32u4)") and
   # sample-for-sample equality with the sim transport (the firmware adds PWM
   # quantization and its own command latency; avr_hid_emulated_session.cc
   # compares within tolerance instead); the third compares the device clock

@@ -53,7 +53,7 @@ TEST(AvrFirmware, EnumeratesAsTheHidRigWithTheProtocolsReportDescriptor) {
   EXPECT_EQ(id.vid, HR_USB_VID);
   EXPECT_EQ(id.pid, HR_USB_PID_HID);
   EXPECT_EQ(id.manufacturer, "hapticrig");
-  EXPECT_EQ(id.product, "hapticrig rig (ATmega32u4)");
+  EXPECT_EQ(id.product, "haptic rig (ATmega32u4)");
   EXPECT_EQ(id.serial, "AVR32U4-0001");
   ASSERT_EQ(id.report_descriptor.size(), HR_HID_REPORT_DESCRIPTOR_SIZE);
   EXPECT_EQ(std::memcmp(id.report_descriptor.data(), hr_hid_report_descriptor,

@@ -48,7 +48,7 @@ TEST(AvrHidEmulated, TheBoardIsListedAsHapticrigDevicesShowsIt) {
   ASSERT_EQ(rigs.size(), 1u);
   EXPECT_EQ(rigs[0].error, "");
   EXPECT_EQ(rigs[0].info.uri, "hid://1209:4852/AVR32U4-0001");
-  EXPECT_EQ(rigs[0].info.name, "hapticrig hapticrig rig (ATmega32u4)");
+  EXPECT_EQ(rigs[0].info.name, "hapticrig haptic rig (ATmega32u4)");
   EXPECT_EQ(rigs[0].info.firmware_version, "1.0.0");
   EXPECT_DOUBLE_EQ(rigs[0].info.counts_per_m, 40000.0);
   EXPECT_NEAR(rigs[0].info.max_force_N, 8.0, 1e-6);
