@@ -52,7 +52,9 @@ add_executable(firmware_avr_mcu_emulated ${CMAKE_CURRENT_SOURCE_DIR}/avr_firmwar
 target_link_libraries(firmware_avr_mcu_emulated PRIVATE hapticrig_avr_rig GTest::gtest GTest::gtest_main)
 target_compile_definitions(firmware_avr_mcu_emulated PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}")
 add_test(NAME firmware_avr_mcu_emulated COMMAND firmware_avr_mcu_emulated)
-set_tests_properties(firmware_avr_mcu_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 120)
+set(HR_AVR_LSAN "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_simavr.supp")
+set_tests_properties(firmware_avr_mcu_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 120
+  ENVIRONMENT "${HR_AVR_LSAN}")
 
 # Behind the umockdev-emulated hidraw node: hidapi and the host loop against
 # the compiled firmware.
@@ -70,7 +72,7 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
   add_test(NAME firmware_avr_hid_emulated
     COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} $<TARGET_FILE:firmware_avr_hid_emulated>)
   set_tests_properties(firmware_avr_hid_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 180
-    ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
+    ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0;${HR_AVR_LSAN}")
 
   # The existing emulated-rig tests, unchanged, against the compiled firmware.
   add_executable(firmware_avr_existing_emulated
@@ -98,7 +100,7 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
     COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} $<TARGET_FILE:firmware_avr_existing_emulated>
       --gtest_filter=-HidEmulated.ListAttachedRigsDescribesTheEmulatedRig:HidEmulated.TwoSecondSessionMatchesTheSimTransportSampleForSample:LoopOnEmulatedHid.UnplugEndsWithZeroForceAndACompleteLog)
   set_tests_properties(firmware_avr_existing_emulated PROPERTIES LABELS "firmware_avr"
-    TIMEOUT 240 ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0")
+    TIMEOUT 240 ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0;${HR_AVR_LSAN}")
 endif()
 
 # hid:// end to end from Python (hapticrig identify, validate --experiment
