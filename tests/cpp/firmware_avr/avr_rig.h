@@ -150,7 +150,6 @@ class AvrRig {
   std::uint64_t last_command_cycle() const { return last_command_cycle_; }
 
  private:
-  struct Setup;
   void Boot();
   void Enumerate();
   void RunCycles(std::uint64_t n);
