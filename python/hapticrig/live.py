@@ -402,8 +402,9 @@ class LiveStream:
         if self._tick is None:
             self._tick = self._channel(TICK_TOPIC, _tick_schema(header), "hapticrig.Tick")
             if self._listener.subscriptions:
-                # a client is watching: give it a moment to subscribe to the new channel
-                self._listener.tick_subscribed.wait(2.0)
+                # a client is watching: give it time to subscribe to the new channel (on a
+                # loaded machine its subscribe message can take seconds to be handled)
+                self._listener.tick_subscribed.wait(10.0)
         gains = _gains_message(header)
         self.event(
             f"log {path.name}: {gains['summary']}, loop {rate:g} Hz "
