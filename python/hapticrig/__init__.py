@@ -46,6 +46,7 @@ from .runner import LoopSettings, RunResult, run_spring_damper  # noqa: E402
 from .scene import Scene, load_scene  # noqa: E402
 from .scene_run import plan_scene, run_scene  # noqa: E402
 from .sim import HumanCoupling, SimulationError, SimulationResult, simulate  # noqa: E402
+from .version import __version__  # noqa: E402
 
 __all__ = [
     "ControlLaw",
@@ -61,6 +62,7 @@ __all__ = [
     "SimulationError",
     "SimulationResult",
     "SpringDamperLaw",
+    "__version__",
     "VirtualWall",
     "analysis",
     "build_envelope",
@@ -87,4 +89,3 @@ __all__ = [
     "stiffest",
     "uncoupled_k_max",
 ]
-__version__ = "0.1.0"

@@ -29,7 +29,6 @@ Example::
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import os
 import time
 from collections.abc import Sequence
@@ -48,6 +47,7 @@ from ._core import (
     fit_record,
     run_excitation,
 )
+from .jsonsafe import json_safe
 from .model import calibration_dir
 
 __all__ = [
@@ -240,7 +240,7 @@ class IdentificationReport:
             }
         data["fit_seconds"] = self.fit_seconds
         data["diagnostics"] = diag
-        return _finite(data)
+        return json_safe(data)
 
     def model(self, objective: str = "l2", *, name: str = "", description: str = "") -> DeviceModel:
         """The identified :class:`~hapticrig.DeviceModel` of one objective.
@@ -298,15 +298,15 @@ class IdentificationReport:
 def make_excitation_options(
     *,
     kind: str = "chirp",
-    duration: float = 10.0,
+    duration_s: float = 10.0,
     trials: int = 10,
-    amplitude: float = 0.5,
-    band: tuple[float, float] = (2.0, 20.0),
-    rest: float = 1.0,
-    force_noise: float = 0.0,
-    position_range: float = 0.1,
-    centring_stiffness: float = 2.0,
-    max_force: float = 0.0,
+    amplitude_N: float = 0.5,
+    band_Hz: tuple[float, float] = (2.0, 20.0),
+    rest_s: float = 1.0,
+    force_noise_N: float = 0.0,
+    position_range_m: float = 0.1,
+    centring_stiffness_N_per_m: float = 2.0,
+    max_force_N: float = 0.0,
     seed: int = 1,
     clock: str = "auto",
 ) -> ExcitationOptions:
@@ -315,24 +315,24 @@ def make_excitation_options(
     Parameters
     ----------
     kind : {"chirp", "multisine", "prbs"}
-    duration : float
+    duration_s : float
         Recorded length of each trial [s].
     trials : int
         Number of trials.
-    amplitude : float
+    amplitude_N : float
         Excitation amplitude [N].
-    band : (float, float)
+    band_Hz : (float, float)
         Frequency band [Hz] (chirp sweep, multisine tones, PRBS clock = upper).
-    rest : float
+    rest_s : float
         Rest between trials [s].
-    force_noise : float
+    force_noise_N : float
         1 sigma [N] of white actuator noise added to the written force but not
         recorded (for simulated devices without noise of their own).
-    position_range : float
+    position_range_m : float
         Allowed excursion [m] from the start position.
-    centring_stiffness : float
+    centring_stiffness_N_per_m : float
         Gentle centring spring [N/m] (part of the recorded command).
-    max_force : float
+    max_force_N : float
         Force clip [N]; 0 uses the device's limit.
     seed : int
         PRBS start state and noise seed.
@@ -342,15 +342,15 @@ def make_excitation_options(
     """
     o = ExcitationOptions()
     o.kind = kind
-    o.duration_s = float(duration)
+    o.duration_s = float(duration_s)
     o.trials = int(trials)
-    o.amplitude_N = float(amplitude)
-    o.f_start_Hz, o.f_stop_Hz = (float(band[0]), float(band[1]))
-    o.rest_s = float(rest)
-    o.force_noise_N = float(force_noise)
-    o.position_range_m = float(position_range)
-    o.centring_stiffness_N_per_m = float(centring_stiffness)
-    o.max_force_N = float(max_force)
+    o.amplitude_N = float(amplitude_N)
+    o.f_start_Hz, o.f_stop_Hz = (float(band_Hz[0]), float(band_Hz[1]))
+    o.rest_s = float(rest_s)
+    o.force_noise_N = float(force_noise_N)
+    o.position_range_m = float(position_range_m)
+    o.centring_stiffness_N_per_m = float(centring_stiffness_N_per_m)
+    o.max_force_N = float(max_force_N)
     o.seed = int(seed)
     o.clock = clock
     o.validate()
@@ -468,7 +468,7 @@ def identify(
     *,
     trials: int = 10,
     objective: str = "both",
-    duration: float = 10.0,
+    duration_s: float = 10.0,
     excitation: str = "chirp",
     excitation_options: ExcitationOptions | None = None,
     fit_options: dict[str, Any] | None = None,
@@ -483,11 +483,11 @@ def identify(
     trials : int
         Number of trials (>= 2 for a standard deviation).
     objective : {"l2", "l1", "both"}
-    duration : float
+    duration_s : float
         Length of each trial [s].
     excitation : {"chirp", "multisine", "prbs"}
     excitation_options : ExcitationOptions, optional
-        Full excitation settings; overrides ``duration``, ``excitation`` and ``trials``.
+        Full excitation settings; overrides ``duration_s``, ``excitation`` and ``trials``.
     fit_options : dict, optional
         Keyword arguments of :func:`make_fit_options` (without ``objective``).
     log_dir : path-like, optional
@@ -511,7 +511,7 @@ def identify(
     if objective not in ("l2", "l1", "both"):
         raise ValueError(f'objective must be "l2", "l1" or "both", got "{objective}"')
     eo = excitation_options or make_excitation_options(
-        kind=excitation, duration=duration, trials=trials
+        kind=excitation, duration_s=duration_s, trials=trials
     )
     if log_dir is not None:
         eo.log_dir = os.fspath(log_dir)
@@ -581,14 +581,3 @@ def _triple(v: Any) -> str:
     if v is None:
         return "not computed"
     return f"m {1e3 * v[0]:.3g} g, b {v[1]:.3g} Ns/m, c {v[2]:.3g} N"
-
-
-def _finite(obj: Any) -> Any:
-    """NaN/inf -> None so that the JSON is standard."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj

@@ -38,7 +38,9 @@ TRUTH = np.array([0.094, 0.10, 0.11])
 
 
 def records(delta: float, trials: int, duration: float = 10.0) -> list[IdentificationRecord]:
-    eo = make_excitation_options(duration=duration, trials=trials, force_noise=0.005, rest=0.5)
+    eo = make_excitation_options(
+        duration_s=duration, trials=trials, force_noise_N=0.005, rest_s=0.5
+    )
     uri = f"sim://phantom?m=0.094&b=0.1&c=0.11&delta={delta}"
     run, _ = run_excitation(uri, eo, str(calibration_dir()))
     return list(run.records)

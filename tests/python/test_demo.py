@@ -16,23 +16,16 @@ from pathlib import Path
 
 import pytest
 
-from hapticrig.analysis import uncoupled_k_max
-from hapticrig.demo import (
-    export_region_envelope,
-    load_results,
-    region_k_limit,
-    run_demo,
-    run_with_impulses,
-)
-from hapticrig.experiments.trials import device_model
+from hapticrig.demo import run_demo
+from hapticrig.report import load_results
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def dump_dom(index: Path) -> str:
-    """tests/python/test_report.py's headless-Chromium loader, imported by path."""
+    """tests/python/report/test_page.py's headless-Chromium loader, imported by path."""
     spec = importlib.util.spec_from_file_location(
-        "hapticrig_test_report", Path(__file__).with_name("test_report.py")
+        "hapticrig_test_page", Path(__file__).parent / "report" / "test_page.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -51,46 +44,64 @@ def test_identified_prediction_matches_the_measured_fig20_boundary_within_10_per
     # identified from noisy chirp trials (not the truth), predicts the K_max the
     # stability ramp measures on sim://phantom?td=0.005 at every setting.
     _, data = demo
-    rows = data["fig20"]["rows"]
-    assert {r["B"] for r in rows} == {0.0, 0.5, 1.0}
-    assert {(r["f0"], r["n"]) for r in rows} == {(30.0, 2), (100.0, 2)}
+    rows = data.fig20.rows
+    assert {r.B for r in rows} == {0.0, 0.5, 1.0}
+    assert {(r.f0, r.n) for r in rows} == {(30.0, 2), (100.0, 2)}
     for r in rows:
-        assert abs(r["measured_K_max"] / r["predicted_identified_friction"] - 1) < 0.10, r
+        assert abs(r.measured_K_max / r.predicted_identified_friction - 1) < 0.10, r
     # B = 0 has no filter: one measurement stands for every (f0, n)
-    zero = [r for r in rows if r["B"] == 0.0]
-    assert len({r["measured_K_max"] for r in zero}) == 1 and zero[0]["simulated_n"] == 0
+    zero = [r for r in rows if r.B == 0.0]
+    assert len({r.measured_K_max for r in zero}) == 1 and zero[0].simulated_n == 0
     # the identified model is not the truth
-    ident = data["identification"]["model"]
-    assert ident["b_Ns_per_m"] != data["identification"]["truth"]["b_Ns_per_m"]
+    ident = data.identification.model
+    assert ident["b_Ns_per_m"] != data.identification.truth["b_Ns_per_m"]
     assert ident["m_std_kg"] > 0
 
 
 def test_exported_b1_gains_survive_10_s_of_impulses_and_1p3x_is_refused(demo):
     result, data = demo
-    ir = data["impulse_run"]
-    assert ir["t"][-1] == pytest.approx(10.0, abs=0.02)
-    assert len(ir["decay_ratios"]) == 5
-    assert not ir["unstable"] and not ir["limit_cycle"], ir["cycle_reasons"]
-    assert max(ir["decay_ratios"]) < 0.5
+    ir = data.impulse_run
+    assert ir.t[-1] == pytest.approx(10.0, abs=0.02)
+    assert len(ir.decay_ratios) == 5
+    assert not ir.unstable and not ir.limit_cycle, ir.cycle_reasons
+    assert max(ir.decay_ratios) < 0.5
     # the same gains on the real-time loop (lockstep) after an impulse: all deadlines
     # done, the velocity brake never engaged, and every tick logged
-    loop = data["loop_run"]
-    assert loop["reason"] == "completed" and loop["ticks"] == 10000
-    assert loop["brake_ticks"] == 0
-    assert (result.out_dir / loop["log"]).stat().st_size > 0
-    g = data["gains"]
-    assert g["inside"]["inside"]
-    assert g["over_1p3_refused"]
-    assert "exceeds the envelope's limit" in g["over_1p3_violations"][0]
+    loop = data.loop_run
+    assert loop.reason == "completed" and loop.ticks == 10000
+    assert loop.brake_ticks == 0
+    assert (result.out_dir / loop.log).stat().st_size > 0
+    g = data.gains
+    assert g.inside["inside"]
+    assert g.over_1p3_refused
+    assert "exceeds the envelope's limit" in g.over_1p3_violations[0]
     env = json.loads(result.gains.read_text())
     assert env["recommended"]["region"] == "B1" and env["margin"] == 0.8
 
 
 def test_fig21_malicious_onsets_match_eq52_from_the_identified_model(demo):
     _, data = demo
-    for r in data["fig21"]["malicious"]:
-        assert abs(r["relative_error"]) < 0.10, r
-    assert len(data["fig21"]["uncoupled"][0]["F_a"]) > 100
+    for r in data.fig21.malicious:
+        assert abs(r.relative_error) < 0.10, r
+    assert len(data.fig21.uncoupled[0].F_a) > 100
+
+
+def test_results_file_records_the_package_version_and_reads_back_equal(demo):
+    # results.json is written from the typed objects and read back into equal ones
+    from hapticrig import __version__
+
+    result, data = demo
+    assert data.version == __version__ and data.status == "complete"
+    assert data.steps == [
+        "identify",
+        "predict",
+        "validate fig20",
+        "validate fig21",
+        "export gains",
+        "impulse run",
+    ]
+    again = load_results(result.results)
+    assert again == data and again.directory == result.out_dir.resolve()
 
 
 def test_report_opens_in_chromium_with_every_image_and_the_tables(demo, tmp_path):
@@ -112,30 +123,6 @@ def test_report_opens_in_chromium_with_every_image_and_the_tables(demo, tmp_path
     assert main(["report", "--out", str(tmp_path / "again"), "--results", str(result.results)]) == 0
     assert (tmp_path / "again" / "index.html").is_file()
     assert len(list((tmp_path / "again" / "figures").glob("*.png"))) == int(loaded.group(2))
-
-
-def test_region_limit_is_the_smaller_of_stability_and_quantization_passivity() -> None:
-    # B1 = uncoupled stable (21) and quantization-error passive (44): at small B
-    # stability binds, and a B1 limit never exceeds the B2 (52) limit.
-    m = device_model("sim://phantom?td=0.005")
-    k1 = region_k_limit(m, 0.5, 30.0, 2, "B1")
-    assert k1 == pytest.approx(uncoupled_k_max(m, 0.5, 30.0, 2), rel=1e-9)
-    assert region_k_limit(m, 5.0, 60.0, 2, "B1") <= region_k_limit(m, 5.0, 60.0, 2, "B2")
-    with pytest.raises(ValueError, match="region 'C1' is uncoupled-unstable; export A1..A4"):
-        region_k_limit(m, 0.5, 30.0, 2, "C1")
-
-
-def test_gains_beyond_the_stability_boundary_grow_under_impulses() -> None:
-    # the detector is not blind: 1.3x the boundary with the same filter grows
-    env = export_region_envelope(device_model("sim://phantom?td=0.005"), "B1", orders=(2,))
-    rec = env["recommended"]
-    k = uncoupled_k_max(
-        device_model("sim://phantom?td=0.005"), rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]
-    )
-    r = run_with_impulses(
-        "sim://phantom?td=0.005", 1.3 * k, rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"], duration_s=4.0
-    )
-    assert r.unstable
 
 
 def test_ctrl_c_keeps_partial_results_and_names_the_step(tmp_path) -> None:

@@ -39,7 +39,7 @@ TRUTH = {"m": 0.094, "b": 0.10, "c": 0.11}
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory: pytest.TempPathFactory) -> IdentificationReport:
-    eo = make_excitation_options(duration=4.0, trials=3, force_noise=0.005, rest=0.2)
+    eo = make_excitation_options(duration_s=4.0, trials=3, force_noise_N=0.005, rest_s=0.2)
     logs = tmp_path_factory.mktemp("identify") / "logs"
     return identify("sim://phantom", objective="both", excitation_options=eo, log_dir=logs)
 
@@ -72,7 +72,11 @@ def test_fit_records_are_the_logged_loop_records(report: IdentificationReport) -
 
 def test_leaving_the_position_range_stops_with_zero_force(tmp_path) -> None:
     eo = make_excitation_options(
-        duration=2.0, trials=2, band=(0.5, 5.0), position_range=0.002, centring_stiffness=0.0
+        duration_s=2.0,
+        trials=2,
+        band_Hz=(0.5, 5.0),
+        position_range_m=0.002,
+        centring_stiffness_N_per_m=0.0,
     )
     with pytest.raises(RuntimeError, match=r"trial 1 left the position range ±0.002 m at t = "):
         identify("sim://phantom", excitation_options=eo, log_dir=tmp_path)

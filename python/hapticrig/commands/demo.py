@@ -38,7 +38,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="Fig. 20 subset n = 2, f0 in {30, 100} Hz; 2 identification trials",
     )
-    p.add_argument("--trials", type=int, default=4, help="identification trials (default 4)")
+    p.add_argument(
+        "--identify-trials",
+        type=int,
+        default=4,
+        metavar="N",
+        help="identification trials (default 4; `hapticrig identify --trials` defaults to 10)",
+    )
     p.add_argument("--margin", type=float, default=0.8, help="envelope margin (default 0.8)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
@@ -47,15 +53,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
-    if args.trials < 2:
-        raise ValueError(f"--trials must be >= 2 for a standard deviation, got {args.trials}")
+    if args.identify_trials < 2:
+        raise ValueError(
+            f"--identify-trials must be >= 2 for a standard deviation, got {args.identify_trials}"
+        )
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     try:
         r = run_demo(
             args.out,
             quick=args.quick,
-            trials=args.trials,
+            trials=args.identify_trials,
             progress=not args.quiet,
             margin=args.margin,
         )

@@ -61,10 +61,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _load(spec: str, td: float | None):
     from .._core import DeviceModel
-    from ..experiments.trials import device_model
-    from ..model import load_model
+    from ..device import DeviceSpec
 
-    model = device_model(spec) if spec.startswith("sim://") else load_model(spec)
+    # a model file, a shipped name, or a device URI (a simulated device's own model,
+    # or the one named by its '#model=' fragment)
+    model = DeviceSpec.parse(spec).model()
     if td is not None:
         if not td >= 0:
             raise ValueError(f"--td must be >= 0 s, got {td}")
@@ -75,8 +76,8 @@ def _load(spec: str, td: float | None):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..demo import export_region_envelope
     from ..envelope import save_envelope
+    from ..envelope_export import export_region_envelope
 
     region = args.region.upper()
     if region not in REGION_NAMES or region.startswith("C"):

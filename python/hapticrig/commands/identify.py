@@ -87,14 +87,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     eo = make_excitation_options(
         kind=args.excitation,
-        duration=args.duration,
+        duration_s=args.duration,
         trials=args.trials,
-        amplitude=args.amplitude,
-        band=tuple(args.band),
-        rest=args.rest,
-        force_noise=args.force_noise,
-        position_range=args.position_range,
-        max_force=args.max_force,
+        amplitude_N=args.amplitude,
+        band_Hz=tuple(args.band),
+        rest_s=args.rest,
+        force_noise_N=args.force_noise,
+        position_range_m=args.position_range,
+        max_force_N=args.max_force,
         seed=args.seed,
         clock=args.clock,
     )

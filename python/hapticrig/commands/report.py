@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 __all__ = ["register"]
 
@@ -36,19 +35,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..demo import load_results, write_report
     from ..envelope import load_envelope
     from ..model import load_model
+    from ..report import load_results, write_report
 
     if args.model is None and args.gains is None and args.results is None:
         raise ValueError(
             "nothing to report: give --results FILE (e.g. hapticrig-demo/results.json), "
             "--model FILE or --gains FILE"
         )
-    results = None
-    if args.results is not None:
-        results = load_results(args.results)
-        results["_dir"] = str(Path(args.results).resolve().parent)
+    results = load_results(args.results) if args.results is not None else None
     model = load_model(args.model) if args.model is not None else None
     gains = load_envelope(args.gains) if args.gains is not None else None
     index = write_report(args.out, results=results, model=model, gains=gains)

@@ -42,10 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--K", type=float, required=True, help="virtual stiffness K [N/m]")
     p.add_argument("--B", type=float, default=0.0, help="virtual damping B [Ns/m] (default 0)")
-    p.add_argument("--f0", type=float, default=0.0, help="low-pass cut-off f0 [Hz]")
-    p.add_argument("--n", type=int, default=0, help="low-pass filter order n (default 0)")
+    p.add_argument("--f0", type=float, default=100.0, help="low-pass cut-off f0 [Hz] (default 100)")
+    p.add_argument("--n", type=int, default=1, help="low-pass filter order n (default 1)")
     p.add_argument("--k", type=int, default=0, help="software delay [samples] (default 0)")
-    p.add_argument("--duration", type=float, default=1.0, help="simulated time [s] (default 1)")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (default 10)")
     p.add_argument(
         "--impulse", type=float, default=0.0, help="force impulse at t = 0 [N s] (default 0)"
     )

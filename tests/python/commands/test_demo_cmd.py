@@ -25,7 +25,9 @@ def test_each_command_help_shows_examples(cmd, capsys) -> None:
 
 
 def test_bad_trials_and_margin_are_refused_with_the_fix(tmp_path, capsys) -> None:
-    assert main(["demo", "--out", str(tmp_path), "--trials", "1"]) == 2
-    assert "--trials must be >= 2 for a standard deviation, got 1" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path), "--identify-trials", "1"]) == 2
+    assert (
+        "--identify-trials must be >= 2 for a standard deviation, got 1" in capsys.readouterr().err
+    )
     assert main(["demo", "--out", str(tmp_path), "--margin", "0"]) == 2
     assert "--margin must be in (0, 1], got 0.0" in capsys.readouterr().err

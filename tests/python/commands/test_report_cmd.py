@@ -14,9 +14,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def dump_dom(index: Path) -> str:
-    """tests/python/test_report.py's headless-Chromium loader, imported by path."""
+    """tests/python/report/test_page.py's headless-Chromium loader, imported by path."""
     spec = importlib.util.spec_from_file_location(
-        "hapticrig_test_report", Path(__file__).resolve().parents[1] / "test_report.py"
+        "hapticrig_test_page", Path(__file__).resolve().parents[1] / "report" / "test_page.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -1,4 +1,4 @@
-"""The HTML report (python/hapticrig/report.py), opened in a real browser."""
+"""The HTML page writer (python/hapticrig/report/page.py), opened in a real browser."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pytest  # noqa: E402
 
-from hapticrig.report import Figure, Report, Section, Table  # noqa: E402
+from hapticrig.report.page import Figure, Report, Section, Table  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

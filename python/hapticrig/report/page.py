@@ -1,4 +1,4 @@
-"""The HTML report: one page with tables and PNG figures, readable offline.
+"""The HTML page: sections of paragraphs, tables and PNG figures, readable offline.
 
 The page records, once loaded, how many of its images actually decoded, in
 ``<body data-images-loaded="N/M">``, so a headless browser test can check

@@ -1,0 +1,120 @@
+"""The safe-gains envelope of one region, with its recommended (stiffest) gains.
+
+``hapticrig export-gains`` and the demo write what :func:`export_region_envelope`
+returns with :func:`hapticrig.envelope.save_envelope`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from ._core import DeviceModel
+from .analysis.region_limits import region_k_limit
+from .analysis.regions import parse_region
+from .analysis.search import stiffest
+from .envelope import build_envelope, check_gains
+
+__all__ = ["export_region_envelope"]
+
+
+def export_region_envelope(
+    model: DeviceModel,
+    region: str = "B1",
+    *,
+    margin: float = 0.8,
+    orders: Sequence[int] = (1, 2, 3),
+    f0_edges_Hz: Sequence[float] = (20.0, 30.0, 50.0, 100.0, 200.0),
+    B_edges_Ns_per_m: Sequence[float] = (0.0, 0.5, 1.0, 2.0, 5.0),
+    grid: int = 3,
+    provenance: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The safe-gains envelope of ``region`` for ``model`` with its recommended gains.
+
+    Cells are every (n, f0 bin, B bin) of the edges, plus a small cell (±2 % in B
+    and f0) around the stiffest gains of the region (Table I grid search). The
+    recommended point is the optimum's B, f0, n with the largest K the envelope
+    allows there (``margin`` times the minimum limit over that small cell, a little
+    below ``margin`` times the stiffest K). Each cell's limit is the minimum of
+    :func:`~hapticrig.analysis.region_limits.region_k_limit` over a ``grid`` x
+    ``grid`` grid of the cell (:func:`hapticrig.envelope.build_envelope`).
+
+    Parameters
+    ----------
+    model : DeviceModel
+        The identified device (with the delay the loop will run with).
+    region : str
+        "A1".."A4" or "B1".."B4".
+    margin : float
+        Fraction of each predicted limit the envelope allows, in (0, 1].
+    orders : sequence of int
+        Filter orders of the cells.
+    f0_edges_Hz : sequence of float
+        Bin edges of the filter cut-off [Hz].
+    B_edges_Ns_per_m : sequence of float
+        Bin edges of the virtual damping [Ns/m].
+    grid : int
+        Points per axis at which each cell's limit is evaluated.
+    provenance : dict, optional
+        Extra provenance recorded in the file (model file, tool, device).
+
+    Returns
+    -------
+    dict
+        The envelope, with an extra ``"recommended"`` member
+        ``{region, K_N_per_m, B_Ns_per_m, f0_Hz, n, stiffest_K_N_per_m, binding}``.
+
+    Raises
+    ------
+    ValueError
+        A margin outside (0, 1], an unknown or C region, or a region empty for the model.
+    """
+    if not 0 < margin <= 1:
+        raise ValueError(f"--margin must be in (0, 1], got {margin}; e.g. 0.8")
+    parse_region(region)
+    best = stiffest(model, regions=(region,), orders=orders, grid="paper").regions[region]
+    if not (math.isfinite(best.K_max) and best.K_max > 0):
+        raise ValueError(
+            f"region {region} is empty for this model on the Table I grid (K_max = "
+            f"{best.K_max}); try another region, e.g. B2"
+        )
+    cells = [
+        (int(n), (float(a), float(b)), (float(c), float(d)))
+        for n in orders
+        for a, b in zip(f0_edges_Hz, f0_edges_Hz[1:], strict=False)
+        for c, d in zip(B_edges_Ns_per_m, B_edges_Ns_per_m[1:], strict=False)
+    ]
+    n_best = int(best.n or 0)
+    f_best = float(best.f0 or 0.0)
+    if n_best > 0 and f_best > 0:
+        cells.append(
+            (n_best, (0.98 * f_best, 1.02 * f_best), (0.98 * best.B, 1.02 * best.B + 1e-9))
+        )
+
+    def k_limit(m: Any, B: float, f0: float, n: int) -> float:
+        return region_k_limit(m, B, f0, n, region)
+
+    k_limit.__name__ = f"region_k_limit[{region}]"
+    prov = {"region": region, "tool": "hapticrig export-gains", **(provenance or {})}
+    env = build_envelope(
+        model,
+        cells,
+        k_max=k_limit,
+        margin=margin,
+        grid=grid,
+        provenance=prov,
+        criterion=f"region {region}: uncoupled stability (21) and quantization condition",
+    )
+    # the largest K the envelope allows at the optimum's B, f0, n (its own small cell)
+    allowed = check_gains(env, 0.0, float(best.B), f_best if n_best else 0.0, n_best)
+    env["recommended"] = {
+        "region": region,
+        "K_N_per_m": float(allowed.limit_K_N_per_m or 0.0),
+        "B_Ns_per_m": float(best.B),
+        "f0_Hz": f_best if n_best else 0.0,
+        "n": n_best,
+        "stiffest_K_N_per_m": float(best.K_max),
+        "binding": best.binding,
+    }
+    return env
