@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from ._core import MAX_FILTER_ORDER
+from .experiments import EXPERIMENTS, LAW_KINDS, LawSpec
 
 __all__ = [
     "ENVIRONMENT_TYPES",
@@ -64,9 +65,10 @@ __all__ = [
     "parse_scene",
 ]
 
-ENVIRONMENT_TYPES = ("spring-damper", "wall", "lti")
+ENVIRONMENT_TYPES = LAW_KINDS
 INTERACTION_TYPES = ("uncoupled", "human", "malicious")
-EXPERIMENT_TYPES = ("stability", "uncoupled-limit-cycle", "malicious-touch", "run")
+#: The registered experiments (:data:`hapticrig.experiments.EXPERIMENTS`).
+EXPERIMENT_TYPES = tuple(EXPERIMENTS)
 PREDICTIONS = (
     "passivity",
     "uncoupled-stability",
@@ -81,46 +83,10 @@ class SceneError(ValueError):
     """A scene file is malformed; the message names the file, the field and the fix."""
 
 
-@dataclass(frozen=True)
-class Environment:
-    """The virtual environment rendered by the loop.
-
-    Attributes
-    ----------
-    kind : str
-        ``"spring-damper"``, ``"wall"`` (unilateral: force only past the wall)
-        or ``"lti"`` (general causal law ``num/den`` in z^-1, force per metre).
-    K : float
-        Virtual stiffness [N/m] (spring-damper and wall).
-    B : float
-        Virtual damping [Ns/m] (spring-damper and wall).
-    f0 : float or None
-        Velocity filter cut-off [Hz]; None when there is no filter.
-    n : int
-        Velocity filter order (0: no filter).
-    wall_position : float
-        Wall position [m] (wall only).
-    num, den : tuple of float
-        Coefficients of Q(z) in powers of z^-1 (lti only).
-    """
-
-    kind: str
-    K: float = 0.0
-    B: float = 0.0
-    f0: float | None = None
-    n: int = 0
-    wall_position: float = 0.0
-    num: tuple[float, ...] = ()
-    den: tuple[float, ...] = ()
-
-    @property
-    def has_velocity_filter(self) -> bool:
-        """True when a velocity estimate and its filter are needed."""
-        return self.kind != "lti" and self.B != 0.0 and self.n > 0 and self.f0 is not None
-
-    @property
-    def has_velocity_estimate(self) -> bool:
-        return self.kind != "lti" and self.B != 0.0
+#: The virtual environment rendered by the loop is a law spec of the experiments:
+#: ``kind`` ("spring-damper", "wall" or "lti"), K [N/m], B [Ns/m], f0 [Hz] or None,
+#: n, wall_position [m] and, for "lti", num/den of Q(z) in powers of z^-1.
+Environment = LawSpec
 
 
 @dataclass(frozen=True)

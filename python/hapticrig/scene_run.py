@@ -13,8 +13,12 @@ configurations and applies the scene's rule "model only what is required":
 * analyses not asked for in ``[predictions]`` are not computed.
 
 :func:`run_scene` then runs every planned configuration on the scene's device
-(or an override URI) through :mod:`hapticrig.experiments` and prints one line
-per result beside the prediction.
+(or an override URI) through the experiment registry
+(:data:`hapticrig.experiments.EXPERIMENTS`: each experiment's options, run,
+prediction and row are defined there once) and prints one line per result
+beside the prediction. The environment of any type (spring-damper, wall, LTI)
+is the law the experiments render, on any device; experiments that vary the
+gains need one that has them.
 """
 
 from __future__ import annotations
@@ -22,14 +26,13 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
 import numpy as np
 
 from .analysis.accuracy import effective_impedance
-from .analysis.control_law import lti_q, spring_damper_q
 from .analysis.passivity import sampled_data_passive
 from .analysis.plant import HumanImpedance
 from .analysis.quantization import (
@@ -42,14 +45,9 @@ from .analysis.quantization import (
     uncoupled_lc_k_max,
 )
 from .analysis.stability import law_stability, uncoupled_k_max
-from .experiments import (
-    LimitCycleOptions,
-    StabilityRampOptions,
-    find_malicious_onset,
-    measure_uncoupled_k_max,
-    run_uncoupled_limit_cycle,
-)
-from .experiments.trials import device_model, device_uri
+from .device import DeviceSpec
+from .experiments import Setting, experiment
+from .jsonsafe import json_safe
 from .progress import Progress
 from .scene import ModelElement, Scene
 
@@ -82,7 +80,8 @@ class PlannedConfig:
     stands_for : tuple of (float or None, int)
         The (f0, n) pairs of the scene this configuration represents.
     params : dict
-        The experiment table's other settings (e.g. ``duration`` of a run).
+        The experiment table's other settings: fields of the experiment's
+        options (``duration`` is the run's ``duration_s``).
     """
 
     kind: str
@@ -120,30 +119,31 @@ def _values(params: dict[str, Any], key: str, default: Any) -> list[Any]:
     return list(value) if isinstance(value, list) else [value]
 
 
-def plan_scene(scene: Scene, device: str | None = None) -> ScenePlan:
+def plan_scene(scene: Scene, device: str | DeviceSpec | None = None) -> ScenePlan:
     """Expand a scene's experiments into configurations and list what is left out.
 
     Parameters
     ----------
     scene : Scene
         A loaded scene.
-    device : str, optional
-        Device URI overriding the scene's ``[device]``.
+    device : str or DeviceSpec, optional
+        Device overriding the scene's ``[device]``.
 
     Raises
     ------
     ValueError
-        An experiment type this runner cannot execute on the interaction, or a
+        An experiment that varies the gains on an LTI environment, or a
         filter order without a cut-off.
     """
-    uri = device_uri(device or scene.device)
+    spec = DeviceSpec.parse(device or scene.device)
     env = scene.environment
-    if env.kind != "spring-damper" and scene.experiments:
-        raise ValueError(
-            f"{scene.source}: the experiments render the spring-damper of Eq. (15); "
-            f"[environment] type = '{env.kind}' cannot be run by them yet; use "
-            'type = "spring-damper" (or run the scene\'s law from Python with hapticrig.sim)'
-        )
+    for e in scene.experiments:
+        if experiment(e.kind).needs_gains and not env.has_gains:
+            raise ValueError(
+                f"{scene.source}: the {e.kind} experiment varies the law's gains K, B, f0, n; "
+                f"[environment] type = '{env.kind}' has none (its Q(z) is num/den): use "
+                "type = 'spring-damper' or 'wall', or a 'run' experiment"
+            )
     configs: list[PlannedConfig] = []
     notes: list[str] = []
     for spec in scene.experiments:
@@ -176,8 +176,8 @@ def plan_scene(scene: Scene, device: str | None = None) -> ScenePlan:
                             "in the experiment or [environment]"
                         )
                     configs.append(PlannedConfig(spec.kind, B, f0, n, K, ((f0, n),), extra))
-    if uri.startswith("sim://"):
-        model = device_model(uri)
+    if spec.simulated:
+        model = spec.model()
         elements = scene.model_elements(
             c=float(model.c), delta=float(model.delta), td=float(model.td), b=float(model.b)
         )
@@ -187,7 +187,7 @@ def plan_scene(scene: Scene, device: str | None = None) -> ScenePlan:
             ModelElement(e.name, True, "a real device has it") if e.name in device_parts else e
             for e in scene.model_elements(c=1.0, delta=1.0, td=1.0)
         ]
-    return ScenePlan(uri, tuple(configs), tuple(elements), tuple(dict.fromkeys(notes)))
+    return ScenePlan(spec.text, tuple(configs), tuple(elements), tuple(dict.fromkeys(notes)))
 
 
 @dataclass
@@ -206,16 +206,6 @@ class SceneRunResult:
             "predictions": self.predictions,
             "results": self.rows,
         }
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    return x
 
 
 def predict_scene(scene: Scene, model: Any) -> dict[str, dict[str, Any]]:
@@ -242,13 +232,10 @@ def predict_scene(scene: Scene, model: Any) -> dict[str, dict[str, Any]]:
         The device model (m [kg], b [Ns/m], c [N], delta [m], T [s], td [s]).
     """
     env = scene.environment
-    spring_damper = env.kind != "lti"
+    spring_damper = env.has_gains
     f0 = env.f0 if env.has_velocity_filter else None
     n = env.n if env.has_velocity_filter else 0
-    if spring_damper:
-        q = spring_damper_q(env.K, env.B, f0, n, model.delay_samples(), model.T)
-    else:
-        q = lti_q(list(env.num), list(env.den), model.T)
+    q = env.q(model)
     out: dict[str, dict[str, Any]] = {}
     for name in scene.predictions:
         if name == "passivity":
@@ -306,14 +293,14 @@ def predict_scene(scene: Scene, model: Any) -> dict[str, dict[str, Any]]:
                 "stiffness_bandwidth_rad_s": acc.stiffness_bandwidth,
                 "damping_bandwidth_rad_s": acc.damping_bandwidth,
             }
-    return _clean(out)
+    return json_safe(out)
 
 
 def run_scene(
     scene: Scene,
-    device: str | None = None,
+    device: str | DeviceSpec | None = None,
     *,
-    rel_tol: float = 1e-3,
+    rel_tol: float | None = None,
     stream: TextIO | None = None,
     progress: bool = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
@@ -323,10 +310,11 @@ def run_scene(
     Parameters
     ----------
     scene : Scene
-    device : str, optional
-        Device URI overriding the scene's.
-    rel_tol : float
-        Relative bisection tolerance of the boundary searches.
+    device : str or DeviceSpec, optional
+        Device overriding the scene's.
+    rel_tol : float, optional
+        Relative bisection tolerance of the boundary searches (default: each
+        experiment's own).
     stream : file, optional
         Where the table goes (default stdout).
     progress : bool
@@ -339,7 +327,8 @@ def run_scene(
     text = plan.describe()
     if text:
         print(text, file=out)
-    model = device_model(plan.device)
+    spec = DeviceSpec.parse(plan.device)
+    model = spec.model()
     print(
         f"scene {scene.name} on {plan.device}: measured beside predicted (stability: "
         "friction-corrected (21) at the impulse's amplitude; malicious-touch: (52); "
@@ -353,8 +342,7 @@ def run_scene(
     rows: list[dict[str, Any]] = []
     with Progress(f"validate {scene.name}", total=len(plan.configs), enabled=progress) as bar:
         for cfg in plan.configs:
-            row = _run_config(plan.device, model, cfg, rel_tol, scene)
-            row = _clean(row)
+            row = json_safe(_run_config(spec, cfg, rel_tol, scene))
             rows.append(row)
             print(_line(row), file=out)
             if on_result is not None:
@@ -368,71 +356,31 @@ def _fmt_value(v: Any) -> str:
 
 
 def _run_config(
-    device: str, model: Any, cfg: PlannedConfig, rel_tol: float, scene: Scene
+    spec: DeviceSpec, cfg: PlannedConfig, rel_tol: float | None, scene: Scene
 ) -> dict[str, Any]:
-    base: dict[str, Any] = {
+    exp = experiment(cfg.kind)
+    params = dict(cfg.params)
+    if "duration" in params:  # the scene file's name for a run's length [s]
+        params["duration_s"] = params.pop("duration")
+    names = exp.options()._fields if hasattr(exp.options(), "_fields") else ()
+    if rel_tol is not None and "rel_tol" in names:
+        params.setdefault("rel_tol", rel_tol)
+    try:
+        options = exp.options(**params)
+    except ValueError as exc:
+        raise ValueError(f"{scene.source}: [[experiment]] type = '{cfg.kind}': {exc}") from None
+    env = scene.environment
+    law = env if not env.has_gains else env.with_gains(cfg.K or env.K, cfg.B, cfg.f0, cfg.n)
+    result = exp.run(spec, Setting(cfg.B, cfg.f0, cfg.n, cfg.K, law), options, None, False)
+    return {
         "experiment": cfg.kind,
         "B": cfg.B,
         "f0": cfg.f0,
         "n": cfg.n,
+        **exp.row(result),
         "stands_for": [list(p) for p in cfg.stands_for],
+        "K": cfg.K,
     }
-    if cfg.kind == "stability":
-        r = measure_uncoupled_k_max(
-            device, cfg.B, cfg.f0, cfg.n, StabilityRampOptions(rel_tol=rel_tol)
-        )
-        d = r.to_dict()
-        d["trials"] = len(r.trials)
-        return {**base, **d, "measured": r.measured_K_max, "predicted": r.predicted_K_max_friction}
-    if cfg.kind == "malicious-touch":
-        r = find_malicious_onset(device, cfg.B, cfg.f0, cfg.n, rel_tol=max(rel_tol, 1e-2))
-        return {
-            **base,
-            "measured": r.onset_K,
-            "predicted": malicious_k_max(model, cfg.B, cfg.f0, cfg.n),
-        }
-    if cfg.kind == "uncoupled-limit-cycle":
-        opts = LimitCycleOptions()
-        Ks = [cfg.K] if cfg.K is not None else _onset_grid(model, cfg)
-        first = None
-        for K in Ks:
-            r = run_uncoupled_limit_cycle(device, K, cfg.B, cfg.f0, cfg.n, opts)
-            if r.limit_cycle:
-                first = r
-                break
-        return {
-            **base,
-            "K": cfg.K,
-            "measured": first.K if first is not None else math.nan,
-            "predicted": uncoupled_lc_k_max(model, cfg.B, cfg.f0, cfg.n),
-            "note": "first K with a sustained cycle" if first else "no cycle found",
-        }
-    if cfg.kind == "run":
-        from .runner import run_spring_damper
-
-        res = run_spring_damper(
-            device,
-            float(cfg.K or 0.0),
-            cfg.B,
-            float(cfg.f0 or 0.0),
-            cfg.n,
-            duration_s=float(cfg.params.get("duration", 10.0)),
-            clock="lockstep" if device.startswith("sim://") else "host",
-        )
-        return {
-            **base,
-            "K": cfg.K,
-            "reason": res.reason,
-            "message": res.message,
-            "measured": math.nan,
-            "predicted": math.nan,
-        }
-    raise ValueError(f"unknown experiment type {cfg.kind!r}")
-
-
-def _onset_grid(model: Any, cfg: PlannedConfig) -> Sequence[float]:
-    k_max = uncoupled_k_max(model, cfg.B, cfg.f0, cfg.n)
-    return [k_max * (0.05 + 0.9 * i / 19) for i in range(20)]
 
 
 def _line(row: dict[str, Any]) -> str:

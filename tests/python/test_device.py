@@ -67,3 +67,47 @@ def test_bad_uris_name_key_value_and_accepted_keys() -> None:
         open_device("sim://phantom?delta=-0.001")
     with pytest.raises(ValueError, match="unknown scheme 'foo'; registered transports: "):
         open_device("foo://bar")
+
+
+def test_device_spec_reads_uris_fragments_and_model_names(tmp_path: Path) -> None:
+    from hapticrig.device import DeviceSpec
+
+    spec = DeviceSpec.parse("hid://1209:4852/EMU0001#model=/x/m.json")
+    assert (spec.uri, spec.model_ref, spec.scheme, spec.simulated) == (
+        "hid://1209:4852/EMU0001",
+        "/x/m.json",
+        "hid",
+        False,
+    )
+    assert spec.text == "hid://1209:4852/EMU0001#model=/x/m.json" == str(spec)
+    assert DeviceSpec.parse("hid://1209:4852", model="phantom").model_ref == "phantom"
+    assert DeviceSpec.parse("phantom").uri == "sim://phantom"  # a shipped name is simulated
+    path = tmp_path / "m.json"
+    hr.DeviceModel(m=0.2, b=0.3, c=0.0, delta=0.0, T=5e-4, name="mine").save(str(path))
+    assert DeviceSpec.parse(str(path)).uri == f"sim://{path.resolve()}"
+    assert DeviceSpec.parse(spec) is spec
+    with pytest.raises(ValueError, match=r"'hid://1209:4852#model=FILE.json'"):
+        DeviceSpec.parse("hid://1209:4852#gains=3")
+    with pytest.raises(ValueError, match="has no scheme"):
+        DeviceSpec("phantom")
+
+
+def test_device_spec_resolves_the_model_and_refuses_simulator_keys_on_a_rig(
+    tmp_path: Path,
+) -> None:
+    from hapticrig.device import DeviceSpec, SimulatorOnly
+
+    sim = DeviceSpec.parse("sim://phantom").with_keys({"td": 0.005, "kappa": 0.25})
+    assert sim.uri == "sim://phantom?td=0.005&kappa=0.25"
+    assert sim.model().td == 0.005 and sim.kappa() == 0.25
+    path = tmp_path / "m.json"
+    hr.DeviceModel(m=0.123, b=0.3, c=0.0, delta=0.0, T=1e-3, name="rig").save(str(path))
+    rig = DeviceSpec.parse(f"hid://1209:4852/EMU0001#model={path}")
+    assert rig.model().m == 0.123  # the fragment's model, never the device's
+    with pytest.raises(ValueError, match=r"reports no model.*'usb://1209:4852#model=FILE.json'"):
+        DeviceSpec.parse("usb://1209:4852").model()
+    with pytest.raises(SimulatorOnly, match=r"scene keys \(m_h\) set elements of the simulated"):
+        rig.with_keys({"m_h": 0.1}, what="scene keys")
+    with pytest.raises(SimulatorOnly, match="kappa is known only for a simulated device"):
+        rig.kappa()
+    assert rig.with_keys({}) is rig

@@ -25,15 +25,17 @@ from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 from ..analysis.quantization import predict_limit_cycle, uncoupled_lc_k_max
-from ..analysis.stability import uncoupled_stability
+from ..analysis.stability import uncoupled_k_max, uncoupled_stability
 from .detectors import detect_sustained_oscillation
-from .trials import device_model, run_spring_damper
+from .laws import LawSpec
+from .trials import EXCITATIONS, device_model, impulse_excitation, run_spring_damper
 
 __all__ = [
     "LimitCycleOptions",
     "LimitCycleResult",
     "OnsetResult",
     "find_uncoupled_onset",
+    "onset_grid",
     "run_uncoupled_limit_cycle",
     "settle_time_s",
 ]
@@ -46,6 +48,9 @@ class LimitCycleOptions(NamedTuple):
     ----------
     impulse_velocity_m_s : float
         Initial velocity v0 of the impulse [m/s] (default 0.3).
+    excitation : str
+        ``"force-pulse"`` (default: an impulse m v0 as the loop's force
+        pulse, every device) or ``"initial-velocity"`` (sim only).
     settle_s : float
         Shortest transient discarded before analysis [s] (default 3).
     settle_decades : float
@@ -60,6 +65,11 @@ class LimitCycleOptions(NamedTuple):
         Reversals of x_hat required in each half of the window (default 10).
     span_tolerance_counts : float
         Allowed change of the peak-to-peak span between halves (default 1).
+    grid_points : int
+        Stiffnesses of the onset search (default 40).
+    grid_start_fraction, grid_stop_fraction : float
+        The onset grid spans these fractions of the stability boundary K_max
+        of (21), evenly (default 0.02 .. 0.995): see :func:`onset_grid`.
     """
 
     impulse_velocity_m_s: float = 0.3
@@ -69,6 +79,10 @@ class LimitCycleOptions(NamedTuple):
     analyse_s: float = 2.0
     min_reversals: int = 10
     span_tolerance_counts: float = 1.0
+    excitation: str = "force-pulse"
+    grid_points: int = 40
+    grid_start_fraction: float = 0.02
+    grid_stop_fraction: float = 0.995
 
 
 class LimitCycleResult(NamedTuple):
@@ -122,7 +136,37 @@ class LimitCycleResult(NamedTuple):
         return d
 
 
+def onset_grid(
+    model, B: float, f0: float | None, n: int, options: LimitCycleOptions | None = None
+) -> list[float]:
+    """The stiffnesses of the onset search [N/m], ascending.
+
+    ``grid_points`` values evenly from ``grid_start_fraction`` to
+    ``grid_stop_fraction`` of the uncoupled stability boundary K_max (21)
+    of (B, f0, n): limit cycles of a stable loop lie below it.
+    """
+    o = options or LimitCycleOptions()
+    if not (o.grid_points >= 2 and 0 < o.grid_start_fraction < o.grid_stop_fraction):
+        raise ValueError(
+            f"onset grid needs grid_points >= 2 and 0 < grid_start_fraction < "
+            f"grid_stop_fraction, got {o.grid_points}, {o.grid_start_fraction}, "
+            f"{o.grid_stop_fraction}"
+        )
+    k_max = uncoupled_k_max(model, B, f0, n)
+    if not (math.isfinite(k_max) and k_max > 0):
+        raise ValueError(
+            f"no finite positive stability boundary K_max for B = {B}, f0 = {f0}, n = {n} "
+            f"(got {k_max}): give the onset grid's stiffnesses explicitly (--K)"
+        )
+    a, b, m = o.grid_start_fraction, o.grid_stop_fraction, o.grid_points
+    return [k_max * (a + (b - a) * i / (m - 1)) for i in range(m)]
+
+
 def _check(o: LimitCycleOptions) -> None:
+    if o.excitation not in EXCITATIONS:
+        raise ValueError(
+            f"excitation {o.excitation!r} is not known; use one of {', '.join(EXCITATIONS)}"
+        )
     if not o.impulse_velocity_m_s >= 0:
         raise ValueError(f"impulse velocity must be >= 0, got {o.impulse_velocity_m_s} m/s")
     if not (o.settle_s >= 0 and o.analyse_s > 0):
@@ -157,6 +201,7 @@ def run_uncoupled_limit_cycle(
     options: LimitCycleOptions | None = None,
     *,
     keep_record: bool = False,
+    law: LawSpec | None = None,
 ) -> LimitCycleResult:
     """One uncoupled limit-cycle trial: impulse, wait, look for a sustained cycle.
 
@@ -176,6 +221,8 @@ def run_uncoupled_limit_cycle(
         Default ``LimitCycleOptions()``.
     keep_record : bool
         Keep t, x_hat, F_a in the result (for plots).
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
 
     Returns
     -------
@@ -199,7 +246,12 @@ def run_uncoupled_limit_cycle(
         f0=f0,
         n=n,
         duration_s=settle + o.analyse_s,
-        impulse_Ns=float(model.m) * o.impulse_velocity_m_s,
+        excitation=(
+            impulse_excitation(o.excitation, model, o.impulse_velocity_m_s)
+            if o.impulse_velocity_m_s
+            else None
+        ),
+        law=law,
     )
     det = detect_sustained_oscillation(
         rec.t,
@@ -277,11 +329,12 @@ def find_uncoupled_onset(
     B: float,
     f0: float | None,
     n: int,
-    K_grid: Sequence[float],
+    K_grid: Sequence[float] | None = None,
     options: LimitCycleOptions | None = None,
     *,
     stop_at_first: bool = True,
     on_trial: Callable[[LimitCycleResult], None] | None = None,
+    law: LawSpec | None = None,
 ) -> OnsetResult:
     """Raise K over ``K_grid`` (ascending) and report the first limit cycle.
 
@@ -291,25 +344,30 @@ def find_uncoupled_onset(
         Device URI or model file / shipped name.
     B, f0, n
         The law's damping [Ns/m], cut-off [Hz] and filter order.
-    K_grid : sequence of float
-        Stiffnesses to try [N/m], ascending.
+    K_grid : sequence of float, optional
+        Stiffnesses to try [N/m], ascending; default :func:`onset_grid` of
+        ``options``.
     options : LimitCycleOptions, optional
     stop_at_first : bool
         Stop at the first cycle (the paper's protocol) or run the whole grid.
     on_trial : callable, optional
         Called with each trial.
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
 
     Returns
     -------
     OnsetResult
     """
+    if K_grid is None:
+        K_grid = onset_grid(device_model(device), B, f0, n, options)
     grid = [float(k) for k in K_grid]
     if not grid or any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
         raise ValueError(f"K_grid must be a non-empty ascending sequence, got {list(K_grid)}")
     trials = []
     first = None
     for K in grid:
-        r = run_uncoupled_limit_cycle(device, K, B, f0, n, options)
+        r = run_uncoupled_limit_cycle(device, K, B, f0, n, options, law=law)
         trials.append(r)
         if on_trial is not None:
             on_trial(r)

@@ -39,8 +39,10 @@ from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 from ..analysis.quantization import malicious_k_max
+from ..device import DeviceSpec
 from .detectors import detect_sustained_oscillation
-from .trials import device_kappa, device_model, run_spring_damper
+from .laws import LawSpec
+from .trials import device_model, run_spring_damper, scripted_user_refusal
 
 __all__ = [
     "HumanLikePress",
@@ -50,6 +52,7 @@ __all__ = [
     "PrimedUser",
     "find_malicious_onset",
     "human_like_scripts",
+    "record_malicious_touch",
     "run_malicious_touch",
 ]
 
@@ -262,6 +265,7 @@ def run_malicious_touch(
     options: MaliciousTouchOptions | None = None,
     *,
     keep_record: bool = False,
+    law: LawSpec | None = None,
 ) -> MaliciousTouchResult:
     """One malicious-touch trial: the user touches, the loop runs, look for vibration.
 
@@ -280,12 +284,17 @@ def run_malicious_touch(
     options : MaliciousTouchOptions, optional
     keep_record : bool
         Keep the time histories in the result.
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
 
     Returns
     -------
     MaliciousTouchResult
     """
-    model = device_model(device)
+    spec = DeviceSpec.parse(device)
+    if not spec.simulated:
+        raise scripted_user_refusal(spec)
+    model = spec.model()
     delta = float(model.delta)
     if not delta > 0:
         raise ValueError(
@@ -298,15 +307,16 @@ def run_malicious_touch(
         raise ValueError(
             f"settle_s must be >= 0 and analyse_s > 0, got {o.settle_s} s and {o.analyse_s} s"
         )
-    kappa = device_kappa(device)
+    kappa = spec.kappa()
     rec = run_spring_damper(
-        device,
+        spec,
         K=K,
         B=B,
         f0=f0,
         n=n,
         duration_s=o.settle_s + o.analyse_s,
         scene=user.scene(model, kappa, K),
+        law=law,
     )
     det = detect_sustained_oscillation(
         rec.t, rec.x_hat, delta_m=delta, skip_s=o.settle_s, min_reversals=o.min_reversals
@@ -381,6 +391,7 @@ def find_malicious_onset(
     start_fraction: float = 0.5,
     max_trials: int = 60,
     on_trial: Callable[[MaliciousTouchResult], None] | None = None,
+    law: LawSpec | None = None,
 ) -> MaliciousOnsetResult:
     """Bisect K for the onset of the primed user's vibration.
 
@@ -401,6 +412,8 @@ def find_malicious_onset(
         In (0, 1).
     max_trials : int
     on_trial : callable, optional
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
 
     Returns
     -------
@@ -424,7 +437,7 @@ def find_malicious_onset(
             raise RuntimeError(
                 f"malicious onset search used all {max_trials} trials; raise max_trials"
             )
-        r = run_malicious_touch(device, K, B, f0, n, user, options)
+        r = run_malicious_touch(device, K, B, f0, n, user, options, law=law)
         trials.append(r)
         if on_trial is not None:
             on_trial(r)
@@ -446,3 +459,80 @@ def find_malicious_onset(
             lo = mid
     onset = 0.5 * (lo + hi)
     return MaliciousOnsetResult(onset, (lo, hi), pred, onset / pred, top, tuple(trials))
+
+
+def record_malicious_touch(
+    device: str | DeviceSpec,
+    K: float,
+    B: float,
+    f0: float | None,
+    n: int,
+    *,
+    duration_s: float,
+    settle_s: float = 1.0,
+    min_reversals: int = 10,
+    keep_record: bool = False,
+    law: LawSpec | None = None,
+) -> MaliciousTouchResult:
+    """Record a real person's touch on ``device`` and look for a sustained vibration.
+
+    The law runs for ``duration_s`` with no excitation while the person
+    presses lightly on the handle; after ``settle_s`` the record is analysed
+    by :func:`~hapticrig.experiments.detectors.detect_sustained_oscillation`,
+    the detector of :func:`run_malicious_touch`, and compared with the onset (52).
+
+    Parameters
+    ----------
+    device : str or DeviceSpec
+        Hardware (or simulated) URI; a rig needs ``#model=`` for the predictions.
+    K, B : float
+        Virtual stiffness [N/m] and damping [Ns/m].
+    f0 : float or None
+        Cut-off [Hz].
+    n : int
+        Filter order.
+    duration_s : float
+        Recording length [s], > settle_s.
+    settle_s : float
+        Start of the analysis window [s].
+    min_reversals : int
+        Reversals required in each half of the window.
+    keep_record : bool
+        Keep t, x_hat, F_a in the result.
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
+
+    Returns
+    -------
+    MaliciousTouchResult
+    """
+    if not duration_s > settle_s >= 0:
+        raise ValueError(f"duration must exceed the settle time {settle_s} s, got {duration_s} s")
+    spec = DeviceSpec.parse(device)
+    model = spec.model()
+    delta = float(model.delta)
+    if not delta > 0:
+        raise ValueError(f"the model of {spec.text!r} has no quantization (delta = {delta} m)")
+    rec = run_spring_damper(spec, K=K, B=B, f0=f0, n=n, duration_s=duration_s, law=law)
+    det = detect_sustained_oscillation(
+        rec.t, rec.x_hat, delta_m=delta, skip_s=settle_s, min_reversals=min_reversals
+    )
+    onset = malicious_k_max(model, B, f0, n)
+    return MaliciousTouchResult(
+        limit_cycle=det.limit_cycle,
+        amplitude_counts=det.amplitude_counts,
+        frequency_hz=det.frequency_hz,
+        reason=det.reason,
+        user=f"recorded touch, {duration_s:g} s",
+        K=float(K),
+        B=float(B),
+        f0=None if f0 is None else float(f0),
+        n=int(n),
+        predicted_onset_K=onset,
+        predicted_limit_cycle=bool(K > onset),
+        predicted_frequency_hz=0.5 / float(model.T),
+        predicted_amplitude_counts=0.5,
+        t=rec.t if keep_record else None,
+        x_hat=rec.x_hat if keep_record else None,
+        F_a=rec.F_a if keep_record else None,
+    )

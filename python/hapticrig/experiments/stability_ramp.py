@@ -4,8 +4,10 @@ Protocol (one trial = configure law, apply excitation, run N ticks, analyse):
 
 1. **Configure** the spring-damper law K, B, f0, n on the device, nobody
    touching it.
-2. **Excite** with an impulse of initial velocity ``v0`` (impulse ``m v0``
-   at t = 0, from rest at x = 0).
+2. **Excite** with an impulse worth the initial velocity ``v0`` (``m v0``
+   at t = 0, from rest at x = 0): the loop's open-loop force pulse on every
+   device (``excitation="force-pulse"``), or, asked for by name, the
+   simulator's initial velocity (``"initial-velocity"``, sim only).
 3. **Run** ``skip_periods + duration_periods`` periods of the predicted
    boundary oscillation (period 2 pi / w*, w* the phase crossover of the
    friction-corrected loop).
@@ -40,7 +42,8 @@ from typing import Any, NamedTuple
 from ..analysis.stability import uncoupled_k_max, uncoupled_stability
 from .detectors import detect_envelope_growth
 from .impulse_amplitude import friction_corrected_boundary
-from .trials import device_model, run_spring_damper
+from .laws import LawSpec
+from .trials import EXCITATIONS, device_model, impulse_excitation, run_spring_damper
 
 __all__ = [
     "StabilityRampOptions",
@@ -58,6 +61,9 @@ class StabilityRampOptions(NamedTuple):
     impulse_velocity_m_s : float
         Initial velocity v0 given by the impulse [m/s] (default 1.0; the
         impulse is m v0 [N s]).
+    excitation : str
+        How the impulse is given: ``"force-pulse"`` (default, every device)
+        or ``"initial-velocity"`` (the simulated device starts at v0).
     rel_tol : float
         Bisection stops when the bracket is narrower than ``rel_tol`` times
         its lower end (default 1e-3, i.e. K_max to +-0.05 %).
@@ -85,6 +91,7 @@ class StabilityRampOptions(NamedTuple):
     """
 
     impulse_velocity_m_s: float = 1.0
+    excitation: str = "force-pulse"
     rel_tol: float = 1e-3
     ramp_factor: float = 1.05
     start_fraction: float = 0.97
@@ -175,6 +182,7 @@ def measure_uncoupled_k_max(
     options: StabilityRampOptions | None = None,
     *,
     on_trial: Callable[[StabilityTrial], None] | None = None,
+    law: LawSpec | None = None,
 ) -> StabilityRampResult:
     """Measure the uncoupled stability boundary K_max of a device.
 
@@ -192,6 +200,8 @@ def measure_uncoupled_k_max(
         Protocol settings (default ``StabilityRampOptions()``).
     on_trial : callable, optional
         Called with each trial as it completes (progress output).
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
 
     Returns
     -------
@@ -211,6 +221,10 @@ def measure_uncoupled_k_max(
         raise ValueError(f"rel_tol must be in (0, 0.5), got {o.rel_tol}")
     if not o.ramp_factor > 1:
         raise ValueError(f"ramp_factor must be > 1, got {o.ramp_factor}")
+    if o.excitation not in EXCITATIONS:
+        raise ValueError(
+            f"excitation {o.excitation!r} is not known; use one of {', '.join(EXCITATIONS)}"
+        )
     model = device_model(device)
     v0 = o.impulse_velocity_m_s
     k_lin = uncoupled_k_max(model, B, f0, n)
@@ -225,7 +239,7 @@ def measure_uncoupled_k_max(
     # the floor never exceeds a tenth of the expected oscillation (coarse encoders)
     amplitude = fric.velocity_amplitude_m_s * period / (2.0 * math.pi)
     floor = min(o.floor_counts * float(model.delta), 0.1 * amplitude)
-    impulse = float(model.m) * v0
+    excitation = impulse_excitation(o.excitation, model, v0)
     trials: list[StabilityTrial] = []
     simulated = 0.0
 
@@ -237,7 +251,7 @@ def measure_uncoupled_k_max(
                 f"(bracket so far: {_bracket(trials)}); raise max_trials or rel_tol"
             )
         rec = run_spring_damper(
-            device, K=K, B=B, f0=f0, n=n, duration_s=duration, impulse_Ns=impulse
+            device, K=K, B=B, f0=f0, n=n, duration_s=duration, excitation=excitation, law=law
         )
         simulated += duration
         g = detect_envelope_growth(

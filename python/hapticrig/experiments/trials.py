@@ -1,157 +1,352 @@
-"""Running one trial of an experiment on a device named by a URI.
+"""One trial of an experiment: configure a law, excite, run N ticks, keep the record.
 
-A trial is "configure law, apply excitation, run N ticks": the C++
-spring-damper law (Eq. 15, :class:`hapticrig.control.SpringDamperLaw`) is run
-on the device named by a URI by :func:`hapticrig.sim.simulate`, i.e. the C++
-lockstep loop (read -> law -> write, the LoopCore the paced loop uses) with
-the GIL released. The record keeps what the device reported (``t``,
-``x_hat``) and what was commanded (``F_a``); the detectors use only those.
+Every trial, on every device, is one call of :func:`hapticrig.run_law`: the
+C++ real-time loop with its safety monitor, the lockstep clock on ``sim://``
+and the device's (or the host's) clock on a rig, the same law object, the
+same excitation and the same log format. Nothing here looks at the URI's
+scheme; what differs between devices is decided by the device layer
+(:class:`hapticrig.device.DeviceSpec`).
 
-On a simulated device the impulse is simulate's force impulse at t = 0 (an
-initial velocity J / m) and the run is the lockstep LoopCore, so results are
-bit-identical to the plain simulator; scripted users are scene elements of
-the simulated device given as its URI query keys (``m_h b_h k_h x_hand F_ext
-x0 v0``), so the experiments depend only on the documented URI grammar.
+Excitations (:data:`Excitation`):
 
-On any other device (``hid://``, ``usb://``) the same trial runs through the
-paced real-time loop with its safety monitor
-(:func:`hapticrig.experiments.device_trials.run_device_trial`): the impulse is
-an open-loop force pulse J / (M T) over the first M samples within the force
-limit, the record is the loop's log, and the model for the predictions is
-named in the URI fragment, ``hid://VID:PID/SERIAL#model=FILE.json``. Scripted
-users are refused there with a message pointing to the recorded-touch
-variant (:func:`~hapticrig.experiments.device_trials.record_malicious_touch`).
+* :class:`Impulse` -- a force impulse J [N s], the same on every device: the
+  loop's open-loop rectangular force pulse F_p = J / (M T) over the first
+  M = ceil(J / (F_max T)) samples, F_max the loop's force limit (one sample
+  when there is none), after which the law's force takes over
+  (:meth:`hapticrig.loop.ForcePulse.from_impulse`).
+* :class:`InitialVelocity` -- the simulator-only impulse: the simulated
+  device starts moving at v0 (its ``v0`` URI key). Only an experiment that
+  asks for it by name uses it; a rig refuses it.
+
+Scripted users (the malicious touch's primed user and human-like presses)
+are elements of the simulated device, given as its URI query keys
+(``m_h b_h k_h x_hand F_ext x0 v0``); a rig refuses them with
+:class:`ScriptedUserOnHardware`, pointing to the recorded-touch variant.
+
+How trials run (clock on rigs, safety options, log folder, operator hooks)
+is set for a block of code with :func:`trial_settings`.
 """
 
 from __future__ import annotations
 
-import functools
+import contextlib
+import contextvars
+import itertools
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import NamedTuple
-from urllib.parse import quote
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._core import DeviceModel
 from ..control import SpringDamperLaw
-from ..device import SimDevice, open_device
-from ..sim import simulate
-from .device_trials import (
-    DeviceRecord,
-    current_settings,
-    hardware_model,
-    run_device_trial,
-    scripted_user_refusal,
-    split_model,
-)
+from ..device import DeviceSpec, SimulatorOnly, device_model
+from ..loop import ForcePulse, LoopOptions, run_law
+from .laws import LawSpec
 
 __all__ = [
+    "EXCITATIONS",
+    "Excitation",
+    "Impulse",
+    "InitialVelocity",
     "Record",
-    "device_kappa",
+    "ScriptedUserOnHardware",
+    "TrialSettings",
+    "current_settings",
     "device_model",
-    "device_uri",
-    "is_simulated",
+    "impulse_excitation",
     "run_spring_damper",
-    "with_query",
+    "run_trial",
+    "scripted_user_refusal",
+    "spring_damper",
+    "trial_settings",
 ]
+
+# LogFlag bits of a tick without a fresh sample (logging/log_record.h).
+_NO_SAMPLE = (1 << 0) | (1 << 1)
+_TRIAL_NUMBER = itertools.count(1)
+
+
+class ScriptedUserOnHardware(SimulatorOnly):
+    """A simulator-only excitation (a scripted user) was asked of a real device."""
+
+
+class Impulse(NamedTuple):
+    """A force impulse, delivered as the open-loop force pulse of the module docstring.
+
+    Attributes
+    ----------
+    impulse_Ns : float
+        J [N s].
+    """
+
+    impulse_Ns: float
+
+
+class InitialVelocity(NamedTuple):
+    """The simulated device starts moving at ``velocity_m_s`` (sim-only).
+
+    Attributes
+    ----------
+    velocity_m_s : float
+        v0 [m/s], the simulated device's ``v0`` key.
+    """
+
+    velocity_m_s: float
+
+
+Excitation = Impulse | InitialVelocity | None
+
+EXCITATIONS = ("force-pulse", "initial-velocity")
+
+
+def impulse_excitation(kind: str, model: Any, velocity_m_s: float) -> Excitation:
+    """The impulse worth ``m v0`` an experiment asks for by name.
+
+    Parameters
+    ----------
+    kind : str
+        ``"force-pulse"`` (an :class:`Impulse` of m v0, every device) or
+        ``"initial-velocity"`` (an :class:`InitialVelocity` v0, sim only).
+    model : DeviceModel
+        Gives m [kg].
+    velocity_m_s : float
+        v0 [m/s].
+    """
+    if kind == "force-pulse":
+        return Impulse(float(model.m) * float(velocity_m_s))
+    if kind == "initial-velocity":
+        return InitialVelocity(float(velocity_m_s))
+    raise ValueError(f"excitation {kind!r} is not known; use one of {', '.join(EXCITATIONS)}")
+
+
+class TrialSettings(NamedTuple):
+    """How trials run (units in the names; defaults stated).
+
+    Attributes
+    ----------
+    clock : str or None
+        ``None`` (default): the device's natural clock (lockstep on a
+        simulated device, host deadlines on a rig); or ``"device"`` /
+        ``"host"`` to pace a rig on its reports or on host deadlines.
+    loop : callable or None
+        Called with the :class:`hapticrig.loop.LoopOptions` of each trial to set
+        its safety / real-time options (the same on every device); default
+        None keeps the loop's defaults.
+    before_open : callable or None
+        Called with no argument before each trial opens the device (e.g.
+        "let go of the handle").
+    after_configure : callable or None
+        Called with the opened device's description (dict) after it is
+        configured and before the first tick.
+    log_dir : str or None
+        Keep each trial's log in this directory (default: no log file, the
+        records are kept in memory).
+    """
+
+    clock: str | None = None
+    loop: Callable[[Any], None] | None = None
+    before_open: Callable[[], None] | None = None
+    after_configure: Callable[[dict[str, Any]], None] | None = None
+    log_dir: str | None = None
+
+
+_SETTINGS: contextvars.ContextVar[TrialSettings | None] = contextvars.ContextVar(
+    "hapticrig_trial_settings", default=None
+)
+
+
+@contextlib.contextmanager
+def trial_settings(settings: TrialSettings) -> Iterator[TrialSettings]:
+    """Use ``settings`` for every trial run inside the ``with`` block."""
+    token = _SETTINGS.set(settings)
+    try:
+        yield settings
+    finally:
+        _SETTINGS.reset(token)
+
+
+def current_settings() -> TrialSettings:
+    """The settings in force (those of the innermost :func:`trial_settings`)."""
+    return _SETTINGS.get() or TrialSettings()
 
 
 class Record(NamedTuple):
-    """One trial's time histories (SI units; arrays of equal length)."""
+    """One trial's record: the ticks that read a fresh sample (SI units).
+
+    Attributes
+    ----------
+    t : ndarray
+        tick T [s] (on the device clock the tick is the report index).
+    x_hat : ndarray
+        Measured position [m].
+    F_a : ndarray
+        Force commanded [N] (after the safety monitor).
+    stop_reason : str
+        Why the loop ended (``completed``, ``instability``, ...).
+    message : str
+        The loop's sentence about it.
+    pulse_force_N : float
+        F_p of an :class:`Impulse` [N] (0 without one).
+    pulse_ticks : int
+        M, samples of the pulse (0 without one).
+    log_path : str or None
+        The kept log, if :attr:`TrialSettings.log_dir` was set.
+    """
 
     t: np.ndarray
     x_hat: np.ndarray
     F_a: np.ndarray
-    x: np.ndarray
+    stop_reason: str
+    message: str
+    pulse_force_N: float
+    pulse_ticks: int
+    log_path: str | None
 
 
-def is_simulated(device: str | os.PathLike[str]) -> bool:
-    """True when ``device`` names a simulated device (sim://, a model file or name)."""
-    return device_uri(device).startswith("sim://")
+def scripted_user_refusal(device: str | DeviceSpec) -> ScriptedUserOnHardware:
+    """The error for a scripted (simulated) user asked of the real device ``device``."""
+    uri = DeviceSpec.parse(device).uri
+    return ScriptedUserOnHardware(
+        f"the scripted malicious-touch users (primed, human-like) are simulator scene elements "
+        f"and run on sim:// only; {uri!r} is a real device: record a real person's touch "
+        "instead (hapticrig validate --experiment malicious-touch --duration SECONDS, or "
+        "hapticrig.experiments.record_malicious_touch), which runs the same "
+        "vibration detector on the recorded x_hat"
+    )
 
 
-def device_uri(device: str | os.PathLike[str]) -> str:
-    """A URI for ``device``: URIs pass through; a model file or shipped name becomes sim://."""
-    text = os.fspath(device)
-    if "://" in text:
-        return text
-    path = Path(text)
-    if path.suffix == ".json" or path.is_file():
-        return "sim://" + str(path.resolve())
-    return "sim://" + text
+def spring_damper(model: Any, K: float, B: float, f0: float | None, n: int) -> Any:
+    """The law of Eq. (15) at the model's sample period (k = 0: the model's t_d is the plant's)."""
+    return SpringDamperLaw(
+        K=float(K), B=float(B), f0=float(f0 or 0.0), n=int(n), k=0, T=float(model.T)
+    )
 
 
-def with_query(uri: str, keys: Mapping[str, float]) -> str:
-    """``uri`` with ``key=value`` items appended to its query (values as repr floats)."""
-    if not keys:
-        return uri
-    items = "&".join(f"{quote(k)}={float(v)!r}" for k, v in keys.items())
-    return uri + ("&" if "?" in uri else "?") + items
+def run_trial(
+    device: str | os.PathLike[str] | DeviceSpec,
+    law: Any,
+    *,
+    duration_s: float,
+    excitation: Excitation = None,
+    scene: Mapping[str, float] | None = None,
+    header: Mapping[str, Any] | None = None,
+) -> Record:
+    """Run ``law`` on ``device`` for ``duration_s`` after ``excitation``.
 
+    Parameters
+    ----------
+    device : str, path-like or DeviceSpec
+        Device URI (``#model=`` for a rig's predictions), model file or name.
+    law : hapticrig.ControlLaw
+        The law (its ``T`` must be the device's period).
+    duration_s : float
+        Run length [s] (rounded to whole samples by the loop).
+    excitation : Impulse, InitialVelocity or None
+        The excitation (see the module docstring).
+    scene : mapping, optional
+        Simulated-device keys of a scripted user (sim:// only).
+    header : mapping, optional
+        Extra log-header items describing the trial.
 
-@functools.lru_cache(maxsize=64)
-def _opened(uri: str) -> tuple[DeviceModel, float]:
-    if not uri.startswith("sim://"):
-        # a real device: the model comes from the URI's #model= fragment, not the device
-        return hardware_model(uri), float("nan")
-    dev = open_device(uri)
-    try:
-        if not isinstance(dev, SimDevice):
-            raise ValueError(
-                f"device {uri!r} is not simulated: the experiments need its model "
-                "(m, b, c, delta, T, td) for the predictions and a simulated plant for the "
-                "impulse and the scripted users; run them on sim:// or a model file"
-            )
-        return dev.model, dev.kappa
-    finally:
-        dev.shutdown()
-
-
-def device_model(device: str | os.PathLike[str]) -> DeviceModel:
-    """The DeviceModel of a device: a simulated one's (URI query overrides applied), or
-    the ``#model=`` fragment's of a real one."""
-    return _opened(device_uri(device))[0]
-
-
-def device_kappa(device: str | os.PathLike[str]) -> float:
-    """Encoder initialization κ of a simulated device.
+    Returns
+    -------
+    Record
 
     Raises
     ------
     ScriptedUserOnHardware
-        For a real device: κ only places the simulator's scripted users.
+        A ``scene`` or an :class:`InitialVelocity` for a real device.
+    RuntimeError
+        The loop ended without a usable record (device error, disconnection,
+        watchdog, stop requested); the message is the loop's.
+    KeyboardInterrupt
+        SIGINT/SIGTERM ended the run (force zeroed first).
     """
-    uri = device_uri(device)
-    if not uri.startswith("sim://"):
-        raise scripted_user_refusal(uri)
-    return _opened(uri)[1]
+    spec = DeviceSpec.parse(device)
+    keys = dict(scene or {})
+    if isinstance(excitation, InitialVelocity):
+        keys["v0"] = float(excitation.velocity_m_s)
+    if keys and not spec.simulated:
+        raise scripted_user_refusal(spec)
+    spec = spec.with_keys(keys)
+    model = spec.model()
+    s = current_settings()
+    options = LoopOptions(rate_hz=1.0 / float(model.T), duration_s=float(duration_s), clock=s.clock)
+    if s.loop is not None:
+        s.loop(options)
+    pulse = None
+    if isinstance(excitation, Impulse) and excitation.impulse_Ns != 0.0:
+        pulse = ForcePulse.from_impulse(impulse_Ns=float(excitation.impulse_Ns), start_s=0.0)
+    info: dict[str, Any] = {
+        "experiment_trial": {
+            "excitation": None if excitation is None else type(excitation).__name__,
+            **({} if excitation is None else excitation._asdict()),
+            "model": spec.model_ref,
+            **dict(header or {}),
+        }
+    }
+
+    def before_run(description: dict[str, Any]) -> dict[str, Any]:
+        if s.after_configure is not None:
+            s.after_configure(description)
+        return info
+
+    if s.before_open is not None:
+        s.before_open()
+    log_path = None
+    if s.log_dir is not None:
+        Path(s.log_dir).mkdir(parents=True, exist_ok=True)
+        name = f"trial-{next(_TRIAL_NUMBER):04d}-K{float(getattr(law, 'K', 0.0)):.6g}.hrlog"
+        log_path = str(Path(s.log_dir) / name)
+    run = run_law(
+        spec,
+        law,
+        options,
+        excitation=pulse,
+        log_path=log_path,
+        before_run=before_run,
+        keep_records=True,
+    )
+    summary = run.summary
+    reason = str(summary.reason)
+    if reason == "interrupted":  # Ctrl-C during a trial ends the experiment
+        raise KeyboardInterrupt(str(summary.message))
+    if reason not in ("completed", "instability"):
+        raise RuntimeError(
+            f"trial of {type(law).__name__} on {spec.uri} ended early: {reason}: {summary.message}"
+        )
+    rec = run.records
+    rec = rec[(rec["flags"] & _NO_SAMPLE) == 0]
+    return Record(
+        t=rec["tick"].astype(np.float64) * float(model.T),
+        x_hat=rec["x_hat_m"].astype(np.float64),
+        F_a=rec["force_command_N"].astype(np.float64),
+        stop_reason=reason,
+        message=str(summary.message),
+        pulse_force_N=float(run.excitation.get("pulse_force_N", 0.0)) if pulse else 0.0,
+        pulse_ticks=int(run.excitation.get("pulse_ticks", 0)) if pulse else 0,
+        log_path=log_path,
+    )
 
 
 def run_spring_damper(
-    device: str | os.PathLike[str],
+    device: str | os.PathLike[str] | DeviceSpec,
     *,
     K: float,
     B: float,
     f0: float | None,
     n: int,
     duration_s: float,
-    impulse_Ns: float = 0.0,
+    excitation: Excitation = None,
     scene: Mapping[str, float] | None = None,
-) -> Record | DeviceRecord:
-    """Render Eq. (15) on ``device`` for ``duration_s`` after the given excitation.
-
-    Simulated devices run in lockstep (:func:`hapticrig.sim.simulate`), the
-    impulse as an initial velocity; real ones on the paced loop
-    (:func:`~hapticrig.experiments.device_trials.run_device_trial`), the
-    impulse as an open-loop force pulse, with the settings of
-    :func:`~hapticrig.experiments.device_trials.device_trial_settings`.
+    law: LawSpec | None = None,
+) -> Record:
+    """Render Eq. (15) on ``device``: :func:`run_trial` with :func:`spring_damper`.
 
     Parameters
     ----------
-    device : str or path-like
-        URI, model file or shipped name.
+    device : str, path-like or DeviceSpec
     K, B : float
         Virtual stiffness [N/m] and damping [Ns/m].
     f0 : float or None
@@ -159,48 +354,17 @@ def run_spring_damper(
     n : int
         Filter order.
     duration_s : float
-        Run length [s] (rounded to whole samples).
-    impulse_Ns : float
-        Force impulse at t = 0 [N s].
+        Run length [s].
+    excitation : Impulse, InitialVelocity or None
     scene : mapping, optional
-        Further simulator scene keys (hand, initial position); simulated
-        devices only.
-
-    Returns
-    -------
-    Record or DeviceRecord
-        Both have ``t``, ``x_hat``, ``F_a`` and ``x`` (NaN on hardware).
-
-    Raises
-    ------
-    hapticrig.sim.SimulationError
-        If the loop stopped early (the message names tick and value).
-    ScriptedUserOnHardware
-        A ``scene`` for a real device.
-    RuntimeError
-        A real device's loop ended on an error (the loop's message).
+        Scripted-user keys (sim:// only).
+    law : LawSpec, optional
+        Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
     """
-    uri = device_uri(device)
-    if not uri.startswith("sim://"):
-        if scene:
-            raise scripted_user_refusal(uri)
-        split_model(uri)  # a malformed fragment is reported before the device is touched
-        return run_device_trial(
-            uri, K=K, B=B, f0=f0, n=n, duration_s=duration_s, impulse_Ns=impulse_Ns
-        )
-    if current_settings().simulated_via_loop:
-        return run_device_trial(
-            with_query(uri, scene or {}),
-            K=K,
-            B=B,
-            f0=f0,
-            n=n,
-            duration_s=duration_s,
-            impulse_Ns=impulse_Ns,
-        )
-    model = device_model(uri)
-    law = SpringDamperLaw(
-        K=float(K), B=float(B), f0=float(f0 or 0.0), n=int(n), k=0, T=float(model.T)
-    )
-    r = simulate(with_query(uri, scene or {}), law, duration_s, impulse_Ns=impulse_Ns)
-    return Record(r.t, r.x_hat, r.F_a, r.x)
+    spec = DeviceSpec.parse(device)
+    model = spec.model()
+    if law is None:
+        obj = spring_damper(model, K, B, f0, n)
+    else:
+        obj = law.with_gains(K, B, f0, n).build(float(model.T))
+    return run_trial(spec, obj, duration_s=duration_s, excitation=excitation, scene=scene)

@@ -101,7 +101,13 @@ def test_mode_amplitude_matches_simulated_oscillation(uri: str, B: float, f0: fl
     )
     P = 1.0 / mode.frequency_hz
     rec = trials.run_spring_damper(
-        uri, K=fb.k_max_N_per_m, B=B, f0=f0, n=n, duration_s=5 * P, impulse_Ns=model.m * v0
+        uri,
+        K=fb.k_max_N_per_m,
+        B=B,
+        f0=f0,
+        n=n,
+        duration_s=5 * P,
+        excitation=trials.Impulse(model.m * v0),
     )
     window = (rec.t > 2 * P) & (rec.t < 4 * P)
     amplitude = np.abs(rec.x_hat[window]).max()
