@@ -11,6 +11,8 @@ File layout (all SI units, names carry them)::
       "device_model": {...},            # the DeviceModel dict (model.json contents)
       "model_hash": "sha256:<hex>",     # of the model's physical parameters, see model_hash()
       "device_serial": "SN1",           # optional: only the device with this serial
+      "model_file": {"path": "calibration/rig/model.json", "hash": "sha256:<hex>"},
+                                        # optional: the identified model file (its bytes)
       "criterion": "uncoupled stability (Eq. 22)",
       "margin": 0.8,                    # default fraction of the predicted limit allowed
       "regions": [
@@ -32,9 +34,18 @@ Gains are inside the envelope when some region has the same ``n``, contains ``f0
 and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. A region's K limit must come
 from a prediction evaluated over the whole cell (:func:`build_envelope` takes the
 minimum of ``hapticrig.analysis.uncoupled_k_max`` over a grid including the corners).
-The model hash ties the envelope to the device: it is the SHA-256 of the canonical
-JSON (sorted keys, no spaces) of ``{m_kg, b_Ns_per_m, c_N, delta_m, T_s, td_s,
-max_force_N}``.
+The envelope binds to a device the way a rig identifies itself: by the
+**serial** the device reports (a rig's, or a simulated device's ``SIM-...``
+serial, which names its plant) and by the **model** the user identified on it:
+``model_hash`` is the SHA-256 of the canonical JSON (sorted keys, no spaces) of
+``{m_kg, b_Ns_per_m, c_N, delta_m, T_s, td_s, max_force_N}`` and ``model_file``
+the SHA-256 of the model file's bytes. A model identified by ``hapticrig
+identify`` records the device it was identified on, so :func:`build_envelope`
+takes ``device_serial`` from it by default. :func:`check_device` checks a
+connected device against the envelope from its description (serial) and, when
+the user names one, the model file; it never asks the device for its model (a
+rig has none, and a simulated device does not tell), so identify ->
+export-gains -> ``run --gains`` works on ``sim://`` exactly as on ``hid://``.
 """
 
 from __future__ import annotations
@@ -59,9 +70,12 @@ __all__ = [
     "EnvelopeError",
     "GainsOutsideEnvelope",
     "build_envelope",
+    "check_device",
     "check_gains",
     "load_envelope",
+    "model_file_hash",
     "model_hash",
+    "model_serial",
     "save_envelope",
 ]
 
@@ -87,6 +101,20 @@ def model_hash(model: Any) -> str:
     physical = {k: float(d.get(k, 0.0)) for k in _PHYSICAL}
     text = json.dumps(physical, sort_keys=True, separators=(",", ":"))
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
+
+
+def model_file_hash(path: str | os.PathLike[str]) -> str:
+    """``"sha256:<hex>"`` of a model file's bytes."""
+    return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def model_serial(model: Any) -> str | None:
+    """The serial of the device a model was identified on (its provenance), or None."""
+    d = _model_dict(model)
+    prov = d.get("provenance")
+    device = prov.get("device") if isinstance(prov, dict) else None
+    serial = device.get("serial") if isinstance(device, dict) else None
+    return serial if isinstance(serial, str) and serial else None
 
 
 def _is_number(x: Any) -> bool:
@@ -155,6 +183,16 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     serial = data.get("device_serial")
     if serial is not None and not isinstance(serial, str):
         raise EnvelopeError(f"{path}: 'device_serial' must be a string, got {serial!r}")
+    mf = data.get("model_file")
+    if mf is not None and not (
+        isinstance(mf, dict)
+        and isinstance(mf.get("path"), str)
+        and isinstance(mf.get("hash"), str)
+        and mf["hash"].startswith("sha256:")
+    ):
+        raise EnvelopeError(
+            f'{path}: \'model_file\' must be {{"path": str, "hash": "sha256:<hex>"}}, got {mf!r}'
+        )
     regions = data.get("regions")
     if not isinstance(regions, list) or not regions:
         raise EnvelopeError(f"{path}: 'regions' must be a non-empty list")
@@ -221,6 +259,72 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
+def check_device(
+    envelope: dict[str, Any],
+    description: dict[str, Any],
+    *,
+    model: Any | None = None,
+) -> list[str]:
+    """Violations of the envelope's binding by a connected device (empty: bound).
+
+    Parameters
+    ----------
+    envelope : dict
+        A loaded envelope.
+    description : dict
+        The opened device's description (``serial``, ``uri``, ...): the
+        envelope's ``device_serial``, if any, must be its serial.
+    model : DeviceModel, dict or path-like, optional
+        The model the user names for this run (e.g. ``#model=FILE``): it must
+        be the envelope's (same ``model_hash``; a file must also have the
+        envelope's ``model_file`` hash when the envelope records one).
+
+    Returns
+    -------
+    list of str
+        One sentence per violation, naming both sides.
+    """
+    out: list[str] = []
+    env_serial = envelope.get("device_serial")
+    serial = description.get("serial") or ""
+    if env_serial and serial != env_serial:
+        out.append(
+            f"the envelope is for the device with serial '{env_serial}', not the connected "
+            f"device {description.get('uri', '')} (serial '{serial}')"
+        )
+    if model is None:
+        return out
+    if isinstance(model, str | os.PathLike):
+        recorded = envelope.get("model_file")
+        if recorded is not None and model_file_hash(model) != recorded["hash"]:
+            out.append(
+                f"the envelope was exported from model file '{recorded['path']}' "
+                f"({recorded['hash'][:19]}); '{os.fspath(model)}' "
+                f"({model_file_hash(model)[:19]}) is another file or was re-identified: "
+                "export the gains again"
+            )
+            return out
+        model = DeviceModel.load(os.fspath(model))
+    dm = _model_dict(model)
+    if model_hash(dm) != envelope["model_hash"]:
+        out.append(_model_mismatch(envelope, dm))
+    return out
+
+
+def _model_mismatch(envelope: dict[str, Any], dm: dict[str, Any]) -> str:
+    env_model = envelope["device_model"]
+    diffs = ", ".join(
+        f"{k} {_fmt(float(env_model.get(k, 0.0)))} vs {_fmt(float(dm.get(k, 0.0)))}"
+        for k in _PHYSICAL
+        if float(env_model.get(k, 0.0)) != float(dm.get(k, 0.0))
+    )
+    return (
+        f"the envelope is for device model '{env_model.get('name', '')}' "
+        f"({envelope['model_hash'][:19]}), not the device's model "
+        f"'{dm.get('name', '')}' ({model_hash(dm)[:19]}): {diffs} (envelope vs device)"
+    )
+
+
 def check_gains(
     envelope: dict[str, Any],
     K: float,
@@ -233,13 +337,14 @@ def check_gains(
 ) -> EnvelopeCheck:
     """Check gains K [N/m], B [Ns/m], f0 [Hz], n against a loaded envelope.
 
-    ``device_model`` (DeviceModel or dict), when the device's model is known, must
-    have the envelope's model hash; a mismatch is a violation naming the fields
-    that differ. When the envelope names a ``device_serial``, the connected device's
-    ``device_serial`` must be that serial (a device that reports none is refused).
+    ``device_model`` (DeviceModel or dict), when the user names the model the
+    run is for, must have the envelope's model hash; a mismatch is a violation
+    naming the fields that differ. When the envelope names a ``device_serial``, the
+    connected device's ``device_serial`` must be that serial (a device that reports
+    none is refused). :func:`check_device` is the same binding check from a
+    device description.
     """
     violations: list[str] = []
-    env_model = envelope["device_model"]
     env_serial = envelope.get("device_serial")
     if env_serial and device_serial != env_serial:
         violations.append(
@@ -249,16 +354,7 @@ def check_gains(
     if device_model is not None:
         dm = _model_dict(device_model)
         if model_hash(dm) != envelope["model_hash"]:
-            diffs = ", ".join(
-                f"{k} {_fmt(float(env_model.get(k, 0.0)))} vs {_fmt(float(dm.get(k, 0.0)))}"
-                for k in _PHYSICAL
-                if float(env_model.get(k, 0.0)) != float(dm.get(k, 0.0))
-            )
-            violations.append(
-                f"the envelope is for device model '{env_model.get('name', '')}' "
-                f"({envelope['model_hash'][:19]}), not the device's model "
-                f"'{dm.get('name', '')}' ({model_hash(dm)[:19]}): {diffs} (envelope vs device)"
-            )
+            violations.append(_model_mismatch(envelope, dm))
     regions = envelope["regions"]
     same_n = [r for r in regions if r["n"] == n]
     if not same_n:
@@ -317,13 +413,17 @@ def build_envelope(
     provenance: dict[str, Any] | None = None,
     criterion: str = "uncoupled stability (Eq. 22)",
     device_serial: str | None = None,
+    model_file: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Envelope with one region per cell ``(n, (f0_lo, f0_hi) [Hz], (B_lo, B_hi) [Ns/m])``.
 
     Each region's stiffness limit is ``margin`` times the minimum of
     ``k_max(model, B, f0, n)`` [N/m] over a ``grid`` x ``grid`` grid of the cell that
     includes its corners (e.g. ``hapticrig.analysis.uncoupled_k_max``). With
-    ``device_serial`` the envelope applies to that one device only.
+    ``device_serial`` the envelope applies to that one device only; by default it
+    is the serial of the device the model was identified on
+    (:func:`model_serial`), none for a hand-written model. ``model_file`` (the
+    identified model's file) is recorded with the hash of its bytes.
     """
     if not 0 < margin <= 1:
         raise ValueError(f"margin must be in (0, 1], got {margin}")
@@ -370,11 +470,18 @@ def build_envelope(
     }
     prov.update(provenance or {})
     md = _model_dict(model)
+    serial = device_serial if device_serial is not None else model_serial(md)
+    bound_file = (
+        {"model_file": {"path": os.fspath(model_file), "hash": model_file_hash(model_file)}}
+        if model_file is not None
+        else {}
+    )
     return {
         "schema": SCHEMA,
         "device_model": md,
         "model_hash": model_hash(md),
-        **({"device_serial": device_serial} if device_serial else {}),
+        **({"device_serial": serial} if serial else {}),
+        **bound_file,
         "criterion": criterion,
         "margin": margin,
         "regions": regions,

@@ -124,3 +124,58 @@ def test_build_refuses_cells_the_loader_would_refuse(cell, k_max, message: str) 
     negative damping or an unbounded prediction is refused when building."""
     with pytest.raises(ValueError, match=re.escape(message)):
         build_envelope(load_model("phantom"), [cell], k_max=k_max)
+
+
+def _identified(tmp_path: Path, serial: str, m_kg: float = 0.1) -> Path:
+    # A model as `hapticrig identify` writes it: its provenance names the device.
+    data = load_model("phantom").to_dict()
+    data.update(name="identified", m_kg=m_kg)
+    data["provenance"] = {"tool": "hapticrig identify", "device": {"serial": serial}}
+    path = tmp_path / f"model-{serial}-{m_kg}.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_envelope_binds_to_the_identified_devices_serial_and_model_file(tmp_path: Path) -> None:
+    # identify -> export-gains -> run --gains: the envelope names the serial of
+    # the device the model was identified on and the hash of the model file;
+    # the device's own model is never consulted (a rig has none, a simulated
+    # device does not tell), so a simulated device is bound like a rig.
+    from hapticrig.envelope import check_device, model_file_hash
+
+    model_path = _identified(tmp_path, "SIM-0123456789abcdef")
+    model = load_model(str(model_path))
+    env = build_envelope(
+        model, [(1, (50.0, 100.0), (0.0, 0.5))], k_max=uncoupled_k_max, model_file=model_path
+    )
+    path = tmp_path / "gains.json"
+    save_envelope(env, path)
+    env = load_envelope(path)
+    assert env["device_serial"] == "SIM-0123456789abcdef"
+    assert env["model_file"] == {"path": str(model_path), "hash": model_file_hash(model_path)}
+    same = {"uri": "sim://phantom", "serial": "SIM-0123456789abcdef"}
+    assert check_device(env, same) == []
+    assert check_device(env, same, model=model_path) == []
+    other = {"uri": "sim://phantom?m=0.2", "serial": "SIM-fedcba9876543210"}
+    (why,) = check_device(env, other)
+    assert why == (
+        "the envelope is for the device with serial 'SIM-0123456789abcdef', not the "
+        "connected device sim://phantom?m=0.2 (serial 'SIM-fedcba9876543210')"
+    )
+    reidentified = _identified(tmp_path, "SIM-0123456789abcdef", m_kg=0.12)
+    (why,) = check_device(env, same, model=reidentified)
+    assert f"exported from model file '{model_path}'" in why
+    assert "is another file or was re-identified: export the gains again" in why
+    (why,) = check_device(env, same, model=load_model(str(reidentified)))
+    assert "m_kg 0.1 vs 0.12 (envelope vs device)" in why
+
+
+def test_a_malformed_model_file_binding_is_named(tmp_path: Path) -> None:
+    env = build_envelope(
+        load_model("phantom"), [(1, (50.0, 100.0), (0.0, 0.5))], k_max=uncoupled_k_max
+    )
+    env["model_file"] = {"path": "m.json", "hash": "md5:00"}
+    path = tmp_path / "gains.json"
+    save_envelope(env, path)
+    with pytest.raises(EnvelopeError, match=r"'model_file' must be \{\"path\": str"):
+        load_envelope(path)

@@ -18,10 +18,12 @@ device clock ticks the loop on each report.
 
 Physics checked: on a frictionless plant, the measured K_max lies within 1 %
 of the exact linear boundary (21) (the bisection's bracket is 1 % wide), the
-trial at 0.95 of it decays and the one at 1.026 of it grows, and the bisection
-takes the same decisions as on the simulator of the same model (initial
-velocity instead of the pulse); with no person touching, the recorded
-malicious-touch run finds no vibration.
+trial at 0.95 of it decays and the one at 1.026 of it grows; the same
+experiment on ``sim://`` of the same model takes the same decisions and
+measures the same boundary, and one trial logs the same record on both,
+tick for tick, except the link's own fields (host and device time, report
+and echoed sequence, compute time, checksum); with no person touching, the
+recorded malicious-touch run finds no vibration.
 """
 
 from __future__ import annotations
@@ -30,16 +32,19 @@ import ctypes
 import json
 import os
 
+import numpy as np
 import pytest
 
 from hapticrig import logfile
-from hapticrig.experiments import StabilityRampOptions, measure_uncoupled_k_max
-from hapticrig.experiments.device_trials import (
-    DeviceTrialSettings,
-    device_trial_settings,
+from hapticrig.experiments import (
+    Impulse,
+    StabilityRampOptions,
+    TrialSettings,
+    measure_uncoupled_k_max,
     record_malicious_touch,
+    run_spring_damper,
+    trial_settings,
 )
-from hapticrig.runner import LoopSettings
 
 URI = "hid://1209:4852/EMU0001"
 # The rig: 40000 counts/m (Δ = 25 µm), 1 kHz reports, 8 N actuator.
@@ -105,15 +110,19 @@ def rig(tmp_path):
     path = tmp_path / "emulated-rig.json"
     path.write_text(json.dumps(MODEL))
     r = RigPerTrial(str(path))
-    # Host stalls on this shared machine can last 100s of ms: a lenient watchdog.
-    settings = DeviceTrialSettings(
+
+    def lenient(options) -> None:
+        # Host stalls on this shared machine can last 100s of ms: a lenient watchdog.
+        options.watchdog_s = 5.0
+
+    settings = TrialSettings(
         clock="device",
-        loop=LoopSettings(watchdog_s=5.0),
+        loop=lenient,
         before_open=r.before_open,
         after_configure=r.after_configure,
         log_dir=str(tmp_path / "logs"),
     )
-    with device_trial_settings(settings):
+    with trial_settings(settings):
         yield r, str(path), tmp_path / "logs"
     r.close()
 
@@ -124,7 +133,9 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
         impulse_velocity_m_s=V0, rel_tol=0.01, ramp_factor=1.08, start_fraction=0.95
     )
     hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
-    sim = measure_uncoupled_k_max(f"sim://{model_path}", B, F0, N, options)
+    hid_logs = sorted(logs.glob("*.hrlog"))
+    with trial_settings(TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0))):
+        sim = measure_uncoupled_k_max(f"sim://{model_path}", B, F0, N, options)
     print(
         f"\nhid:// K_max {hid.measured_K_max:.3f} N/m (bracket {hid.bracket[0]:.3f}.."
         f"{hid.bracket[1]:.3f}, {len(hid.trials)} trials, {sum(r.ticks)} rig ticks); "
@@ -138,7 +149,7 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     assert all(d["kind"] == "hid" and d["uri"].startswith(URI) for d in r.descriptions)
     assert all(ticks > 1000 for ticks in r.ticks)
     # ... excited by the open-loop pulse the loop commanded before the law
-    headers = [logfile.read_header(p) for p in sorted(logs.glob("*.hrlog"))]
+    headers = [logfile.read_header(p) for p in hid_logs]
     assert len(headers) == len(hid.trials)
     for h in headers:
         assert h["device"]["kind"] == "hid"
@@ -150,8 +161,51 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     assert first.K_N_per_m < hid.predicted_K_max < second.K_N_per_m
     assert (first.growing, second.growing) == (False, True)
     assert hid.ratio == pytest.approx(1.0, abs=0.01)
+    # the same experiment on sim:// (lockstep clock, same loop, pulse and safety monitor)
+    assert [t.K_N_per_m for t in hid.trials] == [t.K_N_per_m for t in sim.trials]
     assert [t.growing for t in hid.trials] == [t.growing for t in sim.trials]
-    assert hid.measured_K_max == pytest.approx(sim.measured_K_max, rel=1e-12)
+    assert hid.measured_K_max == sim.measured_K_max
+
+
+# The link's own fields: when the host and the device saw the tick, the report and
+# command sequence numbers of the transport, the tick's compute time and the
+# record's checksum (which covers them). Everything else is the loop's physics.
+LINK_FIELDS = {
+    "host_time_ns",
+    "device_time_us",
+    "sequence",
+    "echoed_sequence",
+    "compute_ns",
+    "checksum",
+}
+
+
+def test_one_trial_logs_the_same_record_on_hid_and_on_sim_tick_for_tick(rig, tmp_path) -> None:
+    r, model_path, logs = rig
+    # 0.9 of the boundary (21) = 230.75 N/m, the 20 mN s pulse in 3 samples, 1.5 s
+    trial = dict(K=0.9 * 230.75, B=B, f0=F0, n=N, duration_s=1.5, excitation=Impulse(0.02))
+    run_spring_damper(f"{URI}#model={model_path}", **trial)
+    sim_logs = tmp_path / "sim-logs"
+    with trial_settings(TrialSettings(log_dir=str(sim_logs))):
+        run_spring_damper(f"sim://{model_path}", **trial)
+    (hid_path,) = sorted(logs.glob("*.hrlog"))
+    (sim_path,) = sorted(sim_logs.glob("*.hrlog"))
+    hid, sim = logfile.load(hid_path), logfile.load(sim_path)
+    assert hid.header["device"]["kind"] == "hid" and sim.header["device"]["kind"] == "sim"
+    assert hid.header["excitation"] == sim.header["excitation"]
+    assert hid.records.dtype == sim.records.dtype
+    physics = [f for f in hid.records.dtype.names if f not in LINK_FIELDS]
+    print(
+        f"\n{hid.records.size} records on hid://, {sim.records.size} on sim://; compared: "
+        f"{', '.join(physics)}"
+    )
+    assert hid.records.size == sim.records.size == 1500
+    for name in physics:
+        a, b = hid.records[name], sim.records[name]
+        same = (a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f" else a == b
+        assert np.all(same), f"{name} differs first at record {int(np.argmin(same))}"
+    # and the trial really moved: the pulse, then a decaying ring of several mm
+    assert np.abs(hid.records["x_hat_m"]).max() > 1e-3
 
 
 def test_validate_cli_on_hid_prints_measured_against_predicted(rig, capsys) -> None:

@@ -181,7 +181,9 @@ def test_the_stability_ramp_with_pulse_and_initial_velocity_agree(tmp_path) -> N
     o = StabilityRampOptions(impulse_velocity_m_s=0.05, rel_tol=0.01, start_fraction=0.95)
     with trial_settings(TrialSettings(loop=no_safety)):
         pulse = measure_uncoupled_k_max(uri, 0.5, 50.0, 1, o)
-        start = measure_uncoupled_k_max(uri, 0.5, 50.0, 1, o._replace(excitation="initial-velocity"))
+        start = measure_uncoupled_k_max(
+            uri, 0.5, 50.0, 1, o._replace(excitation="initial-velocity")
+        )
     print(
         f"\nK_max: force pulse {pulse.measured_K_max:.3f}, initial velocity "
         f"{start.measured_K_max:.3f}, (21) {pulse.predicted_K_max:.3f} N/m"
