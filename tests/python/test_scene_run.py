@@ -99,10 +99,38 @@ def test_scene_and_experiment_flags_conflict_with_the_fix(capsys) -> None:
     assert "validate needs --experiment, --f0, --n (or --scene FILE)" in capsys.readouterr().err
 
 
-def test_wall_scene_is_refused_by_the_spring_damper_experiments() -> None:
+def test_a_wall_scene_plans_its_run_and_an_lti_scene_refuses_gain_searches() -> None:
+    # Any environment is the law the experiments render: the wall of
+    # rig/scenes/hid-wall.toml is planned as one run on its rig, with the
+    # device's physical elements present; an LTI law has no gains to ramp.
     scene = load_scene(ROOT / "rig" / "scenes" / "hid-wall.toml")
-    with pytest.raises(ValueError, match="type = 'wall' cannot be run by them yet; use type = "):
-        plan_scene(scene)
+    plan = plan_scene(scene)
+    assert plan.device == "hid://1209:4852"
+    assert [(c.kind, c.K, c.B, c.n) for c in plan.configs] == [("run", 400.0, 0.5, 2)]
+    assert "left out: Coulomb friction" not in plan.describe()
+    lti = parse_scene(
+        {
+            "scene": {"name": "lti"},
+            "device": {"uri": "sim://phantom"},
+            "environment": {"type": "lti", "num": [100.0], "den": [1.0]},
+            "experiment": [{"type": "stability"}],
+        },
+        source="lti.toml",
+    )
+    with pytest.raises(ValueError, match=r"lti.toml: the stability experiment varies the law's "):
+        plan_scene(lti)
+
+
+def test_a_wall_scene_runs_on_the_simulator_with_the_loops_safety_monitor() -> None:
+    # The hid-wall scene's law (a unilateral wall K = 400 N/m) on sim://phantom
+    # for its run, nobody touching: it completes, and a wall at rest pushes nothing.
+    scene = load_scene(ROOT / "rig" / "scenes" / "hid-wall.toml")
+    out = io.StringIO()
+    result = run_scene(scene, "sim://phantom", stream=out, progress=False)
+    (row,) = result.rows
+    assert row["experiment"] == "run" and row["reason"] == "completed"
+    assert row["samples"] == 20000 and row["peak_force_N"] == 0.0
+    assert "coupled-stability" in result.predictions
 
 
 def test_predictions_are_computed_only_when_asked_and_match_the_analysis() -> None:

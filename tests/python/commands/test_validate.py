@@ -211,3 +211,31 @@ def test_help_lists_examples(capsys) -> None:
         main(["validate", "--help"])
     out = capsys.readouterr().out
     assert "examples:" in out and "--experiment stability" in out and "malicious-touch" in out
+
+
+def test_validate_runs_a_wall_and_an_lti_law_through_the_loop(capsys, tmp_path: Path) -> None:
+    # --law picks the law family the experiment renders: the unilateral wall at
+    # its gains, or a fixed LTI law Q(z) = 100 - 90 z^-1 (a spring of 10 N/m
+    # plus a damper of 90 N/m per sample), 0.5 s each on the simulated Phantom.
+    wall = ["validate", "--experiment", "run", "--law", "wall", "--K", "400", "--B", "0.5"]
+    wall += ["--f0", "50", "--n", "2", "--duration", "0.5", "--json"]
+    d = _json(capsys, wall)
+    assert d["reason"] == "completed" and d["samples"] == 500
+    law = tmp_path / "law.json"
+    law.write_text(json.dumps({"num": [100.0, -90.0], "den": [1.0]}))
+    argv = ["validate", "--experiment", "run", "--law", f"lti:{law}", "--duration", "0.5"]
+    d = _json(capsys, [*argv, "--json"])
+    assert d["reason"] == "completed" and d["samples"] == 500
+    assert main([*argv, "--B", "1"]) == 2
+    assert "is a fixed LTI law: drop --B" in capsys.readouterr().err
+    stab = ["validate", "--experiment", "stability", "--law", f"lti:{law}"]
+    assert main(stab) == 2
+    assert "the stability experiment varies K, B, f0, n" in capsys.readouterr().err
+
+
+def test_flags_that_do_not_apply_to_the_experiment_are_named(capsys) -> None:
+    argv = ["validate", "--experiment", "malicious-touch", "--B", "0", "--f0", "30", "--n", "1"]
+    assert main([*argv, "--v0", "0.3"]) == 2
+    assert "--v0 does not apply to the malicious-touch experiment; drop it" in (
+        capsys.readouterr().err
+    )
