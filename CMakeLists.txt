@@ -1,5 +1,13 @@
 cmake_minimum_required(VERSION 3.18)
-project(hapticrig VERSION 0.1.0 LANGUAGES C CXX)
+# One version source: pyproject.toml's [project] version (python/hapticrig/version.py reads
+# the same line; scikit-build-core passes it as SKBUILD_PROJECT_VERSION).
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml" _hapticrig_version_line
+     REGEX "^version = \"[0-9]+\\.[0-9]+\\.[0-9]+\"$" LIMIT_COUNT 1)
+string(REGEX REPLACE "^version = \"([0-9.]+)\"$" "\\1" _hapticrig_version "${_hapticrig_version_line}")
+if(NOT _hapticrig_version)
+  message(FATAL_ERROR "pyproject.toml has no 'version = \"X.Y.Z\"' line; it is the one version source")
+endif()
+project(hapticrig VERSION ${_hapticrig_version} LANGUAGES C CXX)
 
 # Options ------------------------------------------------------------------
 # The Python extension is built when scikit-build-core drives the build
