@@ -14,6 +14,7 @@
 
 #include "hapticrig/control/spring_damper_law.h"
 #include "hapticrig/logging/log_writer.h"
+#include "hapticrig/loop/loop_parts.h"
 #include "hapticrig/loop/realtime_loop.h"
 #include "hapticrig/model/device_model.h"
 #include "hapticrig/safety/safety_monitor.h"
@@ -67,7 +68,8 @@ class NullDevice final : public Device {
 };
 
 // What the real-time loop does per tick, minus the sleep: read -> law ->
-// safety -> write, then fill and push the log record.
+// safety -> write, then its bookkeeping parts (loop/loop_parts.h: sequence
+// tracking, echo latency, the log record) and the push to the log.
 void TickWithLogging(benchmark::State& state, Device& dev) {
   SpringDamperLaw law(LawN4());
   SafetyOptions so;
@@ -84,20 +86,17 @@ void TickWithLogging(benchmark::State& state, Device& dev) {
   lo.ring_capacity_records = 1u << 20;
   lo.flush_interval_s = 0.001;
   LogWriter log(path, nlohmann::json::object(), lo);
+  SequenceTracker sequence(SequenceTracker::MaxStepFor(0.1, 1000.0));
+  EchoLatency latency;
+  LoopStatistics stats(1000000);
   TickRecord tr;
   for (auto _ : state) {
+    const std::int64_t start = MonotonicNs();
     core.Tick(&tr);
-    LogRecord r;
-    r.host_time_ns = tr.read_done_ns;
-    r.tick = tr.tick;
-    r.encoder_counts = tr.sample.encoder_counts;
-    r.x_hat_m = tr.sample.position_m;
-    r.velocity_m_s = tr.velocity_estimate_m_s;
-    r.force_law_N = tr.force_law_N;
-    r.force_command_N = tr.force_command_N;
-    r.sequence = tr.sample.sequence;
-    r.flags = tr.filter_flags;
-    log.Push(r);
+    const SequenceTracker::Step step = sequence.Observe(tr.sample.sequence);
+    latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &stats);
+    latency.OnWrite(tr.write_done_ns);
+    log.Push(MakeLogRecord(tr, start, step.index, TickFlags(tr), start));
     benchmark::DoNotOptimize(tr);
   }
   const LogWriterSummary s = log.Close({});

@@ -1,5 +1,10 @@
 """Run the spring-damper (paper Eq. 15) on a device with the real-time loop.
 
+Deprecated and about to go: use :func:`hapticrig.loop.run_law` (any law, any
+device) and, for the envelope check, ``hapticrig.commands.run.envelope_guard``.
+This module is kept only until its last callers (demo, scene_run, two tests)
+have moved; it is now a thin wrapper over ``run_law``.
+
 The loop itself is C++ (``cpp/include/hapticrig/loop/realtime_loop.h``): paced on
 absolute CLOCK_MONOTONIC deadlines (``clock="host"``), on the device's reports
 (``"device"``) or unpaced (``"lockstep"``), with force saturation, a velocity brake
@@ -16,9 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import _core
+from .control import SpringDamperLaw
 from .envelope import EnvelopeCheck, GainsOutsideEnvelope, check_gains, load_envelope
-from .model import calibration_dir
+from .loop import LoopOptions, RealtimeOptions, run_law
 
 __all__ = ["LoopSettings", "RunResult", "run_spring_damper"]
 
@@ -118,7 +123,7 @@ def run_spring_damper(
     duration_s: float = 10.0,
     log_path: str | os.PathLike[str] | None = None,
     rate_hz: float | None = None,
-    clock: str = "host",
+    clock: str | None = None,
     gains: str | os.PathLike[str] | None = None,
     unsafe: bool = False,
     settings: LoopSettings | None = None,
@@ -168,22 +173,7 @@ def run_spring_damper(
         header: dict[str, Any] = {"envelope": None}
         if envelope is None:
             return header
-        if description.get("model") is None:
-            print(
-                f"hapticrig: note: {description.get('uri')} does not report a device model; "
-                f"the envelope's model '{envelope['device_model'].get('name', '')}' "
-                f"({envelope['model_hash'][:19]}) is assumed to describe it",
-                file=sys.stderr,
-            )
-        check = check_gains(
-            envelope,
-            K,
-            B,
-            f0,
-            n,
-            device_model=description.get("model"),
-            device_serial=description.get("serial"),
-        )
+        check = check_gains(envelope, K, B, f0, n, device_serial=description.get("serial"))
         outcome["check"] = check
         header["envelope"] = {
             "file": envelope["_path"],
@@ -203,42 +193,51 @@ def run_spring_damper(
             )
         return header
 
-    summary = _core.run_spring_damper(
-        device,
-        K,
-        B,
-        f0,
-        n,
+    opts = LoopOptions(
         rate_hz=rate_hz,
         duration_s=duration_s,
         clock=clock,
-        log_path=None if log_path is None else os.fspath(log_path),
-        log_header=log_header,
-        before_run=before_run,
-        calibration_dir=str(calibration_dir()),
         watchdog_s=s.watchdog_s,
-        max_force_N=s.max_force_N,
-        velocity_limit_m_s=s.velocity_limit_m_s,
-        brake_damping_Ns_per_m=s.brake_damping_Ns_per_m,
-        instability_detector=s.instability_detector,
-        instability_window_s=s.instability_window_s,
-        instability_growth_ratio=s.instability_growth_ratio,
-        instability_growing_windows=s.instability_growing_windows,
-        instability_min_total_growth=s.instability_min_total_growth,
-        instability_min_amplitude_N=s.instability_min_amplitude_N,
-        fifo_priority=s.fifo_priority,
-        lock_memory=s.lock_memory,
-        cpu=s.cpu,
+        realtime=RealtimeOptions(
+            fifo_priority=s.fifo_priority, lock_memory=s.lock_memory, cpu=s.cpu
+        ),
         flush_interval_s=s.flush_interval_s,
     )
+    opts.safety.max_force_N = s.max_force_N
+    opts.safety.velocity_limit_m_s = s.velocity_limit_m_s
+    opts.safety.brake_damping_Ns_per_m = s.brake_damping_Ns_per_m
+    i = opts.safety.instability
+    i.enabled = s.instability_detector
+    i.window_s = s.instability_window_s
+    i.growth_ratio = s.instability_growth_ratio
+    i.growing_windows = s.instability_growing_windows
+    i.min_total_growth = s.instability_min_total_growth
+    i.min_amplitude_N = s.instability_min_amplitude_N
+    run = run_law(
+        device,
+        lambda T: SpringDamperLaw(K=K, B=B, f0=f0, n=n, T=T),
+        opts,
+        log_path=log_path,
+        log_header=log_header,
+        before_run=before_run,
+        keep_records=False,
+    )
+    summary = run.summary.to_dict()
+    summary.update(
+        log=run.log,
+        log_path=None if run.log_path is None else str(run.log_path),
+        device=run.device,
+        excitation=run.excitation,
+        report=run.summary.report(),
+    )
     return RunResult(
-        reason=summary["reason"],
-        message=summary["message"],
-        ticks=int(summary["ticks"]),
-        samples=int(summary["samples"]),
-        overruns=int(summary["overruns"]),
+        reason=run.summary.reason,
+        message=run.summary.message,
+        ticks=run.summary.ticks,
+        samples=run.summary.samples,
+        overruns=run.summary.overruns,
         report=summary["report"],
         summary=summary,
         envelope=outcome.get("check"),
-        log_path=None if log_path is None else Path(log_path),
+        log_path=run.log_path,
     )

@@ -69,34 +69,6 @@ void LoopOptions::Validate() const {
 
 namespace {
 
-std::atomic<int> g_signal{0};
-extern "C" void OnStopSignal(int sig) { g_signal.store(sig, std::memory_order_relaxed); }
-
-// Installs SIGINT/SIGTERM handlers for the run; restores the previous ones.
-class SignalScope {
- public:
-  explicit SignalScope(bool on) : on_(on) {
-    if (!on_) return;
-    g_signal.store(0);
-    struct sigaction sa;
-    std::memset(&sa, 0, sizeof(sa));
-    sa.sa_handler = OnStopSignal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int_);
-    sigaction(SIGTERM, &sa, &old_term_);
-  }
-  ~SignalScope() {
-    if (!on_) return;
-    sigaction(SIGINT, &old_int_, nullptr);
-    sigaction(SIGTERM, &old_term_, nullptr);
-  }
-
- private:
-  bool on_;
-  struct sigaction old_int_{};
-  struct sigaction old_term_{};
-};
-
 // Applies the real-time requests; undoes them at scope exit.
 class RealtimeScope {
  public:
@@ -164,19 +136,6 @@ class RealtimeScope {
   bool pinned_ = false, locked_ = false, fifo_ = false;
 };
 
-void SleepUntil(std::int64_t deadline_ns) noexcept {
-  timespec ts;
-  ts.tv_sec = deadline_ns / 1'000'000'000;
-  ts.tv_nsec = deadline_ns % 1'000'000'000;
-  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-    if (g_signal.load(std::memory_order_relaxed) != 0) return;
-  }
-}
-
-StopReason ReasonFor(IoStatus s) noexcept {
-  return s == IoStatus::kDisconnected ? StopReason::kDisconnected : StopReason::kDeviceError;
-}
-
 }  // namespace
 
 nlohmann::json LoopSummary::ToJson() const {
@@ -235,7 +194,6 @@ LoopSummary RealtimeLoop::Run() {
   const std::int64_t period_ns = static_cast<std::int64_t>(std::llround(1e9 / o.rate_hz));
   const std::uint64_t n_planned =
       static_cast<std::uint64_t>(std::llround(o.duration_s * o.rate_hz));
-  const std::int64_t watchdog_ns = static_cast<std::int64_t>(o.watchdog_s * 1e9);
 
   LoopSummary sum;
   sum.statistics = LoopStatistics(period_ns);
@@ -252,13 +210,8 @@ LoopSummary RealtimeLoop::Run() {
   SafetyMonitor monitor(safety);
   LoopCore core(device_, law_, o.enable_safety ? &monitor : nullptr);
   core.set_timestamps(true);
-
-  // Round-trip latency: host time at which command number c (1, 2, ...) was
-  // written, kept for the last 1024 commands.
-  constexpr std::uint32_t kEchoSlots = 1024;
-  std::vector<std::int64_t> write_time_ns(kEchoSlots, 0);
-  std::uint32_t commands_written = 0;
-  std::uint32_t last_echo = 0;
+  EchoLatency latency;
+  SequenceTracker sequence(SequenceTracker::MaxStepFor(o.watchdog_s, o.rate_hz));
 
   RealtimeScope rt(o.realtime, &sum.warnings);
   SignalScope signals(o.handle_signals);
@@ -266,28 +219,20 @@ LoopSummary RealtimeLoop::Run() {
 
   const std::int64_t t0 = MonotonicNs();
   const std::int64_t origin = o.time_origin_ns > 0 ? o.time_origin_ns : t0;
-  std::int64_t next = t0;
-  std::int64_t prev_start = 0;
-  std::int64_t last_fresh = t0;
-  std::uint64_t k = 0;  // deadline / report index
-  bool have_seq = false;
-  std::uint32_t seq0 = 0, prev_seq = 0;
-  std::uint32_t pending_flags = 0;
-  int protocol_streak = 0;
-  // More reports missing than the watchdog allows is a fault, not lost reports.
-  const double jump_limit = o.watchdog_s * o.rate_hz;
-  const std::uint32_t max_sequence_step =
-      jump_limit < 2.0 ? 2u : (jump_limit > 1e9 ? 1000000000u : static_cast<std::uint32_t>(jump_limit));
-  char sequence_fault[160] = "";
+  TickPacer pacer(o.clock, period_ns, n_planned);
+  pacer.Begin(t0);
+  StopRule stop(o.max_consecutive_protocol_errors,
+                static_cast<std::int64_t>(o.watchdog_s * 1e9), t0);
   StopReason reason = StopReason::kCompleted;
   char message[320] = "all deadlines done";
+  std::int64_t prev_start = 0;
+  std::uint32_t next_flags = 0;  // flags the pacer set for the coming tick
   TickRecord tr;
 
-  while (k < n_planned) {
-    if (g_signal.load(std::memory_order_relaxed) != 0) {
+  while (pacer.More()) {
+    if (const int sig = PendingStopSignal(); sig != 0) {
       reason = StopReason::kInterrupted;
-      std::snprintf(message, sizeof(message), "interrupted by signal %d",
-                    g_signal.load(std::memory_order_relaxed));
+      std::snprintf(message, sizeof(message), "interrupted by signal %d", sig);
       break;
     }
     if (stop_.load(std::memory_order_relaxed)) {
@@ -295,93 +240,44 @@ LoopSummary RealtimeLoop::Run() {
       std::snprintf(message, sizeof(message), "stop requested");
       break;
     }
-    std::int64_t start = 0;
-    if (o.clock == ClockSource::kHost) {
-      next += period_ns;
-      SleepUntil(next);
-      if (g_signal.load(std::memory_order_relaxed) != 0) continue;
-      start = MonotonicNs();
-      sum.statistics.AddWakeLate(start - next);
-    } else {
-      start = MonotonicNs();
-    }
+    // Pacing.
+    std::int64_t start = pacer.Wait(&sum.statistics);
+    if (PendingStopSignal() != 0) continue;
 
-    const IoStatus st = core.Tick(&tr);
-    const std::int64_t fresh_at = tr.read_done_ns;
+    // Read -> update -> write.
+    const IoStatus status = core.Tick(&tr);
+
+    // Bookkeeping: sequence tracking, latency, statistics.
+    const bool fresh = tr.read_status == IoStatus::kOk;
     if (o.clock == ClockSource::kDevice) start = tr.read_done_ns;
-
-    std::uint32_t flags = pending_flags | tr.filter_flags;
-    pending_flags = 0;
-    std::uint64_t tick_index = k;
-    if (tr.read_status == IoStatus::kOk) {
-      last_fresh = fresh_at;
-      const std::uint32_t seq = tr.sample.sequence;
-      if (!have_seq) {
-        have_seq = true;
-        seq0 = seq;
-      } else if (seq == prev_seq || seq - prev_seq > max_sequence_step) {
-        std::snprintf(sequence_fault, sizeof(sequence_fault),
-                      "device report sequence %s: %u after %u (at most %u reports may be "
-                      "lost); force set to zero",
-                      seq == prev_seq ? "repeated"
-                                      : (seq - prev_seq > 0x80000000u ? "went back" : "jumped"),
-                      seq, prev_seq, max_sequence_step);
-      } else if (o.clock == ClockSource::kDevice) {
-        const std::uint32_t gap = seq - prev_seq;  // unsigned: wraps correctly
-        if (gap > 1) {
-          sum.overruns += gap - 1;
-          flags |= kFlagSequenceGap;
-        }
+    std::uint32_t flags = next_flags | TickFlags(tr);
+    next_flags = 0;
+    std::uint64_t tick_index = pacer.deadline();
+    const char* sequence_fault = nullptr;
+    if (fresh) {
+      stop.NoteFresh(tr.read_done_ns);
+      const SequenceTracker::Step step = sequence.Observe(tr.sample.sequence);
+      if (step.fault) {
+        sequence_fault = sequence.message();
+      } else if (o.clock == ClockSource::kDevice && step.skipped > 0) {
+        sum.overruns += step.skipped;
+        flags |= kFlagSequenceGap;
       }
-      if (o.clock == ClockSource::kDevice) tick_index = seq - seq0;
-      prev_seq = seq;
-      // Echo latency: the device has now seen command `echo`.
-      const std::uint32_t echo = tr.sample.echoed_sequence;
-      if (echo != last_echo && echo != 0 && echo <= commands_written &&
-          commands_written - echo < kEchoSlots) {
-        sum.statistics.AddLatency(fresh_at - write_time_ns[echo % kEchoSlots]);
-      }
-      last_echo = echo;
-      if (tr.write_status == IoStatus::kOk) {
-        ++commands_written;
-        write_time_ns[commands_written % kEchoSlots] = tr.write_done_ns;
-      }
-    } else if (tr.read_status == IoStatus::kTimeout) {
-      ++sum.read_timeouts;
-      flags |= kFlagReadTimeout;
-    } else {
-      flags |= kFlagReadError;
-    }
-    if (tr.write_status != IoStatus::kOk && tr.write_status != IoStatus::kTimeout) {
-      flags |= kFlagWriteError;
-    }
-
-    // Statistics of a tick that read a sample.
-    if (tr.read_status == IoStatus::kOk) {
+      if (o.clock == ClockSource::kDevice) tick_index = step.index;
+      latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &sum.statistics);
+      if (tr.write_status == IoStatus::kOk) latency.OnWrite(tr.write_done_ns);
       if (prev_start != 0 && o.clock != ClockSource::kLockstep) {
         sum.statistics.AddPeriod(start - prev_start);
       }
       prev_start = start;
       sum.statistics.AddCompute(tr.write_done_ns - start);
+    } else if (tr.read_status == IoStatus::kTimeout) {
+      ++sum.read_timeouts;
     }
 
+    // The log record.
     if (log_ != nullptr || records_ != nullptr) {
-      LogRecord r;
-      r.host_time_ns = start - origin;
-      r.device_time_us = tr.sample.device_time_us;
-      r.tick = tick_index;
-      r.encoder_counts = tr.sample.encoder_counts;
-      r.x_hat_m = tr.sample.position_m;
-      r.velocity_m_s = tr.velocity_estimate_m_s;
-      r.force_law_N = tr.force_law_N;
-      r.force_command_N = tr.force_command_N;
-      r.measured_force_N = tr.sample.measured_force_N;
-      r.sequence = tr.sample.sequence;
-      r.echoed_sequence = tr.sample.echoed_sequence;
-      r.device_status = tr.sample.status_flags;
-      r.flags = flags;
-      const std::int64_t c = tr.write_done_ns - start;
-      r.compute_ns = static_cast<std::uint32_t>(c < 0 ? 0 : (c > 0xFFFFFFFFLL ? 0xFFFFFFFFLL : c));
+      LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, start);
       if (records_ != nullptr && records_->size() < records_->capacity()) {
         SealRecord(&r);
         records_->push_back(r);
@@ -389,80 +285,35 @@ LoopSummary RealtimeLoop::Run() {
       if (log_ != nullptr) log_->Push(r);
     }
     ++sum.ticks;
-    if (tr.read_status == IoStatus::kOk) {
+    if (fresh) {
       ++sum.samples;
       sum.last_force_command_N = tr.force_command_N;
     }
 
-    // Ways out.
-    if (sequence_fault[0] != '\0' || (log_ != nullptr && log_->disk_errors() != 0)) {
-      const bool log_failed = sequence_fault[0] == '\0';
-      reason = log_failed ? StopReason::kLogFailed : StopReason::kDeviceError;
-      if (log_failed) {
-        std::snprintf(message, sizeof(message),
-                      "log: a write failed (disk full or I/O error) by tick %llu; the log holds "
-                      "every tick it could write; force set to zero",
-                      (unsigned long long)tick_index);
-      } else {
-        std::snprintf(message, sizeof(message), "%s", sequence_fault);
-      }
-      k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
+    // The stop decision.
+    StopRule::Inputs in;
+    in.status = status;
+    in.tick = &tr;
+    in.sequence_fault = sequence_fault;
+    in.log_failed = log_ != nullptr && log_->disk_errors() != 0;
+    in.safety_tripped = monitor.tripped();
+    in.safety_sample_fault = monitor.sample_fault();
+    in.safety_message = monitor.trip_message();
+    in.tick_index = tick_index;
+    in.now_ns = MonotonicNs();
+    if (stop.Check(in, &reason)) {
+      std::snprintf(message, sizeof(message), "%s", stop.message());
+      pacer.Finish(tick_index);
       break;
     }
-    if (monitor.tripped()) {
-      reason = monitor.sample_fault() ? StopReason::kDeviceError : StopReason::kInstability;
-      std::snprintf(message, sizeof(message), "%s", monitor.trip_message());
-      k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
-      break;
-    }
-    const bool tolerated =
-        st == IoStatus::kProtocolError && tr.read_status == IoStatus::kProtocolError &&
-        ++protocol_streak <= o.max_consecutive_protocol_errors;
-    if (tr.read_status == IoStatus::kProtocolError) ++sum.protocol_errors;
-    if (tr.read_status == IoStatus::kOk) protocol_streak = 0;
-    if (st != IoStatus::kOk && st != IoStatus::kTimeout && !tolerated) {
-      reason = ReasonFor(st);
-      const bool on_read = tr.read_status != IoStatus::kOk;
-      std::snprintf(message, sizeof(message), "device %s on %s at tick %llu", ToString(st),
-                    on_read ? "read" : "write", (unsigned long long)tick_index);
-      k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
-      break;
-    }
-    const std::int64_t now = MonotonicNs();
-    if (now - last_fresh > watchdog_ns) {
-      reason = StopReason::kWatchdog;
-      std::snprintf(message, sizeof(message),
-                    "watchdog: no fresh device sample for %.1f ms (limit %.1f ms)",
-                    (now - last_fresh) * 1e-6, watchdog_ns * 1e-6);
-      k = (o.clock == ClockSource::kDevice) ? tick_index + 1 : k + 1;
-      break;
-    }
-
-    if (o.clock == ClockSource::kHost) {
-      ++k;
-      if (now >= next + period_ns) {
-        // Overran: skip the deadlines already past; they get no tick.
-        const std::int64_t missed = (now - next) / period_ns;
-        const std::uint64_t left = n_planned - k;
-        const std::uint64_t skip =
-            static_cast<std::uint64_t>(missed) < left ? static_cast<std::uint64_t>(missed) : left;
-        sum.overruns += skip;
-        ++sum.late_ticks;
-        next += static_cast<std::int64_t>(skip) * period_ns;
-        k += skip;
-        pending_flags |= kFlagLate;
-      }
-    } else if (o.clock == ClockSource::kDevice) {
-      if (tr.read_status == IoStatus::kOk) k = tick_index + 1;
-    } else {
-      ++k;
-    }
+    pacer.Advance(in.now_ns, fresh, tick_index, &sum.overruns, &sum.late_ticks, &next_flags);
   }
+  sum.protocol_errors = stop.protocol_errors();
 
   device_.SafeStop();
   sum.force_zeroed = true;
   sum.elapsed_s = (MonotonicNs() - t0) * 1e-9;
-  sum.deadlines_elapsed = k;
+  sum.deadlines_elapsed = pacer.deadline();
   sum.reason = reason;
   sum.message = message;
   sum.device_diagnostics = device_.Diagnostics();

@@ -1,6 +1,7 @@
 #include "hapticrig/transport/sim_device.h"
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -20,7 +21,21 @@ PlantParameters SimDevice::MakeParameters(const DeviceModel& model,
 }
 
 SimDevice::SimDevice(const DeviceModel& model, const SimDeviceOptions& options)
-    : model_(model), options_(options), plant_(MakeParameters(model, options), options.plant) {}
+    : model_(model), options_(options), plant_(MakeParameters(model, options), options.plant) {
+  // FNV-1a (64 bit) of the simulated plant's parameters (not names, uncertainties, provenance).
+  const nlohmann::json plant = {{"m_kg", model_.m_kg},       {"b_Ns_per_m", model_.b_Ns_per_m},
+                                {"c_N", model_.c_N},         {"delta_m", model_.delta_m},
+                                {"T_s", model_.T_s},         {"td_s", model_.td_s},
+                                {"max_force_N", model_.max_force_N}};
+  std::uint64_t h = 1469598103934665603ULL;
+  for (const unsigned char c : plant.dump()) {
+    h ^= c;
+    h *= 1099511628211ULL;
+  }
+  char buf[24];
+  std::snprintf(buf, sizeof(buf), "SIM-%016llx", static_cast<unsigned long long>(h));
+  serial_ = buf;
+}
 
 DeviceInfo SimDevice::Info() const {
   DeviceInfo info;
@@ -28,6 +43,8 @@ DeviceInfo SimDevice::Info() const {
                                   : options_.uri;
   info.kind = "sim";
   info.name = "simulated " + (model_.description.empty() ? model_.name : model_.description);
+  info.serial = serial_;
+  info.firmware_version = "hapticrig-sim 1";
   info.counts_per_m = model_.delta_m > 0.0 ? 1.0 / model_.delta_m : 0.0;
   info.max_force_N = model_.max_force_N;
   info.period_s = model_.T_s;

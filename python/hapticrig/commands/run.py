@@ -1,21 +1,32 @@
-"""``hapticrig run``: render the spring-damper on a device with the real-time loop."""
+"""``hapticrig run``: render a control law on a device with the real-time loop."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from typing import Any
 
-from ..runner import LoopSettings, run_spring_damper
+from ..envelope import GainsOutsideEnvelope, check_gains, load_envelope
+from ..experiments.laws import LawSpec
+from ..loop import ForcePulse, LoopOptions, RealtimeOptions, run_law
 
 __all__ = ["register"]
 
 EPILOG = """examples:
   hapticrig run --K 500 --B 0.5 --f0 100 --n 2 --duration 10 --log run.hrlog
+  hapticrig run --law wall --K 800 --B 0.5 --f0 100 --n 2 --wall-position 0.001 \\
+      --device 'sim://phantom?F_ext=0.5' --duration 2 --log wall.hrlog
+  hapticrig run --law lti:law.json --device hid://1209:4852 --duration 5 --log lti.hrlog
   hapticrig run --device 'sim://phantom?x0=0.002' --K 800 --B 0.5 --f0 100 --n 2 \\
       --duration 5 --log run.hrlog --gains gains.json
   hapticrig run --device hid://1209:4852 --clock device --K 300 --B 0.2 --f0 50 --n 1 \\
       --duration 30 --log rig.hrlog --fifo 80 --mlock --cpu 1
+
+laws (--law): spring-damper F = -[K + B H(z)^n D(z)] x_hat (paper Eq. 15);
+wall: the same on penetration past --wall-position only, never pulling;
+lti:FILE: F = -Q(z) x_hat with Q = num/den in powers of z^-1 from a JSON or
+TOML file holding num = [...] and den = [...] (no K, B, f0, n).
 
 exit status: 0 completed, 1 stopped by a safety interlock, the device or the
 watchdog, 2 bad arguments or gains refused by the envelope, 130 interrupted.
@@ -25,17 +36,29 @@ watchdog, 2 bad arguments or gains refused by the envelope, 130 interrupted.
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
-        help="render a spring-damper on a device with the real-time loop and log every tick",
-        description="Render F = -[K + B H(z)^n D(z)] x_hat (paper Eq. 15) on a device "
-        "with the paced real-time loop, log every tick, print loop statistics.",
+        help="render a control law on a device with the real-time loop and log every tick",
+        description="Render a control law (spring-damper, wall or LTI) on a device with the "
+        "real-time loop and its safety monitor, log every tick, print loop statistics.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--device", default="sim://phantom", help="device URI (default sim://phantom)")
-    p.add_argument("--K", type=float, required=True, help="virtual stiffness [N/m]")
-    p.add_argument("--B", type=float, default=0.0, help="virtual damping [Ns/m] (default 0)")
-    p.add_argument("--f0", type=float, default=100.0, help="low-pass cut-off [Hz] (default 100)")
-    p.add_argument("--n", type=int, default=1, help="number of low-pass filters (default 1)")
+    p.add_argument(
+        "--law",
+        default="spring-damper",
+        help="spring-damper, wall, wall:POSITION_M or lti:FILE (default spring-damper)",
+    )
+    g = p.add_argument_group("spring-damper and wall parameters")
+    g.add_argument("--K", type=float, default=None, help="virtual stiffness [N/m] (required)")
+    g.add_argument("--B", type=float, default=0.0, help="virtual damping [Ns/m] (default 0)")
+    g.add_argument("--f0", type=float, default=100.0, help="low-pass cut-off [Hz] (default 100)")
+    g.add_argument("--n", type=int, default=1, help="number of low-pass filters (default 1)")
+    g.add_argument(
+        "--wall-position",
+        type=float,
+        default=None,
+        help="wall position [m] (wall only; default 0, or the POSITION_M of wall:POSITION_M)",
+    )
     p.add_argument("--duration", type=float, default=10.0, help="run length [s] (default 10)")
     p.add_argument("--log", default=None, help="log file to write (every tick)")
     p.add_argument(
@@ -47,31 +70,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--clock",
         choices=("host", "device", "lockstep"),
-        default="host",
-        help="pacing: host deadlines, device reports, or unpaced (default host); a sim:// "
-        "device makes its reports as fast as they are read, so 'device' runs it unpaced",
+        default=None,
+        help="pacing: host deadlines, device reports, or unpaced (default: the device's own, "
+        "lockstep on sim://, host on a rig)",
+    )
+    e = p.add_argument_group("excitation")
+    e.add_argument(
+        "--impulse",
+        type=float,
+        default=0.0,
+        help="force impulse at the start [N s], an open-loop pulse within the force limit "
+        "(default 0: none)",
     )
     p.add_argument("--gains", default=None, help="safe-gains envelope file (gains.json)")
     p.add_argument("--unsafe", action="store_true", help="run even outside the envelope")
-    g = p.add_argument_group("safety")
-    g.add_argument(
+    s = p.add_argument_group("safety")
+    s.add_argument(
         "--max-force",
         type=float,
         default=0.0,
         help="force saturation [N] (default 0: the device's limit)",
     )
-    g.add_argument(
+    s.add_argument(
         "--velocity-limit",
         type=float,
         default=1.0,
         help="brake above this speed [m/s] (default 1; 0 disables)",
     )
-    g.add_argument(
+    s.add_argument(
         "--no-instability-detector",
         action="store_true",
         help="do not stop on a growing oscillation",
     )
-    g.add_argument(
+    s.add_argument(
         "--watchdog",
         type=float,
         default=0.1,
@@ -85,45 +116,133 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def _run(args: argparse.Namespace) -> int:
-    settings = LoopSettings(
-        watchdog_s=args.watchdog,
-        max_force_N=args.max_force,
-        velocity_limit_m_s=args.velocity_limit,
-        instability_detector=not args.no_instability_detector,
-        fifo_priority=args.fifo,
-        lock_memory=args.mlock,
-        cpu=args.cpu,
-    )
-    result = run_spring_damper(
-        args.device,
-        args.K,
-        args.B,
-        args.f0,
-        args.n,
-        duration_s=args.duration,
-        log_path=args.log,
+def law_from_args(args: argparse.Namespace) -> LawSpec:
+    """The law named by ``--law`` with the gain flags applied.
+
+    Raises
+    ------
+    ValueError
+        An unknown law, gains given to an LTI law, or no ``--K`` for a
+        spring-damper or wall (the message names the flag).
+    """
+    spec = LawSpec.parse(args.law)
+    if not spec.has_gains:
+        if args.K is not None or args.B != 0.0 or args.wall_position is not None:
+            raise ValueError(
+                f"--law {args.law}: an LTI law takes its Q(z) from the file (num, den); "
+                "drop --K/--B/--wall-position"
+            )
+        return spec
+    if args.K is None:
+        raise ValueError(f"--law {spec.kind} needs --K (virtual stiffness [N/m])")
+    if args.wall_position is not None and spec.kind != "wall":
+        raise ValueError("--wall-position is a wall's parameter; add --law wall")
+    spec = spec.with_gains(K=args.K, B=args.B, f0=args.f0, n=args.n)
+    if spec.kind == "wall" and args.wall_position is not None:
+        spec = LawSpec(
+            "wall", spec.K, spec.B, spec.f0, spec.n, wall_position=float(args.wall_position)
+        )
+    return spec
+
+
+def options_from_args(args: argparse.Namespace) -> LoopOptions:
+    """The loop options of the command line."""
+    opts = LoopOptions(
         rate_hz=args.rate,
+        duration_s=args.duration,
         clock=args.clock,
-        gains=args.gains,
-        unsafe=args.unsafe,
-        settings=settings,
+        watchdog_s=args.watchdog,
+        realtime=RealtimeOptions(fifo_priority=args.fifo, lock_memory=args.mlock, cpu=args.cpu),
     )
-    if args.json:
-        print(json.dumps(result.summary, indent=2))
-    else:
-        print(result.report, end="")
-        if result.log_path is not None:
-            w = result.summary["log"]
+    opts.safety.max_force_N = args.max_force
+    opts.safety.velocity_limit_m_s = args.velocity_limit
+    opts.safety.instability.enabled = not args.no_instability_detector
+    return opts
+
+
+def envelope_guard(gains: str | None, spec: LawSpec, *, unsafe: bool) -> Any:
+    """The ``before_run`` check of ``--gains``: refuse gains outside the envelope.
+
+    The envelope binds to the device's serial (when it names one) and to the
+    model file it was built from; the gains must lie in one of its regions.
+    """
+    envelope = None if gains is None else load_envelope(gains)
+
+    def before_run(description: dict[str, Any]) -> dict[str, Any]:
+        header: dict[str, Any] = {"envelope": None}
+        if envelope is None:
+            return header
+        if not spec.has_gains:
+            violations = [
+                "the envelope bounds spring-damper gains (K, B, f0, n); an LTI law has none, "
+                "so it cannot be checked"
+            ]
+            check: dict[str, Any] = {"inside": False, "violations": violations}
+        else:
+            result = check_gains(
+                envelope,
+                spec.K,
+                spec.B,
+                float(spec.f0 or 0.0),
+                spec.n,
+                device_serial=description.get("serial"),
+            )
+            check = result.to_dict()
+        header["envelope"] = {
+            "file": envelope["_path"],
+            "model_hash": envelope["model_hash"],
+            "unsafe": unsafe,
+            **check,
+        }
+        if not check["inside"]:
+            text = "; ".join(check["violations"])
+            if not unsafe:
+                raise GainsOutsideEnvelope(
+                    f"gains refused by {envelope['_path']}: {text} (pass --unsafe to run anyway)"
+                )
             print(
-                f"log: {result.log_path}: {w['records_written']} records, ring dropped "
+                f"hapticrig: warning: --unsafe: running outside the envelope: {text}",
+                file=sys.stderr,
+            )
+        return header
+
+    return before_run
+
+
+def _run(args: argparse.Namespace) -> int:
+    spec = law_from_args(args)
+    opts = options_from_args(args)
+    excitation = ForcePulse.from_impulse(args.impulse) if args.impulse != 0.0 else None
+    run = run_law(
+        args.device,
+        spec.build,
+        opts,
+        excitation=excitation,
+        log_path=args.log,
+        log_header={"command": "hapticrig run", "law_spec": spec.describe()},
+        before_run=envelope_guard(args.gains, spec, unsafe=args.unsafe),
+        keep_records=False,
+    )
+    summary = run.summary
+    if args.json:
+        out = summary.to_dict()
+        out.update(device=run.device, law=run.header["law"], log=run.log)
+        out["log_path"] = None if run.log_path is None else str(run.log_path)
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"law: {spec.describe()} on {run.device['uri']} ({run.device['name']})")
+        print(summary.report(), end="")
+        if run.log_path is not None and run.log is not None:
+            w = run.log
+            print(
+                f"log: {run.log_path}: {w['records_written']} records, ring dropped "
                 f"{w['ring_dropped']}, lost to disk errors {w['disk_lost_records']}"
                 + (f" ({w['last_disk_error']})" if w["last_disk_error"] else "")
             )
-    if result.reason == "interrupted":
+    if summary.reason == "interrupted":
         print("hapticrig run: interrupted; force zeroed, log closed", file=sys.stderr)
         return 130
-    if result.reason not in ("completed", "stop requested"):
-        print(f"hapticrig run: stopped: {result.message}", file=sys.stderr)
+    if summary.reason not in ("completed", "stop requested"):
+        print(f"hapticrig run: stopped: {summary.message}", file=sys.stderr)
         return 1
     return 0

@@ -2,6 +2,10 @@
 /// @file
 /// The paced loop around LoopCore::Tick (read -> law -> safety -> write).
 ///
+/// Its body reads like ros2_control's: pacing, read -> update -> write, then
+/// bookkeeping (sequence tracking, echo latency, statistics, the log record)
+/// and the stop decision, each a named part of loop_parts.h.
+///
 /// Clocks (ClockSource):
 ///  - kHost: deadlines t_k = t_0 + k T on CLOCK_MONOTONIC, slept to with
 ///    clock_nanosleep(TIMER_ABSTIME) (next += T, never a relative sleep). A tick
@@ -41,26 +45,16 @@
 #include "hapticrig/device/device.h"
 #include "hapticrig/logging/log_writer.h"
 #include "hapticrig/loop/loop_core.h"
+#include "hapticrig/loop/loop_parts.h"
 #include "hapticrig/loop/loop_statistics.h"
 #include "hapticrig/safety/safety_monitor.h"
 
 namespace hapticrig {
 
-enum class ClockSource : std::uint8_t { kHost, kDevice, kLockstep };
 const char* ToString(ClockSource clock) noexcept;
 /// "host", "device" or "lockstep"; throws std::invalid_argument otherwise.
 ClockSource ParseClockSource(const std::string& name);
 
-enum class StopReason : std::uint8_t {
-  kCompleted,     ///< all N deadlines/reports done
-  kInterrupted,   ///< SIGINT / SIGTERM
-  kStopRequested, ///< RequestStop() from another thread
-  kInstability,   ///< the instability detector tripped
-  kDisconnected,  ///< the device went away
-  kDeviceError,   ///< protocol error, fault, refused or invalid command
-  kWatchdog,      ///< no fresh sample for watchdog_s
-  kLogFailed,     ///< the log writer could not write (disk full, I/O error)
-};
 const char* ToString(StopReason reason) noexcept;
 
 struct RealtimeOptions {

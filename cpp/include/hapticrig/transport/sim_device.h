@@ -9,6 +9,13 @@
 /// (ZOH) until the next Write and applied t_d later; an inactive device holds
 /// zero force. Read returns counts = floor(x/Δ + κ) and x̂ = Δ counts
 /// (x itself when Δ = 0), device_time_us = round(t · 1e6), sequence = reads.
+///
+/// It presents itself as a rig does (Info()): a name, a serial and a
+/// firmware version, not its true model. The serial is "SIM-" and 16 hex
+/// digits of the FNV-1a hash of the simulated plant's model (after URI
+/// overrides), so the same plant always has the same serial and a changed
+/// plant (another m, b, c, Δ, T, t_d or force limit) is another device; who
+/// touches it and its initial state do not change it.
 #include <memory>
 #include <string>
 #include <vector>
@@ -64,6 +71,7 @@ class SimDevice final : public Device {
   bool fresh_ = true;  // next Read returns the current sample without advancing
   std::uint32_t reads_ = 0;
   std::uint32_t writes_ = 0;
+  std::string serial_;
 };
 
 /// Query keys accepted by sim:// URIs, in the order listed in error messages.

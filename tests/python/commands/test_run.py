@@ -1,6 +1,7 @@
-"""``hapticrig run`` end to end on the simulated device: a 10 s paced run logs
+"""``hapticrig run`` end to end on the simulated device: a 10 s host-paced run logs
 every tick, the envelope refuses gains past the stability limit, --unsafe lets the
-instability detector stop the run with force zero, and Ctrl-C closes the log."""
+instability detector stop the run with force zero, Ctrl-C closes the log, and the
+wall and an LTI law run on the same loop with the same log and safety monitor."""
 
 from __future__ import annotations
 
@@ -17,10 +18,9 @@ import pytest
 
 from hapticrig.analysis import uncoupled_k_max
 from hapticrig.cli import main
-from hapticrig.envelope import GainsOutsideEnvelope, build_envelope, save_envelope
+from hapticrig.envelope import build_envelope, save_envelope
 from hapticrig.logfile import info, load
 from hapticrig.model import load_model
-from hapticrig.runner import run_spring_damper
 
 GAINS = {"B": 0.5, "f0": 100.0, "n": 2}
 
@@ -67,6 +67,8 @@ def test_ten_second_1khz_run_logs_every_tick_and_prints_statistics(
         "10",
         "--rate",
         "1000",
+        "--clock",
+        "host",
         "--log",
         str(log),
     ]
@@ -115,8 +117,6 @@ def test_gains_past_the_stability_limit_are_refused_naming_the_limit(
     )
     assert "(pass --unsafe to run anyway)" in err
     assert not log.exists()  # refused before the first tick
-    with pytest.raises(GainsOutsideEnvelope):
-        run_spring_damper(f"sim://{model_path}", 1.3 * k_max, 0.5, 100.0, 2, gains=env_path)
 
 
 def test_unsafe_run_past_the_limit_is_stopped_by_the_instability_detector(
@@ -176,6 +176,8 @@ def test_sigint_zeroes_force_and_closes_the_log(tmp_path: Path) -> None:
             "300",
             "--duration",
             "30",
+            "--clock",
+            "host",
             "--log",
             str(log),
         ],
@@ -205,3 +207,58 @@ def test_rate_that_does_not_match_the_simulation_is_refused(
     err = capsys.readouterr().err
     assert "rate 2000 Hz does not match the simulated device's period T = 0.001 s" in err
     assert "sim://phantom?T=0.0005" in err
+
+
+def test_lockstep_is_the_simulators_own_clock(tmp_path: Path) -> None:
+    log = tmp_path / "lockstep.hrlog"
+    argv = ["run", "--device", "sim://phantom?x0=0.002", "--K", "500", "--duration", "10"]
+    assert main([*argv, "--log", str(log)]) == 0
+    lf = load(log)
+    assert lf.header["loop"]["clock"] == "lockstep" and lf.records.size == 10_000
+    assert lf.summary["elapsed_s"] < 10.0  # unpaced: faster than real time
+
+
+def test_wall_runs_logged_with_the_safety_monitor(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A 0.5 N push into a wall at 1 mm with K = 500 N/m: at rest 1 mm past it."""
+    log = tmp_path / "wall.hrlog"
+    argv = ["run", "--law", "wall", "--K", "500", "--B", "2", "--f0", "50", "--n", "1"]
+    argv += ["--wall-position", "0.001", "--device", "sim://phantom?c=0&delta=0&F_ext=0.5"]
+    argv += ["--duration", "3", "--max-force", "4", "--log", str(log)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "law: wall K=500 N/m B=2 Ns/m f0=50 Hz n=1 wall at 0.001 m on sim://phantom" in out
+    lf = load(log)
+    assert lf.header["law"]["name"] == "wall" and lf.header["law"]["wall_position_m"] == 0.001
+    assert lf.header["loop"]["safety"]["enabled"] is True
+    assert lf.header["loop"]["safety"]["max_force_N"] == 4.0
+    assert lf.records["x_hat_m"][-1] == pytest.approx(0.001 + 0.5 / 500, rel=1e-3)
+
+
+def test_lti_law_from_a_file_runs_logged(tmp_path: Path) -> None:
+    """Q(z) = 400 (1 - 0.5 z^-1) / (1 - 0.5 z^-1) is the spring K = 400 N/m."""
+    law = tmp_path / "law.json"
+    law.write_text(json.dumps({"num": [400.0, -200.0], "den": [1.0, -0.5]}))
+    log = tmp_path / "lti.hrlog"
+    argv = ["run", "--law", f"lti:{law}", "--device", "sim://phantom?b=2&c=0&delta=0&F_ext=0.4"]
+    assert main([*argv, "--duration", "3", "--log", str(log)]) == 0
+    lf = load(log)
+    assert lf.header["law"]["name"] == "lti"
+    assert lf.header["law"]["sections"] == [{"num": [400.0, -200.0], "den": [1.0, -0.5]}]
+    assert lf.records["x_hat_m"][-1] == pytest.approx(0.4 / 400, rel=1e-3)
+
+
+def test_law_flags_that_do_not_fit_the_law_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    law = tmp_path / "law.json"
+    law.write_text(json.dumps({"num": [400.0], "den": [1.0]}))
+    assert main(["run", "--law", f"lti:{law}", "--K", "5"]) == 2
+    assert "an LTI law takes its Q(z) from the file (num, den); drop --K" in capsys.readouterr().err
+    assert main(["run", "--law", "wall"]) == 2
+    assert "--law wall needs --K (virtual stiffness [N/m])" in capsys.readouterr().err
+    assert main(["run", "--K", "5", "--wall-position", "0.01"]) == 2
+    assert "--wall-position is a wall's parameter; add --law wall" in capsys.readouterr().err
+    assert main(["run", "--law", "spring", "--K", "5"]) == 2
+    assert "law 'spring' is not understood; use spring-damper, wall" in capsys.readouterr().err

@@ -1,0 +1,256 @@
+"""Run any control law on any device with the real-time loop.
+
+The published API (stable; engineers of issue 12 code against it)::
+
+    import hapticrig as hr
+    from hapticrig.loop import (LoopOptions, SafetyOptions, InstabilityOptions,
+                                RealtimeOptions, ForcePulse, LoopSummary, LoopRun, run_law)
+
+    opts = LoopOptions(rate_hz=None, duration_s=2.0, clock=None)
+    #   rate_hz None: the device's report rate (a sim device runs only at its 1/T);
+    #   clock None: the device's natural clock (sim://: "lockstep"; a rig: "host");
+    #   keyword-only: watchdog_s=0.1, enable_safety=True, safety=None, realtime=None,
+    #   flush_interval_s=0.01, max_consecutive_protocol_errors=3, handle_signals=True.
+    opts.safety.max_force_N = 0.0               # SafetyOptions; 0 = the device's limit
+    opts.safety.velocity_limit_m_s = 1.0        # 0 = no brake; brake_damping_Ns_per_m = 5.0
+    opts.safety.instability.enabled = True      # InstabilityOptions: window_s, growth_ratio, ...
+    opts.realtime = RealtimeOptions(fifo_priority=0, lock_memory=False, cpu=-1)
+    opts.to_dict()                              # what the log header's "loop" records
+
+    law = hr.SpringDamperLaw(K=500.0, B=2.0, f0=50.0, n=2, k=0, T=0.001)
+    #   or hr.VirtualWall(...), hr.LtiLaw.from_tf(num, den), or a Python subclass of
+    #   hr.ControlLaw (refused on a paced clock when its update cannot keep time).
+    #   A law with a period T must match the loop's 1/rate_hz. Or give a factory
+    #   law=lambda period_s: hr.SpringDamperLaw(..., T=period_s), called once the device
+    #   is open and the loop's period is known.
+    exc = ForcePulse(amplitude_N=2.0, duration_s=0.005, start_s=0.0)   # a stated pulse
+    exc = ForcePulse.from_impulse(impulse_Ns=0.01, start_s=0.0)        # the Section VI impulse,
+    #   F_p = J / (M T) over M = ceil(|J| / (F_max T)) samples; None = no excitation.
+
+    run = run_law(device, law, opts, excitation=exc, log_path=None, log_header=None,
+                  before_run=None, keep_records=True)
+    #   device: a URI str, any object with a ``uri: str`` attribute (a "#..." fragment is
+    #   the host's note and is not passed to the device), or an opened hapticrig Device
+    #   (left open for the caller). before_run(description: dict) -> dict | None may
+    #   raise to refuse the run (the envelope check); its dict goes into the log header.
+    run.summary     # LoopSummary: reason, message, usable, completed, ticks, samples,
+                    # overruns, late_ticks, read_timeouts, protocol_errors, saturated_ticks,
+                    # brake_ticks, elapsed_s, force_zeroed, statistics (dict), report(), to_dict()
+    run.records     # numpy structured array, dtype == hapticrig.logfile.load(p).records.dtype
+                    # (hapticrig.loop.RECORD_DTYPE); None when keep_records=False
+    run.device      # description dict: uri, kind, name, serial, firmware_version,
+                    # counts_per_m, max_force_N, period_s (a sim device: serial "SIM-<hash of
+                    # its plant>", never its model)
+    run.header      # the log header written (device, law, excitation, loop, time_origin, ...)
+    run.excitation  # header["excitation"]: kind, pulse_force_N, pulse_ticks, pulse_start_tick,
+                    # impulse_Ns
+    run.log_path    # Path or None
+    run.period_s    # the loop period [s]; run.t_s: record time axis tick * period_s [s]
+
+The loop itself is C++ (``cpp/include/hapticrig/loop/realtime_loop.h``): read ->
+law -> safety monitor -> write on absolute deadlines (``"host"``), on the device's
+reports (``"device"``) or unpaced (``"lockstep"``, the simulator), every tick
+logged through a lock-free ring to a crash-safe file (:mod:`hapticrig.logfile`).
+The same law object, safety monitor, excitation and log format run on every
+device; nothing here branches on the URI's scheme.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._core import (
+    ControlLaw,
+    Device,
+    ForcePulse,
+    InstabilityOptions,
+    LoopOptions,
+    LoopSummary,
+    RealtimeOptions,
+    SafetyOptions,
+)
+from .model import calibration_dir
+
+__all__ = [
+    "RECORD_DTYPE",
+    "ForcePulse",
+    "InstabilityOptions",
+    "LoopOptions",
+    "LoopRun",
+    "LoopSummary",
+    "RealtimeOptions",
+    "SafetyOptions",
+    "run_law",
+]
+
+#: The numpy dtype of one loop record (the log file's record layout).
+RECORD_DTYPE: np.dtype = _core.LOG_RECORD_DTYPE
+
+#: Log flags that mean "this tick read no fresh sample" (read timeout, read error).
+NO_SAMPLE_FLAGS = 0b11
+
+
+@dataclass(frozen=True)
+class LoopRun:
+    """What one run of the loop did.
+
+    Attributes
+    ----------
+    summary : LoopSummary
+        Why and how the run ended (reason, message, counters, statistics).
+    records : numpy.ndarray or None
+        Every tick's record, the log file's dtype (:data:`RECORD_DTYPE`).
+    device : dict
+        The device's description (uri, kind, name, serial, firmware_version,
+        counts_per_m [counts/m], max_force_N [N], period_s [s]).
+    header : dict
+        The log header of the run (also when no log was written).
+    log_path : Path or None
+        The log file written.
+    log : dict or None
+        The log writer's counters.
+    """
+
+    summary: LoopSummary
+    records: np.ndarray | None
+    device: dict[str, Any]
+    header: dict[str, Any] = field(repr=False)
+    log_path: Path | None = None
+    log: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def period_s(self) -> float:
+        """The loop period T [s]."""
+        return float(self.header["law"]["T_s"])
+
+    @property
+    def excitation(self) -> dict[str, Any]:
+        """The excitation as run: kind, pulse_force_N [N], pulse_ticks, pulse_start_tick,
+        impulse_Ns [N s]."""
+        return dict(self.header["excitation"])
+
+    @property
+    def t_s(self) -> np.ndarray:
+        """Time of each record, ``tick * period_s`` [s]."""
+        if self.records is None:
+            raise ValueError("this run kept no records (keep_records=False); read its log")
+        return self.records["tick"].astype(np.float64) * self.period_s
+
+    @property
+    def fresh(self) -> np.ndarray:
+        """Mask of the records that read a fresh sample."""
+        if self.records is None:
+            raise ValueError("this run kept no records (keep_records=False); read its log")
+        return (self.records["flags"] & NO_SAMPLE_FLAGS) == 0
+
+
+def _device_argument(device: object) -> str | Device:
+    if isinstance(device, (str, Device)):
+        text = device
+    elif isinstance(getattr(device, "uri", None), str):
+        text = device.uri  # type: ignore[attr-defined]
+    elif isinstance(device, os.PathLike):
+        text = os.fspath(device)
+    else:
+        raise TypeError(
+            f"device must be a URI string, an object with a 'uri' attribute or an opened "
+            f"hapticrig Device, got {type(device).__name__}"
+        )
+    if isinstance(text, str):
+        if not text:
+            raise ValueError("device URI is empty; give e.g. 'sim://phantom' or 'hid://VID:PID'")
+        text = text.split("#", 1)[0]  # the fragment is the host's (#model=...), not the device's
+    return text
+
+
+def run_law(
+    device: object,
+    law: ControlLaw | Callable[[float], ControlLaw],
+    options: LoopOptions | None = None,
+    *,
+    excitation: ForcePulse | None = None,
+    log_path: str | os.PathLike[str] | None = None,
+    log_header: dict[str, Any] | None = None,
+    before_run: Callable[[dict[str, Any]], dict[str, Any] | None] | None = None,
+    keep_records: bool = True,
+) -> LoopRun:
+    """Run ``law`` on ``device`` with the real-time loop.
+
+    Parameters
+    ----------
+    device : str, object with ``uri``, or Device
+        A URI (``sim://phantom``, ``hid://VID:PID/SERIAL``, ...), an object
+        with a ``uri`` attribute (a ``#`` fragment is dropped), or an opened
+        Device, which is left configured for the caller to shut down.
+    law : ControlLaw or callable
+        Any law, or a factory ``law(period_s) -> ControlLaw`` called with the
+        loop period T [s] once the device is open. A law:
+        :class:`~hapticrig.control.SpringDamperLaw`,
+        :class:`~hapticrig.control.VirtualWall`, :class:`~hapticrig.control.LtiLaw`
+        or a Python subclass of :class:`~hapticrig.control.ControlLaw`. It is
+        reset before the first tick. A law with a period T [s] must match the
+        loop's ``1 / rate_hz``.
+    options : LoopOptions, optional
+        Rate [Hz], duration [s], clock, watchdog [s], safety and real-time
+        options; default ``LoopOptions()`` (10 s at the device's rate on its
+        natural clock).
+    excitation : ForcePulse, optional
+        An open-loop force pulse in place of the law's force (the law still
+        runs); None for none.
+    log_path : path-like, optional
+        Log file to write (every tick, :mod:`hapticrig.logfile`).
+    log_header : dict, optional
+        Extra members for the log header.
+    before_run : callable, optional
+        ``before_run(description) -> dict | None``, called with the opened
+        device's description before the first tick; raise to refuse the run.
+        Its dict is merged into the log header.
+    keep_records : bool
+        Return every tick's record as a numpy array (96 bytes a tick).
+
+    Returns
+    -------
+    LoopRun
+
+    Raises
+    ------
+    ValueError
+        Bad options, a rate the simulated device cannot run, a law whose
+        period is not the loop's, a Python law too slow for a paced clock, a
+        pulse above the force limit, or a bad URI (the message names the value).
+    TypeError
+        ``device`` or ``law`` of the wrong type.
+    """
+    opts = LoopOptions() if options is None else options
+    if not isinstance(law, ControlLaw) and not callable(law):
+        raise TypeError(
+            f"law must be a hapticrig ControlLaw (SpringDamperLaw, VirtualWall, LtiLaw or a "
+            f"subclass of ControlLaw) or a callable period_s -> ControlLaw, "
+            f"got {type(law).__name__}"
+        )
+    out = _core.run_law(
+        _device_argument(device),
+        law,
+        opts,
+        excitation=excitation,
+        log_path=None if log_path is None else os.fspath(log_path),
+        log_header=log_header,
+        before_run=before_run,
+        keep_records=keep_records,
+        calibration_dir=str(calibration_dir()),
+    )
+    return LoopRun(
+        summary=out["summary"],
+        records=out["records"],
+        device=out["device"],
+        header=out["header"],
+        log_path=None if out["log_path"] is None else Path(out["log_path"]),
+        log=out["log"],
+    )
