@@ -247,6 +247,8 @@ def _law(setting: Setting) -> LawSpec | None:
 
 # -- stability --------------------------------------------------------------------------
 def _run_stability(spec, s: Setting, o, on_trial, keep_record) -> StabilityRampResult:
+    if s.K is not None:
+        raise ValueError("the stability ramp searches K_max: drop the fixed K (--K)")
     return measure_uncoupled_k_max(spec, s.B, s.f0, s.n, o, on_trial=on_trial, law=_law(s))
 
 
@@ -361,6 +363,7 @@ class MaliciousExperimentOptions(NamedTuple):
 
 
 def _run_malicious(spec: DeviceSpec, s: Setting, o, on_trial, keep_record):
+    spec = DeviceSpec.parse(spec)
     if o.user not in ("primed", "human"):
         raise ValueError(f"malicious-touch user must be 'primed' or 'human', got {o.user!r}")
     if not spec.simulated:
@@ -431,6 +434,7 @@ def _row_impulses(r: ImpulseRunResult) -> dict[str, Any]:
 
 
 def _run_plain(spec, s: Setting, o: RunOptions, on_trial, keep_record) -> RunResult:
+    spec = DeviceSpec.parse(spec)
     law = s.law if s.law.kind == "lti" else s.law.with_gains(s.K or 0.0, s.B, s.f0, s.n)
     rec = run_trial(spec, law.build(float(spec.model().T)), duration_s=o.duration_s)
     peak_x = float(abs(rec.x_hat).max()) if rec.x_hat.size else math.nan

@@ -64,6 +64,13 @@ class StabilityRampOptions(NamedTuple):
     excitation : str
         How the impulse is given: ``"force-pulse"`` (default, every device)
         or ``"initial-velocity"`` (the simulated device starts at v0).
+    brake_factor : float
+        The loop's velocity brake (a safety interlock, on by default at
+        1 m/s) is raised to at least ``brake_factor`` v0 [m/s] (default 3):
+        the boundary mode the impulse excites moves at about v0, and a brake
+        that damps it would move the measured boundary (by +0.75 % at B = 0
+        on the Phantom with v0 = 1 m/s); the loop's instability detector
+        still stops a run-away. 0 keeps the loop's setting.
     rel_tol : float
         Bisection stops when the bracket is narrower than ``rel_tol`` times
         its lower end (default 1e-3, i.e. K_max to +-0.05 %).
@@ -92,6 +99,7 @@ class StabilityRampOptions(NamedTuple):
 
     impulse_velocity_m_s: float = 1.0
     excitation: str = "force-pulse"
+    brake_factor: float = 3.0
     rel_tol: float = 1e-3
     ramp_factor: float = 1.05
     start_fraction: float = 0.97
@@ -251,7 +259,15 @@ def measure_uncoupled_k_max(
                 f"(bracket so far: {_bracket(trials)}); raise max_trials or rel_tol"
             )
         rec = run_spring_damper(
-            device, K=K, B=B, f0=f0, n=n, duration_s=duration, excitation=excitation, law=law
+            device,
+            K=K,
+            B=B,
+            f0=f0,
+            n=n,
+            duration_s=duration,
+            excitation=excitation,
+            law=law,
+            brake_above_m_s=o.brake_factor * v0,
         )
         simulated += duration
         g = detect_envelope_growth(

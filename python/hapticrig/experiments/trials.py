@@ -231,6 +231,7 @@ def run_trial(
     excitation: Excitation = None,
     scene: Mapping[str, float] | None = None,
     header: Mapping[str, Any] | None = None,
+    brake_above_m_s: float = 0.0,
 ) -> Record:
     """Run ``law`` on ``device`` for ``duration_s`` after ``excitation``.
 
@@ -248,6 +249,11 @@ def run_trial(
         Simulated-device keys of a scripted user (sim:// only).
     header : mapping, optional
         Extra log-header items describing the trial.
+    brake_above_m_s : float
+        The speed [m/s] the experiment's own excitation reaches: the loop's
+        velocity brake, when on, is raised to at least this (it is an
+        interlock, not part of the device under test, and must not damp the
+        motion the experiment measures). 0 (default) keeps the loop's setting.
 
     Returns
     -------
@@ -273,6 +279,10 @@ def run_trial(
     model = spec.model()
     s = current_settings()
     options = LoopOptions(rate_hz=1.0 / float(model.T), duration_s=float(duration_s), clock=s.clock)
+    if brake_above_m_s > 0.0 and options.safety.velocity_limit_m_s > 0.0:
+        options.safety.velocity_limit_m_s = max(
+            float(options.safety.velocity_limit_m_s), float(brake_above_m_s)
+        )
     if s.loop is not None:
         s.loop(options)
     pulse = None
@@ -341,6 +351,7 @@ def run_spring_damper(
     excitation: Excitation = None,
     scene: Mapping[str, float] | None = None,
     law: LawSpec | None = None,
+    brake_above_m_s: float = 0.0,
 ) -> Record:
     """Render Eq. (15) on ``device``: :func:`run_trial` with :func:`spring_damper`.
 
@@ -360,6 +371,8 @@ def run_spring_damper(
         Scripted-user keys (sim:// only).
     law : LawSpec, optional
         Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
+    brake_above_m_s : float
+        See :func:`run_trial`.
     """
     spec = DeviceSpec.parse(device)
     model = spec.model()
@@ -367,4 +380,11 @@ def run_spring_damper(
         obj = spring_damper(model, K, B, f0, n)
     else:
         obj = law.with_gains(K, B, f0, n).build(float(model.T))
-    return run_trial(spec, obj, duration_s=duration_s, excitation=excitation, scene=scene)
+    return run_trial(
+        spec,
+        obj,
+        duration_s=duration_s,
+        excitation=excitation,
+        scene=scene,
+        brake_above_m_s=brake_above_m_s,
+    )
