@@ -11,13 +11,14 @@ so an interrupted run keeps what it measured (``status`` says where it stopped).
    stiffest A1, B1, B2 gains on the Table I grid (:func:`hapticrig.analysis.stiffest`).
 3. **Validate** on the simulated device: the Fig. 20 stability ramps (f0 in
    {20, 30, 50, 100} Hz, n in {1, 2, 3}, B in {0, 0.5, 1} Ns/m; B = 0 has no filter
-   and is measured once) and the Fig. 21 checks with a 1.5 mm quantizer
-   (:mod:`hapticrig.experiments`).
+   and is measured once) and the Fig. 21 checks with a 1.5 mm quantizer, each
+   experiment and its prediction taken from the registry
+   (:func:`hapticrig.experiments.registry.experiment`).
 4. **Export** the B1 envelope (:func:`hapticrig.envelope_export.export_region_envelope`),
    check that 1.3 x the predicted stability boundary is refused, run the
-   recommended gains for 10 s under impulses
-   (:func:`hapticrig.experiments.impulse_run.run_with_impulses`) and for 10 s on the
-   real-time loop (lockstep clock, safety interlocks on, every tick logged).
+   recommended gains for 10 s under impulses (the ``impulse-run`` experiment) and
+   for 10 s on the real-time loop after the impulse as a force pulse
+   (:func:`hapticrig.loop.run_law`: safety monitor on, every tick logged).
 5. **Report**: the HTML page (:func:`hapticrig.report.write_report`).
 
 ``quick=True`` runs a documented subset (n = 2, f0 in {30, 100} Hz) for tests.
@@ -27,32 +28,25 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
 from . import report as rp
 from ._core import DeviceModel
-from .analysis.quantization import malicious_k_max, uncoupled_lc_k_max
+from .analysis.quantization import uncoupled_lc_k_max
 from .analysis.search import stiffest
 from .analysis.stability import uncoupled_k_max
-from .device import DeviceSpec
-from .envelope import check_gains, load_envelope, save_envelope
+from .control import SpringDamperLaw
+from .device import DeviceSpec, open_device
+from .envelope import GainsOutsideEnvelope, check_gains, load_envelope, save_envelope
 from .envelope_export import export_region_envelope
-from .experiments import (
-    PrimedUser,
-    StabilityRampOptions,
-    find_malicious_onset,
-    friction_corrected_boundary,
-    measure_uncoupled_k_max,
-    run_malicious_touch,
-    run_uncoupled_limit_cycle,
-)
-from .experiments.impulse_run import run_with_impulses
+from .experiments.registry import Setting, experiment
 from .identify import identify, make_excitation_options
 from .jsonsafe import dumps
+from .loop import ForcePulse, LoopOptions, run_law
 from .progress import Progress
-from .runner import run_spring_damper
 from .version import __version__
 
 __all__ = ["DEMO_DEVICE", "FIG20", "FIG20_QUICK", "DemoResult", "run_demo"]
@@ -69,6 +63,9 @@ FIG21_UNCOUPLED_K = (150.0, 350.0)
 FIG21_MALICIOUS_K = (30.0, 150.0)
 HISTORY_S = 0.2
 LOOP_RUN_S = 10.0
+LOOP_IMPULSE_M_S = 0.3
+LOOP_LOG = "b1-gains-loop.hrlog"
+FIG20_NOTE = "B = 0: no velocity estimate or filter, measured once for every (f0, n)"
 
 
 @dataclass(frozen=True)
@@ -88,10 +85,25 @@ def _with(model: DeviceModel, **fields: float) -> DeviceModel:
     return DeviceModel.from_dict(model.to_dict() | fields, source="demo")
 
 
-def _tail(r, keep_s: float = HISTORY_S) -> tuple[list[float], list[float]]:
-    t = list(r.t)
-    start = next(i for i, x in enumerate(t) if x >= t[-1] - keep_s)
-    return t[start:], list(r.F_a)[start:]
+def _serial(spec: DeviceSpec) -> str:
+    """The serial ``spec``'s device reports (its description, as the loop reads it)."""
+    device = open_device(spec.uri)
+    try:
+        return str(device.info().serial)
+    finally:
+        device.shutdown()
+
+
+def _guard(env: dict, K: float, B: float, f0: float, n: int) -> Callable[[dict], dict]:
+    """The envelope check before the first tick, as ``hapticrig run --gains`` makes it."""
+
+    def before_run(description: dict) -> dict:
+        check = check_gains(env, K, B, f0, n, device_serial=description.get("serial"))
+        if not check.inside:
+            raise GainsOutsideEnvelope("; ".join(check.violations))
+        return {"envelope": {"file": "gains.json", "model_hash": env["model_hash"]}}
+
+    return before_run
 
 
 def run_demo(
@@ -158,140 +170,112 @@ def run_demo(
 
         step("validate fig20")
         dev20 = DEMO_DEVICE.with_keys({"td": FIG20_TD_S})
-        opts = StabilityRampOptions(impulse_velocity_m_s=FIG20_IMPULSE_M_S, rel_tol=2e-3)
+        ramp = experiment("stability")
+        opts = ramp.options(impulse_velocity_m_s=FIG20_IMPULSE_M_S, rel_tol=2e-3)
         pairs = [(f, n) for f in grid["f0"] for n in grid["n"]]
         # B = 0: no velocity estimate, so no filter: one measurement for every (f0, n)
         configs = [(B, f, n, [(f, n)]) for B in grid["B"] if B != 0.0 for f, n in pairs]
         if 0.0 in grid["B"]:
             configs.insert(0, (0.0, None, 0, pairs))
-        res.fig20 = rp.Fig20(
-            dev20.text,
-            FIG20_IMPULSE_M_S,
-            "B = 0: no velocity estimate or filter, measured once for every (f0, n)",
-        )
+        res.fig20 = rp.Fig20(dev20.text, FIG20_IMPULSE_M_S, FIG20_NOTE)
         with Progress("validate: Fig. 20 stability ramps", len(configs), enabled=progress) as bar:
             for B, f0, n, reps in configs:
-                r = measure_uncoupled_k_max(dev20.uri, B, f0, n, opts)
-                pf = friction_corrected_boundary(pred_model, B, f0, n, FIG20_IMPULSE_M_S)
+                at = Setting(B, f0, n)
+                r = ramp.run(dev20, at, opts, None, False)
+                pf = ramp.predict(pred_model, at, opts)
                 pl = uncoupled_k_max(pred_model, B, f0, n)
-                res.fig20.rows.extend(
-                    rp.Fig20Row(
-                        B,
-                        f_rep,
-                        n_rep,
-                        n,
-                        r.measured_K_max,
-                        list(r.bracket),
-                        len(r.trials),
-                        pf.k_max_N_per_m,
-                        pl,
-                        r.predicted_K_max_friction,
-                        r.measured_K_max / pf.k_max_N_per_m - 1.0,
-                    )
-                    for f_rep, n_rep in reps
-                )
+                res.fig20.rows.extend(rp.Fig20Row.from_ramp(r, *rep, pf, pl) for rep in reps)
                 res.save(path)
-                bar.advance(note=f"B={B:g} f0={f0} n={n}")
+                bar.advance(note=at.describe())
 
         step("validate fig21")
         dev21 = DEMO_DEVICE.with_keys({"delta": FIG21_DELTA_M, "td": 0.0})
         model21 = _with(ident, delta_m=FIG21_DELTA_M, td_s=0.0)
         f21, n21, b_t = FIG21["f0"], FIG21["n"], FIG21_TRIAL_B
         res.fig21 = fig21 = rp.Fig21(dev21.text, f21, n21, FIG21_DELTA_M, 0.0)
+        touch, cycle = experiment("malicious-touch"), experiment("uncoupled-limit-cycle")
+        touch_opts, cycle_opts = touch.options(rel_tol=1e-2), cycle.options()
         Bs21 = FIG21["B_quick"] if quick else FIG21["B"]
         total = len(Bs21) + len(FIG21_UNCOUPLED_K) + len(FIG21_MALICIOUS_K)
         with Progress("validate: Fig. 21 limit cycles", total, enabled=progress) as bar:
             for B in Bs21:
-                o = find_malicious_onset(dev21.uri, B, f21, n21, PrimedUser(), rel_tol=1e-2)
-                p = malicious_k_max(model21, B, f21, n21)
-                fig21.malicious.append(rp.MaliciousOnset(B, o.onset_K, p, o.onset_K / p - 1.0))
+                at = Setting(B, f21, n21)
+                o = touch.run(dev21, at, touch_opts, None, False)
+                p = touch.predict(model21, at, touch_opts)
+                fig21.malicious.append(rp.MaliciousOnset.from_onset(B, o.onset_K, p))
                 res.save(path)
-                bar.advance(note=f"malicious B={B:g}")
+                bar.advance(note=f"malicious {at.describe()}")
             lc_onset = uncoupled_lc_k_max(model21, b_t, f21, n21)
             for K in FIG21_UNCOUPLED_K:
-                lc = run_uncoupled_limit_cycle(dev21.uri, K, b_t, f21, n21, keep_record=True)
-                t, F_a = _tail(lc)
-                fig21.uncoupled.append(
-                    rp.ForceHistory(
-                        K,
-                        b_t,
-                        bool(lc.limit_cycle),
-                        lc_onset,
-                        t,
-                        F_a,
-                        lc.amplitude_counts,
-                        lc.frequency_hz,
-                        lc.reason,
-                    )
-                )
+                lc = cycle.run(dev21, Setting(b_t, f21, n21, K), cycle_opts, None, True)
+                fig21.uncoupled.append(rp.ForceHistory.from_trial(lc, lc_onset, HISTORY_S))
                 res.save(path)
                 bar.advance(note=f"uncoupled K={K:g}")
-            mal_onset = malicious_k_max(model21, b_t, f21, n21)
+            mal_onset = touch.predict(model21, Setting(b_t, f21, n21), touch_opts)
             for K in FIG21_MALICIOUS_K:
-                mt = run_malicious_touch(
-                    dev21.uri, K, b_t, f21, n21, PrimedUser(), keep_record=True
-                )
-                t, F_a = _tail(mt)
-                fig21.malicious_histories.append(
-                    rp.ForceHistory(K, b_t, bool(mt.limit_cycle), mal_onset, t, F_a)
-                )
+                mt = touch.run(dev21, Setting(b_t, f21, n21, K), touch_opts, None, True)
+                fig21.malicious_histories.append(rp.ForceHistory.from_trial(mt, mal_onset))
                 res.save(path)
                 bar.advance(note=f"malicious K={K:g}")
 
         step("export gains")
+        # the envelope is for the device the gains run on: the Phantom with the 5 ms
+        # software delay, a simulated device of its own serial
+        serial = _serial(dev20)
         with Progress("export: B1 envelope", total=1, enabled=progress) as bar:
-            prov = {"model_file": str(out / "model.json"), "identified_on": DEMO_DEVICE.text}
-            env = export_region_envelope(pred_model, "B1", margin=margin, provenance=prov)
+            prov = {"identified_on": DEMO_DEVICE.text, "validated_on": dev20.text}
+            env = export_region_envelope(
+                pred_model,
+                "B1",
+                margin=margin,
+                provenance=prov,
+                device_serial=serial,
+                model_file=out / "model.json",
+            )
             save_envelope(env, out / "gains.json")
             bar.advance()
         env = load_envelope(out / "gains.json")
         rec = env["recommended"]
         K1, B1, f1, n1 = rec["K_N_per_m"], rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]
         k_stab = uncoupled_k_max(pred_model, B1, f1, n1)
-        over = check_gains(env, 1.3 * k_stab, B1, f1, n1)
+        inside = check_gains(env, K1, B1, f1, n1, device_serial=serial)
+        over = check_gains(env, 1.3 * k_stab, B1, f1, n1, device_serial=serial)
         res.gains = rp.GainsCheck(
-            "gains.json",
-            rec,
-            check_gains(env, K1, B1, f1, n1).to_dict(),
-            k_stab,
-            not over.inside,
-            list(over.violations),
+            "gains.json", rec, inside.to_dict(), k_stab, not over.inside, list(over.violations)
         )
 
         step("impulse run")
+        impulses = experiment("impulse-run")
         with Progress("validate: B1 gains, 10 s with impulses", total=1, enabled=progress) as b:
-            ir = run_with_impulses(dev20, K1, B1, f1, n1)
+            ir = impulses.run(dev20, Setting(B1, f1, n1, K1), impulses.options(), None, True)
             b.advance()
-        res.impulse_run = rp.ImpulseRun(dev20.text, K1, B1, f1, n1, **ir.to_dict())
+        res.impulse_run = rp.ImpulseRun.from_dict(
+            {"device": dev20.text, **ir.to_dict()}, "impulse run"
+        )
         with Progress("validate: B1 gains, 10 s on the real-time loop", 1, enabled=progress) as b:
-            dev_loop = dev20.with_keys({"v0": 0.3})
-            loop = run_spring_damper(
-                dev_loop.uri,
-                K1,
-                B1,
-                f1,
-                n1,
-                duration_s=LOOP_RUN_S,
-                clock="lockstep",
-                log_path=out / "b1-gains-loop.hrlog",
-                log_header={
-                    "demo": "exported B1 gains after an impulse v0 = 0.3 m/s",
-                    "hapticrig_version": __version__,
-                },
+            # the Section VI impulse as the force pulse every device gets (J = m v0)
+            pulse = ForcePulse.from_impulse(impulse_Ns=float(ident.m) * LOOP_IMPULSE_M_S)
+            run = run_law(
+                dev20,
+                lambda period_s: SpringDamperLaw(K=K1, B=B1, f0=f1, n=n1, k=0, T=period_s),
+                LoopOptions(duration_s=LOOP_RUN_S),
+                excitation=pulse,
+                log_path=out / LOOP_LOG,
+                log_header={"demo": "exported B1 gains after an impulse", "version": __version__},
+                before_run=_guard(env, K1, B1, f1, n1),
+                keep_records=False,
             )
             b.advance()
+        sm = run.summary
         res.loop_run = rp.LoopRun(
-            dev_loop.text,
-            "b1-gains-loop.hrlog",
-            loop.reason,
-            loop.message,
-            int(loop.ticks),
-            loop.summary.get("brake_ticks"),
-            LOOP_RUN_S,
+            dev20.text, LOOP_LOG, sm.reason, sm.message, sm.ticks, sm.brake_ticks, LOOP_RUN_S
         )
         res.status = "complete"
     except KeyboardInterrupt:
         res.status = f"interrupted during {res.steps[-1] if res.steps else 'start'}"
+        raise
+    except Exception as exc:
+        res.status = f"failed during {res.steps[-1] if res.steps else 'start'}: {exc}"
         raise
     finally:
         # also after Ctrl-C: the partial results and a partial report

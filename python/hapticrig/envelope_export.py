@@ -7,6 +7,7 @@ returns with :func:`hapticrig.envelope.save_envelope`.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -29,6 +30,8 @@ def export_region_envelope(
     B_edges_Ns_per_m: Sequence[float] = (0.0, 0.5, 1.0, 2.0, 5.0),
     grid: int = 3,
     provenance: dict[str, Any] | None = None,
+    device_serial: str | None = None,
+    model_file: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """The safe-gains envelope of ``region`` for ``model`` with its recommended gains.
 
@@ -58,6 +61,12 @@ def export_region_envelope(
         Points per axis at which each cell's limit is evaluated.
     provenance : dict, optional
         Extra provenance recorded in the file (model file, tool, device).
+    device_serial : str, optional
+        The one device the envelope applies to; default the serial of the device the
+        model was identified on (none for a hand-written model).
+    model_file : path-like, optional
+        The identified model's file, recorded with the hash of its bytes (``run`` with
+        ``#model=FILE`` then refuses another or a re-identified file).
 
     Returns
     -------
@@ -105,9 +114,18 @@ def export_region_envelope(
         grid=grid,
         provenance=prov,
         criterion=f"region {region}: uncoupled stability (21) and quantization condition",
+        device_serial=device_serial,
+        model_file=model_file,
     )
     # the largest K the envelope allows at the optimum's B, f0, n (its own small cell)
-    allowed = check_gains(env, 0.0, float(best.B), f_best if n_best else 0.0, n_best)
+    allowed = check_gains(
+        env,
+        0.0,
+        float(best.B),
+        f_best if n_best else 0.0,
+        n_best,
+        device_serial=env.get("device_serial"),
+    )
     env["recommended"] = {
         "region": region,
         "K_N_per_m": float(allowed.limit_K_N_per_m or 0.0),

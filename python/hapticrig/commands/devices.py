@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import asdict, dataclass
 
 from .._core import RIG_USB_PID_HID, RIG_USB_PID_VENDOR, RIG_USB_VID, list_attached_rigs
+from ..jsonsafe import dumps
 
 __all__ = ["AttachedRig", "attached_rigs", "register"]
 
@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     rigs, problems = attached_rigs()
     if args.json:
-        print(json.dumps({"rigs": [asdict(r) for r in rigs], "problems": problems}, indent=2))
+        print(dumps({"rigs": [asdict(r) for r in rigs], "problems": problems}, indent=2))
         return 0
     if not rigs:
         print(

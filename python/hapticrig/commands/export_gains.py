@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
+from pathlib import Path
 
 from ..analysis.regions import REGION_NAMES
+from ..jsonsafe import dumps
 
 __all__ = ["register"]
 
@@ -88,17 +89,21 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
+    # an identified model file is recorded with its hash (`run --device URI#model=FILE`
+    # then refuses another or a re-identified file); not when --td changed the model
+    model_file = args.model if args.td is None and Path(args.model).is_file() else None
     env = export_region_envelope(
         model,
         region,
         margin=args.margin,
         orders=args.orders,
         provenance={"model_source": args.model},
+        model_file=model_file,
     )
     save_envelope(env, args.out)
     rec = env["recommended"]
     if args.json:
-        print(json.dumps(rec, indent=2))
+        print(dumps(rec, indent=2))
     else:
         print(
             f"wrote {args.out}: {len(env['regions'])} regions of {region}, margin {args.margin:g}, "

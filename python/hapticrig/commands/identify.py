@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
 
 from ..identify import identify, make_excitation_options
+from ..jsonsafe import dumps
 
 __all__ = ["register"]
 
@@ -132,7 +132,7 @@ def _run(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         model.save(str(args.out))
     if args.json:
-        print(json.dumps(report.to_json(), indent=2))
+        print(dumps(report.to_json(), indent=2))
     else:
         print(f"{report.device_info.get('name', args.device)} ({args.device})")
         print(

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
+from ..jsonsafe import dumps
 from ..logfile import export_csv, export_mcap, info, load
 
 __all__ = ["register"]
@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _info(args: argparse.Namespace) -> int:
     li = info(args.file)
     if args.json:
-        print(json.dumps(li.to_dict(), indent=2))
+        print(dumps(li.to_dict(), indent=2))
         return 0
     log = load(args.file, check=False)
     h = log.header

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
+from ..jsonsafe import dumps
 from ..model import calibration_dir, load_model, model_names
 
 __all__ = ["register"]
@@ -27,14 +27,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.name is None:
         names = model_names()
         if args.json:
-            print(json.dumps({"calibration_dir": str(calibration_dir()), "models": names}))
+            print(dumps({"calibration_dir": str(calibration_dir()), "models": names}))
         else:
             for name in names:
                 print(f"{name:10s} {load_model(name).description}")
         return 0
     model = load_model(args.name)
     if args.json:
-        print(json.dumps(model.to_dict(), indent=2))
+        print(dumps(model.to_dict(), indent=2))
     else:
         d = model
         print(f"{d.name}: {d.description}")

@@ -15,6 +15,7 @@ from typing import Any
 
 from .._core import DeviceModel
 from ..envelope import load_envelope
+from ..experiments.registry import experiment
 from . import figures
 from .page import Figure, Report, Section, Table
 from .results import DemoResults
@@ -90,6 +91,12 @@ def write_report(
         if section is not None:
             report.add(section)
     return report.write(out)
+
+
+def _registered(name: str) -> str:
+    """The registry's one-line account of experiment ``name`` and what it is compared with."""
+    ex = experiment(name)
+    return f"Experiment '{ex.name}': {ex.description}; predicted: {ex.prediction}."
 
 
 def _run_section(res: DemoResults | None) -> Section:
@@ -235,8 +242,9 @@ def _fig20_section(
     return Section(
         "Uncoupled stability: predicted (identified model) vs measured (Fig. 20)",
         paragraphs=[
+            _registered("stability"),
             f"Device {f20.device}, impulse v0 = {f20.impulse_velocity_m_s} m/s. {f20.note}. "
-            f"Largest disagreement {100 * f20.max_abs_error:.2f} %."
+            f"Largest disagreement {100 * f20.max_abs_error:.2f} %.",
         ],
         tables=[Table(header, rows, caption="Fig. 20 agreement")],
         figures=[
@@ -261,7 +269,11 @@ def _fig21_section(
     ]
     sec = Section(
         "Quantization limit cycles: predicted vs measured (Fig. 21)",
-        paragraphs=[f"Device {f21.device}, f0 = {f21.f0} Hz, n = {f21.n}."],
+        paragraphs=[
+            _registered("malicious-touch"),
+            _registered("uncoupled-limit-cycle"),
+            f"Device {f21.device}, f0 = {f21.f0} Hz, n = {f21.n}.",
+        ],
         tables=[
             Table(
                 ["B [Ns/m]", "measured onset K", "predicted (52)", "error"],
@@ -349,8 +361,9 @@ def _impulse_section(res: DemoResults | None, work: Path) -> Section | None:
     return Section(
         "Exported gains under repeated impulses",
         paragraphs=[
+            _registered("impulse-run"),
             f"unstable: {ir.unstable}, limit cycle: {ir.limit_cycle}; decay ratios per impulse: "
-            + ", ".join(f"{x:.3g}" for x in ir.decay_ratios)
+            + ", ".join(f"{x:.3g}" for x in ir.decay_ratios),
         ],
         figures=[
             Figure(

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Self
 
+import numpy as np
+
 from ..jsonsafe import dumps
 
 __all__ = [
@@ -126,6 +128,26 @@ class Fig20Row(_Part):
     predicted_true_friction: float | None
     relative_error: float
 
+    @classmethod
+    def from_ramp(
+        cls, ramp: Any, f0: float | None, n: int, friction_K: float, linear_K: float
+    ) -> Fig20Row:
+        """The row of a stability-ramp result standing for setting (f0 [Hz], n), against the
+        identified model's friction-corrected and linear (21) predictions [N/m]."""
+        return cls(
+            B=float(ramp.B),
+            f0=f0,
+            n=int(n),
+            simulated_n=int(ramp.n),
+            measured_K_max=float(ramp.measured_K_max),
+            bracket=[float(k) for k in ramp.bracket],
+            trials=len(ramp.trials),
+            predicted_identified_friction=float(friction_K),
+            predicted_identified_linear=float(linear_K),
+            predicted_true_friction=ramp.predicted_K_max_friction,
+            relative_error=float(ramp.measured_K_max) / float(friction_K) - 1.0,
+        )
+
 
 @dataclass(frozen=True)
 class Fig20(_Part):
@@ -152,6 +174,11 @@ class MaliciousOnset(_Part):
     predicted_identified_K: float
     relative_error: float
 
+    @classmethod
+    def from_onset(cls, B: float, onset_K: float, predicted_K: float) -> MaliciousOnset:
+        """Measured onset against the prediction [N/m] at damping B [Ns/m]."""
+        return cls(float(B), float(onset_K), float(predicted_K), onset_K / predicted_K - 1.0)
+
 
 @dataclass(frozen=True)
 class ForceHistory(_Part):
@@ -167,6 +194,24 @@ class ForceHistory(_Part):
     amplitude_counts: float | None = None
     frequency_hz: float | None = None
     reason: str = ""
+
+    @classmethod
+    def from_trial(cls, trial: Any, predicted_onset_K: float, keep_s: float = 0.2) -> ForceHistory:
+        """A limit-cycle or malicious-touch trial (run with its record kept), its record cut
+        to the last ``keep_s`` [s]."""
+        t = np.asarray(trial.t, dtype=float)
+        keep = t >= t[-1] - keep_s
+        return cls(
+            K=float(trial.K),
+            B=float(trial.B),
+            limit_cycle=bool(trial.limit_cycle),
+            predicted_onset_identified_K=float(predicted_onset_K),
+            t=t[keep].tolist(),
+            F_a=np.asarray(trial.F_a, dtype=float)[keep].tolist(),
+            amplitude_counts=trial.amplitude_counts,
+            frequency_hz=trial.frequency_hz,
+            reason=trial.reason,
+        )
 
 
 @dataclass(frozen=True)
@@ -220,7 +265,8 @@ class LoopRun(_Part):
 class ImpulseRun(_Part):
     """Gains K [N/m], B [Ns/m], f0 [Hz], n under repeated impulses, and the verdicts.
 
-    ``t`` [s], ``x_hat`` [m], ``F_a`` [N] are the record, thinned for the file.
+    ``t`` [s], ``x_hat`` [m], ``F_a`` [N] are the record, thinned for the file;
+    ``stop_reason`` is why the loop ended.
     """
 
     device: str
@@ -235,6 +281,7 @@ class ImpulseRun(_Part):
     t: list[float]
     x_hat: list[float]
     F_a: list[float]
+    stop_reason: str = "completed"
 
 
 @dataclass
