@@ -81,7 +81,8 @@ def export_region_envelope(
     """
     if not 0 < margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {margin}; e.g. 0.8")
-    parse_region(region)
+    if parse_region(region)[0] == "C":
+        raise ValueError(f"region {region!r} is uncoupled-unstable; export A1..A4 or B1..B4")
     best = stiffest(model, regions=(region,), orders=orders, grid="paper").regions[region]
     if not (math.isfinite(best.K_max) and best.K_max > 0):
         raise ValueError(
