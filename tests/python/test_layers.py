@@ -19,7 +19,9 @@ LINT = shutil.which("lint-imports", path=os.path.dirname(sys.executable))
 
 def _lint(package_parent: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     assert LINT, "import-linter is a test extra: pip install '.[test]'"
-    env = dict(os.environ, PYTHONPATH=str(package_parent))
+    # lint-imports reads sources only: no _core, so no sanitizer preload (.ci/sanitize) either
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+    env["PYTHONPATH"] = str(package_parent)
     return subprocess.run(
         [LINT, "--no-cache"], cwd=cwd, env=env, capture_output=True, text=True, timeout=120
     )
