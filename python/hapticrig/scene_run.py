@@ -135,7 +135,7 @@ def plan_scene(scene: Scene, device: str | DeviceSpec | None = None) -> ScenePla
         An experiment that varies the gains on an LTI environment, or a
         filter order without a cut-off.
     """
-    spec = DeviceSpec.parse(device or scene.device)
+    dev = DeviceSpec.parse(device or scene.device)
     env = scene.environment
     for e in scene.experiments:
         if experiment(e.kind).needs_gains and not env.has_gains:
@@ -176,8 +176,8 @@ def plan_scene(scene: Scene, device: str | DeviceSpec | None = None) -> ScenePla
                             "in the experiment or [environment]"
                         )
                     configs.append(PlannedConfig(spec.kind, B, f0, n, K, ((f0, n),), extra))
-    if spec.simulated:
-        model = spec.model()
+    if dev.simulated:
+        model = dev.model()
         elements = scene.model_elements(
             c=float(model.c), delta=float(model.delta), td=float(model.td), b=float(model.b)
         )
@@ -187,7 +187,7 @@ def plan_scene(scene: Scene, device: str | DeviceSpec | None = None) -> ScenePla
             ModelElement(e.name, True, "a real device has it") if e.name in device_parts else e
             for e in scene.model_elements(c=1.0, delta=1.0, td=1.0)
         ]
-    return ScenePlan(spec.text, tuple(configs), tuple(elements), tuple(dict.fromkeys(notes)))
+    return ScenePlan(dev.text, tuple(configs), tuple(elements), tuple(dict.fromkeys(notes)))
 
 
 @dataclass

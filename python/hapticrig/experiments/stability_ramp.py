@@ -64,13 +64,21 @@ class StabilityRampOptions(NamedTuple):
     excitation : str
         How the impulse is given: ``"force-pulse"`` (default, every device)
         or ``"initial-velocity"`` (the simulated device starts at v0).
-    brake_factor : float
-        The loop's velocity brake (a safety interlock, on by default at
-        1 m/s) is raised to at least ``brake_factor`` v0 [m/s] (default 3):
-        the boundary mode the impulse excites moves at about v0, and a brake
-        that damps it would move the measured boundary (by +0.75 % at B = 0
-        on the Phantom with v0 = 1 m/s); the loop's instability detector
-        still stops a run-away. 0 keeps the loop's setting.
+    velocity_brake : bool
+        Keep the loop's velocity brake during the trials (default False).
+        The brake is a safety interlock that adds damping above a speed
+        (1 m/s by default); the boundary mode the impulse excites moves at
+        about v0 and grows, so a brake damps exactly the growth the ramp
+        measures and moves the boundary (on the Phantom, td = 5 ms, B = 0:
+        +0.75 % without friction with the 1 m/s brake, +3.5 % with friction
+        with a 3 m/s brake). The loop's instability detector stays on and
+        stops a run-away; the record up to the stop still shows the growth.
+    detector_window_periods : float
+        Window of the loop's instability detector, in boundary periods
+        (default 1), so it sees the mode the ramp excites (its own 0.1 s
+        default is shorter than the Phantom's 0.3 s period). A trial it
+        stops before the record holds two analysis windows counts as growing
+        (the detector saw five growing windows).
     rel_tol : float
         Bisection stops when the bracket is narrower than ``rel_tol`` times
         its lower end (default 1e-3, i.e. K_max to +-0.05 %).
@@ -99,7 +107,8 @@ class StabilityRampOptions(NamedTuple):
 
     impulse_velocity_m_s: float = 1.0
     excitation: str = "force-pulse"
-    brake_factor: float = 3.0
+    velocity_brake: bool = False
+    detector_window_periods: float = 1.0
     rel_tol: float = 1e-3
     ramp_factor: float = 1.05
     start_fraction: float = 0.97
@@ -267,24 +276,31 @@ def measure_uncoupled_k_max(
             duration_s=duration,
             excitation=excitation,
             law=law,
-            brake_above_m_s=o.brake_factor * v0,
+            velocity_brake=o.velocity_brake,
+            instability_window_s=o.detector_window_periods * period,
         )
-        simulated += duration
-        g = detect_envelope_growth(
-            rec.t,
-            rec.x_hat,
-            period_s=period,
-            skip_s=o.skip_periods * period,
-            window_periods=o.window_periods,
-            margin=o.growth_margin,
-            floor_m=floor,
-            hysteresis_m=2.0 * float(model.delta),
-        )
-        trial = StabilityTrial(K, g.growing, g.growth_per_window, g.final_peak_m)
+        simulated += float(rec.t[-1]) if rec.t.size else 0.0
+        analysable = (o.skip_periods + 2 * o.window_periods) * period
+        if rec.stop_reason == "instability" and (rec.t.size == 0 or rec.t[-1] < analysable):
+            # the loop's detector saw the force oscillation grow and stopped the run
+            peak = float(abs(rec.x_hat).max()) if rec.x_hat.size else math.nan
+            trial = StabilityTrial(K, True, math.nan, peak)
+        else:
+            g = detect_envelope_growth(
+                rec.t,
+                rec.x_hat,
+                period_s=period,
+                skip_s=o.skip_periods * period,
+                window_periods=o.window_periods,
+                margin=o.growth_margin,
+                floor_m=floor,
+                hysteresis_m=2.0 * float(model.delta),
+            )
+            trial = StabilityTrial(K, g.growing, g.growth_per_window, g.final_peak_m)
         trials.append(trial)
         if on_trial is not None:
             on_trial(trial)
-        return g.growing
+        return trial.growing
 
     K = o.k_start_N_per_m or o.start_fraction * fric.k_max_N_per_m
     if grows(K):

@@ -231,7 +231,8 @@ def run_trial(
     excitation: Excitation = None,
     scene: Mapping[str, float] | None = None,
     header: Mapping[str, Any] | None = None,
-    brake_above_m_s: float = 0.0,
+    velocity_brake: bool = True,
+    instability_window_s: float | None = None,
 ) -> Record:
     """Run ``law`` on ``device`` for ``duration_s`` after ``excitation``.
 
@@ -249,11 +250,16 @@ def run_trial(
         Simulated-device keys of a scripted user (sim:// only).
     header : mapping, optional
         Extra log-header items describing the trial.
-    brake_above_m_s : float
-        The speed [m/s] the experiment's own excitation reaches: the loop's
-        velocity brake, when on, is raised to at least this (it is an
-        interlock, not part of the device under test, and must not damp the
-        motion the experiment measures). 0 (default) keeps the loop's setting.
+    velocity_brake : bool
+        Keep the loop's velocity brake (default). An experiment that measures
+        a growing motion turns it off: the brake is an interlock that adds
+        damping above a speed, not part of the device under test, and would
+        damp the growth it measures; the loop's instability detector still
+        stops a run-away (the record up to the stop is kept).
+    instability_window_s : float, optional
+        Window of the loop's instability detector [s]; an experiment that
+        knows the period of the motion it excites sets it to about one
+        period (the default 0.1 s window cannot see a 3 Hz mode grow).
 
     Returns
     -------
@@ -279,10 +285,10 @@ def run_trial(
     model = spec.model()
     s = current_settings()
     options = LoopOptions(rate_hz=1.0 / float(model.T), duration_s=float(duration_s), clock=s.clock)
-    if brake_above_m_s > 0.0 and options.safety.velocity_limit_m_s > 0.0:
-        options.safety.velocity_limit_m_s = max(
-            float(options.safety.velocity_limit_m_s), float(brake_above_m_s)
-        )
+    if not velocity_brake:
+        options.safety.velocity_limit_m_s = 0.0
+    if instability_window_s is not None:
+        options.safety.instability.window_s = float(instability_window_s)
     if s.loop is not None:
         s.loop(options)
     pulse = None
@@ -351,7 +357,8 @@ def run_spring_damper(
     excitation: Excitation = None,
     scene: Mapping[str, float] | None = None,
     law: LawSpec | None = None,
-    brake_above_m_s: float = 0.0,
+    velocity_brake: bool = True,
+    instability_window_s: float | None = None,
 ) -> Record:
     """Render Eq. (15) on ``device``: :func:`run_trial` with :func:`spring_damper`.
 
@@ -371,7 +378,7 @@ def run_spring_damper(
         Scripted-user keys (sim:// only).
     law : LawSpec, optional
         Another law family at these gains (e.g. the unilateral wall); default Eq. (15).
-    brake_above_m_s : float
+    velocity_brake, instability_window_s
         See :func:`run_trial`.
     """
     spec = DeviceSpec.parse(device)
@@ -386,5 +393,6 @@ def run_spring_damper(
         duration_s=duration_s,
         excitation=excitation,
         scene=scene,
-        brake_above_m_s=brake_above_m_s,
+        velocity_brake=velocity_brake,
+        instability_window_s=instability_window_s,
     )

@@ -92,7 +92,7 @@ def test_mode_amplitude_matches_simulated_oscillation(uri: str, B: float, f0: fl
     # The friction correction is taken at the amplitude of the boundary mode
     # the impulse excites (linear loop with b + 4c/(pi V), projected initial
     # state). Two to four periods after the impulse (the loop's force pulse,
-    # the velocity brake above the mode's speed as in the ramp) the simulated x_hat must
+    # the velocity brake off as in the ramp) the simulated x_hat must
     # oscillate at that mode's position amplitude.
     model = trials.device_model(uri)
     v0 = 1.0
@@ -109,7 +109,7 @@ def test_mode_amplitude_matches_simulated_oscillation(uri: str, B: float, f0: fl
         n=n,
         duration_s=5 * P,
         excitation=trials.Impulse(model.m * v0),
-        brake_above_m_s=StabilityRampOptions().brake_factor * v0,  # as the ramp runs it
+        velocity_brake=StabilityRampOptions().velocity_brake,  # as the ramp runs it
     )
     window = (rec.t > 2 * P) & (rec.t < 4 * P)
     amplitude = np.abs(rec.x_hat[window]).max()
