@@ -166,7 +166,8 @@ def run_demo(
         with Progress("predict: stiffest A1, B1, B2", total=1, enabled=progress) as bar:
             best = stiffest(pred_model, regions=("A1", "B1", "B2"), orders=(1, 2, 3), grid="paper")
             bar.advance()
-        res.prediction = rp.Prediction(FIG20_TD_S, best.to_dict())
+        regions = {k: rp.RegionGains.from_optimum(v) for k, v in best.regions.items()}
+        res.prediction = rp.Prediction(FIG20_TD_S, regions, best.elapsed_s)
 
         step("validate fig20")
         dev20 = DEMO_DEVICE.with_keys({"td": FIG20_TD_S})
@@ -241,7 +242,11 @@ def run_demo(
         inside = check_gains(env, K1, B1, f1, n1, device_serial=serial)
         over = check_gains(env, 1.3 * k_stab, B1, f1, n1, device_serial=serial)
         res.gains = rp.GainsCheck(
-            "gains.json", rec, inside.to_dict(), k_stab, not over.inside, list(over.violations)
+            "gains.json",
+            rp.Recommended.from_dict(rec, "recommended"),
+            rp.EnvelopeVerdict.from_check(inside),
+            k_stab,
+            rp.EnvelopeVerdict.from_check(over),
         )
 
         step("impulse run")

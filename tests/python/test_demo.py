@@ -72,9 +72,10 @@ def test_exported_b1_gains_survive_10_s_of_impulses_and_1p3x_is_refused(demo):
     assert loop.brake_ticks == 0
     assert (result.out_dir / loop.log).stat().st_size > 0
     g = data.gains
-    assert g.inside["inside"]
-    assert g.over_1p3_refused
-    assert "exceeds the envelope's limit" in g.over_1p3_violations[0]
+    assert g.inside.inside, g.inside.violations
+    assert g.recommended.K_N_per_m <= g.inside.limit_K_N_per_m
+    assert not g.over_1p3.inside
+    assert "exceeds the envelope's limit" in g.over_1p3.violations[0]
     env = json.loads(result.gains.read_text())
     assert env["recommended"]["region"] == "B1" and env["margin"] == 0.8
 
@@ -100,6 +101,10 @@ def test_results_file_records_the_package_version_and_reads_back_equal(demo):
         "export gains",
         "impulse run",
     ]
+    # the stiffest gains of A1 <= B1 <= B2 from the identified model (Table I's order)
+    st = data.prediction.regions
+    assert set(st) == {"A1", "B1", "B2"}
+    assert 0 < st["A1"].K_max <= st["B1"].K_max <= st["B2"].K_max
     again = load_results(result.results)
     assert again == data and again.directory == result.out_dir.resolve()
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from hapticrig.cli import main
+from hapticrig.control import SpringDamperLaw
 from hapticrig.logfile import (
     LogFormatError,
     export_csv,
@@ -24,24 +25,21 @@ from hapticrig.logfile import (
     read_header,
     record_dtype,
 )
-from hapticrig.runner import run_spring_damper
+from hapticrig.loop import LoopOptions, run_law
 
 
 @pytest.fixture(scope="module")
 def short_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """1 s of the spring-damper on the simulated Phantom, unpaced (lockstep)."""
     path = tmp_path_factory.mktemp("log") / "short.hrlog"
-    result = run_spring_damper(
+    run = run_law(
         "sim://phantom?x0=0.002",
-        300.0,
-        0.5,
-        100.0,
-        2,
-        duration_s=1.0,
-        clock="lockstep",
+        lambda period_s: SpringDamperLaw(K=300.0, B=0.5, f0=100.0, n=2, k=0, T=period_s),
+        LoopOptions(duration_s=1.0, clock="lockstep"),
         log_path=path,
+        keep_records=False,
     )
-    assert result.completed, result.message
+    assert run.summary.completed, run.summary.message
     return path
 
 
@@ -58,7 +56,9 @@ def test_records_load_in_one_numpy_call_with_units_in_the_header(short_log: Path
     h = read_header(short_log)
     units = {f["name"]: f["unit"] for f in h["fields"]}
     assert units["x_hat_m"] == "m" and units["force_command_N"] == "N"
-    assert h["law"]["K_N_per_m"] == 300.0 and h["device"]["model"]["name"] == "phantom"
+    # the simulated device presents itself as a rig does: a serial, not its model
+    assert h["law"]["K_N_per_m"] == 300.0 and h["device"]["serial"].startswith("SIM-")
+    assert "model" not in h["device"]
     # The documented one-liner gives the same array.
     raw = np.fromfile(short_log, dtype=record_dtype(h), offset=h["header_bytes"])
     assert raw.tobytes() == log.records.tobytes()
@@ -154,6 +154,8 @@ def test_kill_9_mid_run_leaves_a_readable_log_up_to_the_kill(tmp_path: Path) -> 
         "2",
         "--duration",
         "30",
+        "--clock",
+        "host",  # paced in real time, so the kill lands mid-run
         "--log",
         str(path),
     ]

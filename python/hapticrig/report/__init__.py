@@ -16,6 +16,7 @@ from .page import Figure, Report, Section, Table
 from .results import (
     RESULTS_SCHEMA,
     DemoResults,
+    EnvelopeVerdict,
     Fig20,
     Fig20Row,
     Fig21,
@@ -26,6 +27,8 @@ from .results import (
     LoopRun,
     MaliciousOnset,
     Prediction,
+    Recommended,
+    RegionGains,
     ResultsError,
     load_results,
 )
@@ -33,6 +36,7 @@ from .results import (
 __all__ = [
     "RESULTS_SCHEMA",
     "DemoResults",
+    "EnvelopeVerdict",
     "Fig20",
     "Fig20Row",
     "Fig21",
@@ -44,6 +48,8 @@ __all__ = [
     "LoopRun",
     "MaliciousOnset",
     "Prediction",
+    "Recommended",
+    "RegionGains",
     "Report",
     "ResultsError",
     "Section",

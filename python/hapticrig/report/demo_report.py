@@ -151,10 +151,7 @@ def _prediction_section(res: DemoResults | None) -> Section | None:
     if res is None or res.prediction is None:
         return None
     p = res.prediction
-    rows = [
-        [k, v["K_max"], v["B"], _dash(v["f0"]), _dash(v["n"]), v["binding"]]
-        for k, v in p.stiffest["regions"].items()
-    ]
+    rows = [[k, v.K_max, v.B, _dash(v.f0), _dash(v.n), v.binding] for k, v in p.regions.items()]
     table = Table(
         ["region", "K_max [N/m]", "B [Ns/m]", "f0 [Hz]", "n", "binding"],
         rows,
@@ -206,8 +203,8 @@ def _gains_section(
         sec.paragraphs.append(
             f"1.3 x the predicted stability boundary ({1.3 * g.stability_limit_at_recommended:.4g}"
             " N/m) is "
-            + ("refused: " if g.over_1p3_refused else "NOT refused: ")
-            + "; ".join(g.over_1p3_violations)
+            + ("NOT refused: " if g.over_1p3.inside else "refused: ")
+            + "; ".join(g.over_1p3.violations)
         )
     return sec
 

@@ -22,6 +22,7 @@ from ..jsonsafe import dumps
 __all__ = [
     "RESULTS_SCHEMA",
     "DemoResults",
+    "EnvelopeVerdict",
     "Fig20",
     "Fig20Row",
     "Fig21",
@@ -32,6 +33,8 @@ __all__ = [
     "LoopRun",
     "MaliciousOnset",
     "Prediction",
+    "Recommended",
+    "RegionGains",
     "ResultsError",
     "load_results",
 ]
@@ -48,6 +51,8 @@ class _Part:
 
     # field name -> part type of a nested member (or of each item of a list member)
     _nested: ClassVar[dict[str, type]] = {}
+    # field name -> part type of each value of a mapping member
+    _nested_maps: ClassVar[dict[str, type]] = {}
 
     def __iter__(self):
         return iter(getattr(self, f.name) for f in dataclasses.fields(self))  # type: ignore[arg-type]
@@ -60,6 +65,8 @@ class _Part:
                 v = v.to_dict()
             elif isinstance(v, list) and v and isinstance(v[0], _Part):
                 v = [x.to_dict() for x in v]
+            elif isinstance(v, dict) and any(isinstance(x, _Part) for x in v.values()):
+                v = {k: x.to_dict() for k, x in v.items()}
             out[f.name] = v
         return out
 
@@ -83,6 +90,11 @@ class _Part:
                     v = [sub.from_dict(x, f"{where}.{f.name}[{i}]") for i, x in enumerate(v)]
                 else:
                     v = sub.from_dict(v, f"{where}.{f.name}")
+            item = cls._nested_maps.get(f.name)
+            if item is not None:
+                if not isinstance(v, dict):
+                    raise ResultsError(f"{where}.{f.name} must be an object, got {v!r}")
+                v = {k: item.from_dict(x, f"{where}.{f.name}.{k}") for k, x in v.items()}
             kwargs[f.name] = v
         return cls(**kwargs)
 
@@ -99,12 +111,39 @@ class Identification(_Part):
 
 
 @dataclass(frozen=True)
-class Prediction(_Part):
-    """Stiffest gains per region (``StiffestResult.to_dict()``) from the identified model
-    with the software delay ``model_td_s`` [s]."""
+class RegionGains(_Part):
+    """The stiffest gains of one region: K_max [N/m] at B [Ns/m], cut-off f0 [Hz] and
+    order n (None: no filter), and the condition that binds there."""
 
+    region: str
+    K_max: float
+    B: float
+    f0: float | None
+    n: int | None
+    binding: str
+
+    @classmethod
+    def from_optimum(cls, opt: Any) -> RegionGains:
+        """From a :class:`~hapticrig.analysis.search.RegionOptimum`."""
+        return cls(
+            str(opt.region),
+            float(opt.K_max),
+            float(opt.B),
+            None if opt.f0 is None else float(opt.f0),
+            None if opt.n is None else int(opt.n),
+            str(opt.binding),
+        )
+
+
+@dataclass(frozen=True)
+class Prediction(_Part):
+    """Stiffest gains per region from the identified model with the software delay
+    ``model_td_s`` [s] (Table I grid), and the search's own time ``search_s`` [s]."""
+
+    _nested_maps: ClassVar[dict[str, type]] = {"regions": RegionGains}
     model_td_s: float
-    stiffest: dict[str, Any]
+    regions: dict[str, RegionGains]
+    search_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -235,17 +274,50 @@ class Fig21(_Part):
 
 
 @dataclass(frozen=True)
+class Recommended(_Part):
+    """An envelope's recommended gains: K [N/m], B [Ns/m], f0 [Hz], n, and the stiffest
+    K [N/m] of the region with the condition binding there."""
+
+    region: str
+    K_N_per_m: float
+    B_Ns_per_m: float
+    f0_Hz: float
+    n: int
+    stiffest_K_N_per_m: float
+    binding: str
+
+
+@dataclass(frozen=True)
+class EnvelopeVerdict(_Part):
+    """Gains checked against an envelope: inside or the violations, the region matched
+    and its stiffness limit [N/m] (:class:`~hapticrig.envelope.EnvelopeCheck`)."""
+
+    inside: bool
+    violations: list[str]
+    region: str | None
+    limit_K_N_per_m: float | None
+
+    @classmethod
+    def from_check(cls, check: Any) -> EnvelopeVerdict:
+        return cls(bool(check.inside), list(check.violations), check.region, check.limit_K_N_per_m)
+
+
+@dataclass(frozen=True)
 class GainsCheck(_Part):
     """The exported envelope (``file``, beside results.json), its recommended gains
     and the checks made on it: the recommended point inside, 1.3 x the predicted
-    stability limit [N/m] refused (with the envelope's reasons)."""
+    stability limit [N/m] refused (``over_1p3``, with the envelope's reasons)."""
 
+    _nested: ClassVar[dict[str, type]] = {
+        "recommended": Recommended,
+        "inside": EnvelopeVerdict,
+        "over_1p3": EnvelopeVerdict,
+    }
     file: str
-    recommended: dict[str, Any]
-    inside: dict[str, Any]
+    recommended: Recommended
+    inside: EnvelopeVerdict
     stability_limit_at_recommended: float
-    over_1p3_refused: bool
-    over_1p3_violations: list[str]
+    over_1p3: EnvelopeVerdict
 
 
 @dataclass(frozen=True)
