@@ -35,16 +35,21 @@ import os
 import numpy as np
 import pytest
 
+import hapticrig as hr
 from hapticrig import logfile
 from hapticrig.experiments import (
     Impulse,
     StabilityRampOptions,
     TrialSettings,
+    device_model,
     measure_uncoupled_k_max,
     record_malicious_touch,
-    run_spring_damper,
+    run_trial,
     trial_settings,
 )
+from hapticrig.experiments.trials import spring_damper
+
+NO_SAMPLE = 0b11  # log flags of a tick without a fresh sample
 
 URI = "hid://1209:4852/EMU0001"
 # The rig: 40000 counts/m (Δ = 25 µm), 1 kHz reports, 8 N actuator.
@@ -167,45 +172,75 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     assert hid.measured_K_max == sim.measured_K_max
 
 
-# The link's own fields: when the host and the device saw the tick, the report and
-# command sequence numbers of the transport, the tick's compute time and the
+# The link's own fields: when the host and the device saw the tick, the report
+# sequence number and the rig's status bits, the tick's compute time and the
 # record's checksum (which covers them). Everything else is the loop's physics.
-LINK_FIELDS = {
-    "host_time_ns",
-    "device_time_us",
-    "sequence",
-    "echoed_sequence",
-    "compute_ns",
-    "checksum",
-}
+LINK_FIELDS = {"host_time_ns", "sequence", "device_status", "compute_ns", "checksum"}
+# The rig's force command travels as int16 units of newtons_per_unit (the emulated
+# rig: float32 0.001 N, clamp 8000 units; rig/protocol/include/hapticrig_protocol.h).
+NEWTONS_PER_UNIT = float(np.float32(0.001))
+MAX_UNITS = 8000
+
+
+def _wire(force_N):
+    """The force the rig's plant receives for a commanded force [N] (rig_link.cc)."""
+    units = np.clip(np.round(np.asarray(force_N) / NEWTONS_PER_UNIT), -MAX_UNITS, MAX_UNITS)
+    return units * NEWTONS_PER_UNIT
+
+
+class WireResolution(hr.ControlLaw):
+    """A law whose force is quantized as the rig's command link quantizes it."""
+
+    def __init__(self, inner) -> None:
+        super().__init__()
+        self._inner = inner
+
+    def update(self, x_hat: float) -> float:
+        return float(_wire(self._inner.update(x_hat)))
+
+    def reset(self) -> None:
+        self._inner.reset()
 
 
 def test_one_trial_logs_the_same_record_on_hid_and_on_sim_tick_for_tick(rig, tmp_path) -> None:
+    # One trial at 0.9 of the boundary (21) = 230.75 N/m for 1.5 s, with an impulse
+    # of 3 samples of 6667 command units (a force the link carries exactly). On
+    # sim:// the law's force is quantized to the link's units (WireResolution), the
+    # only thing the hidraw link does to it; then every fresh record is the same, tick
+    # for tick, except the link's own fields. (Ticks without a fresh report on
+    # hid://, read timeouts of the device clock, are the link's timing too.)
     r, model_path, logs = rig
-    # 0.9 of the boundary (21) = 230.75 N/m, the 20 mN s pulse in 3 samples, 1.5 s
-    trial = dict(K=0.9 * 230.75, B=B, f0=F0, n=N, duration_s=1.5, excitation=Impulse(0.02))
-    run_spring_damper(f"{URI}#model={model_path}", **trial)
+    model = device_model(f"sim://{model_path}")
+    law = spring_damper(model, *law_args())
+    trial = dict(duration_s=1.5, excitation=Impulse(3 * 1e-3 * 6667 * NEWTONS_PER_UNIT))
+    run_trial(f"{URI}#model={model_path}", law, **trial)
     sim_logs = tmp_path / "sim-logs"
     with trial_settings(TrialSettings(log_dir=str(sim_logs))):
-        run_spring_damper(f"sim://{model_path}", **trial)
+        run_trial(f"sim://{model_path}", WireResolution(spring_damper(model, *law_args())), **trial)
     (hid_path,) = sorted(logs.glob("*.hrlog"))
     (sim_path,) = sorted(sim_logs.glob("*.hrlog"))
     hid, sim = logfile.load(hid_path), logfile.load(sim_path)
     assert hid.header["device"]["kind"] == "hid" and sim.header["device"]["kind"] == "sim"
     assert hid.header["excitation"] == sim.header["excitation"]
-    assert hid.records.dtype == sim.records.dtype
-    physics = [f for f in hid.records.dtype.names if f not in LINK_FIELDS]
-    print(
-        f"\n{hid.records.size} records on hid://, {sim.records.size} on sim://; compared: "
-        f"{', '.join(physics)}"
-    )
-    assert hid.records.size == sim.records.size == 1500
-    for name in physics:
-        a, b = hid.records[name], sim.records[name]
-        same = (a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f" else a == b
+    a = hid.records[(hid.records["flags"] & NO_SAMPLE) == 0]
+    b = sim.records
+    assert a.dtype == b.dtype and a.size == b.size == 1500
+    print(f"\n{hid.records.size - a.size} hid:// ticks without a fresh report")
+    pulse = a["tick"] < 3
+    for name in a.dtype.names:
+        if name in LINK_FIELDS or name == "velocity_m_s":  # a Python law has no estimate
+            continue
+        x, y = a[name], b[name]
+        if name in ("force_law_N", "force_command_N"):
+            x = np.where(pulse, x, _wire(x))
+        same = (x == y) | (np.isnan(x) & np.isnan(y)) if x.dtype.kind == "f" else x == y
         assert np.all(same), f"{name} differs first at record {int(np.argmin(same))}"
     # and the trial really moved: the pulse, then a decaying ring of several mm
-    assert np.abs(hid.records["x_hat_m"]).max() > 1e-3
+    assert np.abs(a["x_hat_m"]).max() > 1e-3
+
+
+def law_args() -> tuple[float, float, float, int]:
+    return 0.9 * 230.75, B, F0, N
 
 
 def test_validate_cli_on_hid_prints_measured_against_predicted(rig, capsys) -> None:
