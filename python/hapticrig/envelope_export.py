@@ -65,8 +65,8 @@ def export_region_envelope(
         The one device the envelope applies to; default the serial of the device the
         model was identified on (none for a hand-written model).
     model_file : path-like, optional
-        The identified model's file, recorded with the hash of its bytes (``run`` with
-        ``#model=FILE`` then refuses another or a re-identified file).
+        The identified model's file, recorded with the hash of its bytes
+        (:func:`hapticrig.envelope.check_device` refuses another or a re-identified file).
 
     Returns
     -------

@@ -10,8 +10,8 @@ import pytest
 
 from hapticrig.analysis import uncoupled_k_max
 from hapticrig.cli import main
-from hapticrig.envelope import check_gains, load_envelope
-from hapticrig.experiments.trials import device_model
+from hapticrig.device import device_model
+from hapticrig.envelope import check_device, check_gains, load_envelope
 
 DEVICE = "sim://phantom?td=0.005"
 
@@ -134,3 +134,26 @@ def test_json_prints_the_recommended_gains(tmp_path, capsys) -> None:
     )
     rec = json.loads(capsys.readouterr().out)
     assert rec["n"] == 2 and rec["region"] == "B1"
+
+
+def test_identify_export_run_on_sim_as_on_a_rig(tmp_path, capsys) -> None:
+    # identify -> export-gains -> run --gains: the envelope binds to the serial of the
+    # device identified (and records the model file's hash), so the same device with
+    # that model file runs and another device is refused by name
+    model = tmp_path / "m" / "model.json"
+    identify = ["identify", "--trials", "2", "--duration", "2", "--objective", "l2"]
+    assert main([*identify, "--out", str(model), "--log-dir", str(tmp_path / "logs")]) == 0
+    gains = tmp_path / "gains.json"
+    assert main(["export-gains", "--model", str(model), "--orders", "2", "--out", str(gains)]) == 0
+    env = load_envelope(gains)
+    assert env["device_serial"].startswith("SIM-") and env["model_file"]["path"] == str(model)
+    rec = env["recommended"]
+    capsys.readouterr()
+    device = f"sim://phantom#model={model}"
+    assert _run(gains, rec["K_N_per_m"], rec, device=device) == 0
+    assert _run(gains, rec["K_N_per_m"], rec, device="sim://phantom?td=0.005") == 2
+    assert "not the connected device" in capsys.readouterr().err
+    # a re-identified model file is not the one the envelope was exported from
+    model.write_text(model.read_text().replace('"name"', '"name" ', 1))
+    bad = check_device(env, {"serial": env["device_serial"]}, model=model)
+    assert bad and "is another file or was re-identified" in bad[0]
