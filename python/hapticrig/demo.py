@@ -110,7 +110,7 @@ def run_demo(
     out_dir: str | os.PathLike[str] = "hapticrig-demo",
     *,
     quick: bool = False,
-    trials: int = 4,
+    identify_trials: int = 4,
     progress: bool = True,
     margin: float = 0.8,
 ) -> DemoResult:
@@ -122,7 +122,7 @@ def run_demo(
         Output directory (created): results.json, model.json, gains.json, report/.
     quick : bool
         Fig. 20 subset n = 2, f0 in {30, 100} Hz and 2-trial identification.
-    trials : int
+    identify_trials : int
         Identification trials (>= 2).
     progress : bool
         Progress bars on stderr.
@@ -150,7 +150,7 @@ def run_demo(
         step("identify")
         with Progress("identify: excite and fit", total=1, enabled=progress) as bar:
             eo = make_excitation_options(
-                trials=2 if quick else max(2, int(trials)),
+                trials=2 if quick else max(2, int(identify_trials)),
                 duration_s=4.0 if quick else 6.0,
                 force_noise_N=0.02,
             )

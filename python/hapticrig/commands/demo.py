@@ -63,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
         r = run_demo(
             args.out,
             quick=args.quick,
-            trials=args.identify_trials,
+            identify_trials=args.identify_trials,
             progress=not args.quiet,
             margin=args.margin,
         )
