@@ -281,8 +281,9 @@ def run_trial(
         keys["v0"] = float(excitation.velocity_m_s)
     if keys and not spec.simulated:
         raise scripted_user_refusal(spec)
-    spec = spec.with_keys(keys)
+    # a scripted user and the initial state are not the plant: the model is the device's
     model = spec.model()
+    spec = spec.with_keys(keys)
     s = current_settings()
     options = LoopOptions(rate_hz=1.0 / float(model.T), duration_s=float(duration_s), clock=s.clock)
     if not velocity_brake:
