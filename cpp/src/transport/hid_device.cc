@@ -2,7 +2,7 @@
 
 #include <hidapi/hidapi.h>
 
-#include <chrono>
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <cwchar>
@@ -12,14 +12,6 @@
 
 namespace hapticrig {
 namespace {
-
-constexpr int kMaxDrainPerRead = 64;
-
-std::int64_t NowNs() noexcept {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string Narrow(const wchar_t* w) {
   if (w == nullptr) return "";
@@ -56,42 +48,39 @@ std::vector<HidRigEntry> EnumerateHidRigs(std::uint16_t vendor_id, std::uint16_t
   return rigs;
 }
 
-HidDevice::HidDevice(const std::string& uri, HidDeviceOptions options)
-    : HidDevice(ParseRigUri(uri, "hid", HR_USB_PID_HID), "", options) {}
+namespace {
+RigDeviceOptions RigOptions(const HidDeviceOptions& o) {
+  RigDeviceOptions r;
+  r.read_timeout_ms = o.read_timeout_ms;
+  r.watchdog_timeout_ms = o.watchdog_timeout_ms;
+  return r;
+}
+}  // namespace
 
-HidDevice::HidDevice(RigSelector selector, std::string path, HidDeviceOptions options)
-    : selector_(std::move(selector)), path_(std::move(path)), options_(options) {
-  if (options_.read_timeout_ms < 0 || options_.read_timeout_ms > 1000) {
-    ThrowInvalid("hid: read timeout must be in [0, 1000] ms, got ", options_.read_timeout_ms,
-                 " ms");
-  }
-  if (options_.watchdog_timeout_ms < HR_WATCHDOG_MS_MIN ||
-      options_.watchdog_timeout_ms > HR_WATCHDOG_MS_MAX) {
-    ThrowInvalid("hid: watchdog timeout must be in [", HR_WATCHDOG_MS_MIN, ", ",
-                 HR_WATCHDOG_MS_MAX, "] ms, got ", options_.watchdog_timeout_ms, " ms");
-  }
+HidReportTransport::HidReportTransport(RigSelector selector, std::string path)
+    : selector_(std::move(selector)), path_(std::move(path)) {
   uri_ = FormatRigUri(selector_);
 }
 
-std::unique_ptr<HidDevice> HidDevice::FromPath(const std::string& path, HidDeviceOptions options) {
-  if (path.empty()) ThrowInvalid("hid: device path must not be empty (e.g. /dev/hidraw0)");
-  RigSelector s{"hid", HR_USB_VID, HR_USB_PID_HID, ""};
-  return std::unique_ptr<HidDevice>(new HidDevice(std::move(s), path, options));
-}
+HidReportTransport::~HidReportTransport() { Close(); }
 
-HidDevice::~HidDevice() {
-  if (handle_ != nullptr) {
-    SafeStop();
-    Close();
-  }
-}
-
-void HidDevice::Close() noexcept {
+void HidReportTransport::Close() noexcept {
   if (handle_ != nullptr) hid_close(handle_);
   handle_ = nullptr;
 }
 
-void HidDevice::DoConfigure() {
+std::string HidReportTransport::name() const {
+  return "hapticrig rig (HID) at " + (path_.empty() ? std::string("?") : path_);
+}
+
+void HidReportTransport::LearnSerial(const std::string& serial) {
+  if (selector_.serial.empty()) {
+    selector_.serial = serial;
+    uri_ = FormatRigUri(selector_);
+  }
+}
+
+std::size_t HidReportTransport::Open(std::uint8_t* description, std::size_t capacity) {
   EnsureHidInit();
   if (path_.empty()) {
     const auto rigs = EnumerateHidRigs(selector_.vendor_id, selector_.product_id);
@@ -132,119 +121,51 @@ void HidDevice::DoConfigure() {
     throw std::runtime_error("hid: " + path_ + ": cannot read the description feature report: " +
                              why);
   }
-  hr_description_report d;
-  const hr_reason r = hr_decode_description(buf, static_cast<std::size_t>(n), &d);
-  if (r != HR_OK) {
-    Close();
-    throw std::runtime_error("hid: " + path_ + ": description feature report rejected (" +
-                             std::string(hr_reason_name(r)) + ", " + std::to_string(n) +
-                             " bytes); is this firmware speaking protocol version " +
-                             std::to_string(HR_PROTOCOL_VERSION) + "?");
-  }
-  if (selector_.serial.empty()) {
-    selector_.serial = d.serial;
-    uri_ = FormatRigUri(selector_);
-  }
-  link_ = std::make_unique<RigLink>(d, options_.watchdog_timeout_ms);
+  const std::size_t len = std::min(static_cast<std::size_t>(n), capacity);
+  std::memcpy(description, buf, len);
   // Discard what queued up before we were listening; it is not part of the session.
   std::uint8_t scratch[HR_REPORT_SIZE];
   while (hid_read_timeout(handle_, scratch, sizeof scratch, 0) > 0) {
   }
+  return len;
 }
 
-void HidDevice::DoActivate() { enable_ = true; }
-
-void HidDevice::DoDeactivate() {
-  enable_ = false;
-  SendCommand(0.0, false);
+void HidReportTransport::KeepError() noexcept {
+  const wchar_t* w = handle_ != nullptr ? hid_error(handle_) : nullptr;
+  std::snprintf(error_.data(), error_.size(), "%ls", w ? w : L"");
 }
 
-void HidDevice::DoShutdown() {
-  enable_ = false;
-  if (handle_ != nullptr && !disconnected_) SendCommand(0.0, false);
-  Close();
+int HidReportTransport::ReadReport(std::uint8_t* buffer, std::size_t capacity,
+                                   int timeout_ms) noexcept {
+  if (handle_ == nullptr) return -1;
+  // hidraw hands over one report of at most the report size; a longer one is cut there.
+  const int n = hid_read_timeout(handle_, buffer, std::min<std::size_t>(capacity, HR_REPORT_SIZE),
+                                 timeout_ms);
+  if (n < 0) KeepError();
+  return n;
 }
 
-IoStatus HidDevice::Fail(IoStatus status, const char* what) noexcept {
-  // hidapi's own message only says something for failed hidapi calls.
-  const bool io_failure = status == IoStatus::kDisconnected;
-  const wchar_t* w = io_failure && handle_ != nullptr ? hid_error(handle_) : nullptr;
-  std::snprintf(last_error_.data(), last_error_.size(), "%s %s: %s%s%ls", uri_.c_str(),
-                status == IoStatus::kDisconnected ? "disconnected" : ToString(status), what,
-                w ? ": " : "", w ? w : L"");
-  if (status == IoStatus::kDisconnected) disconnected_ = true;
-  return status;
+int HidReportTransport::WriteReport(const std::uint8_t* report, std::size_t length,
+                                    int /*wait_ms: hid_write blocks*/) noexcept {
+  if (handle_ == nullptr) return -1;
+  const int n = hid_write(handle_, report, length);
+  if (n < 0) KeepError();
+  return n;
 }
 
-IoStatus HidDevice::DoRead(DeviceSample* out) noexcept {
-  if (disconnected_) return IoStatus::kDisconnected;
-  std::uint8_t buf[HR_REPORT_SIZE];
-  bool malformed = false;
-  auto consume = [&](int n) {
-    const hr_reason r = link_->OnReport(buf, static_cast<std::size_t>(n), NowNs(), &newest_);
-    if (r != HR_OK && r != HR_ERR_DUPLICATE && r != HR_ERR_OUT_OF_ORDER) malformed = true;
-  };
-  // Bounded: at most one kernel queue's worth (hidraw keeps 64 reports), so a
-  // device that produces reports faster than they can be read cannot hold the
-  // tick forever; what is left is drained by the next Read.
-  auto drain = [&]() -> bool {
-    for (int i = 0; i < kMaxDrainPerRead; ++i) {
-      const int n = hid_read_timeout(handle_, buf, sizeof buf, 0);
-      if (n < 0) return false;
-      if (n == 0) return true;
-      consume(n);
-    }
-    return true;
-  };
-  if (!drain()) return Fail(IoStatus::kDisconnected, "read failed");
-  if (link_->pending() == 0) {
-    const int n = hid_read_timeout(handle_, buf, sizeof buf, options_.read_timeout_ms);
-    if (n < 0) return Fail(IoStatus::kDisconnected, "read failed");
-    if (n > 0) {
-      consume(n);
-      if (!drain()) return Fail(IoStatus::kDisconnected, "read failed");
-    }
-  }
-  if (link_->pending() == 0) {
-    if (malformed) return Fail(IoStatus::kProtocolError, "only malformed reports arrived");
-    link_->CountTimeout();
-    return IoStatus::kTimeout;
-  }
-  link_->MarkUsed();
-  *out = newest_;
-  const bool estop = (newest_.status_flags & HR_STATUS_EMERGENCY_STOP) != 0;
-  const bool tripped = enable_ && (newest_.status_flags & HR_STATUS_WATCHDOG_TRIPPED) != 0;
-  if (estop || tripped) {
-    return Fail(IoStatus::kFault, estop ? "emergency stop is active"
-                                        : "device watchdog tripped (commands arrived too late)");
-  }
-  return IoStatus::kOk;
-}
+HidDevice::HidDevice(const std::string& uri, HidDeviceOptions options)
+    : HidDevice(std::make_unique<HidReportTransport>(ParseRigUri(uri, "hid", HR_USB_PID_HID), ""),
+                options) {}
 
-IoStatus HidDevice::SendCommand(double force_N, bool enable) noexcept {
-  if (disconnected_ || handle_ == nullptr) return IoStatus::kDisconnected;
-  std::uint8_t buf[HR_REPORT_SIZE];
-  link_->MakeCommand(force_N, enable, NowNs(), buf);
-  const int n = hid_write(handle_, buf, sizeof buf);
-  link_->OnCommandSent(n == static_cast<int>(sizeof buf));
-  if (n < 0) return Fail(IoStatus::kDisconnected, "write failed");
-  if (n != static_cast<int>(sizeof buf)) return Fail(IoStatus::kProtocolError, "short write");
-  return IoStatus::kOk;
-}
+HidDevice::HidDevice(std::unique_ptr<HidReportTransport> transport, HidDeviceOptions options)
+    : RigDevice(std::move(transport), RigOptions(options)),
+      hid_(static_cast<HidReportTransport*>(&this->transport())) {}
 
-IoStatus HidDevice::DoWrite(double force_N) noexcept { return SendCommand(force_N, enable_); }
-
-std::string HidDevice::Diagnostics() const {
-  return FormatDiagnostics(last_error_.data(), link_.get());
-}
-
-DeviceInfo HidDevice::Info() const {
-  DeviceInfo info;
-  info.uri = uri_;
-  info.kind = "hid";
-  info.name = "hapticrig rig (HID) at " + (path_.empty() ? std::string("?") : path_);
-  if (link_) FillInfoFromDescription(link_->description(), &info);
-  return info;
+std::unique_ptr<HidDevice> HidDevice::FromPath(const std::string& path, HidDeviceOptions options) {
+  if (path.empty()) ThrowInvalid("hid: device path must not be empty (e.g. /dev/hidraw0)");
+  RigSelector s{"hid", HR_USB_VID, HR_USB_PID_HID, ""};
+  return std::unique_ptr<HidDevice>(
+      new HidDevice(std::make_unique<HidReportTransport>(std::move(s), path), options));
 }
 
 }  // namespace hapticrig

@@ -13,12 +13,6 @@
 namespace hapticrig {
 namespace {
 
-std::int64_t NowNs() noexcept {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 std::string UsbError(int code) { return libusb_strerror(static_cast<libusb_error>(code)); }
 
 libusb_context* InitContext() {
@@ -115,32 +109,31 @@ std::vector<UsbRigEntry> EnumerateUsbRigs(std::uint16_t vendor_id, std::uint16_t
   return rigs;
 }
 
-UsbDevice::UsbDevice(const std::string& uri, UsbDeviceOptions options)
-    : selector_(ParseRigUri(uri, "usb", HR_USB_PID_VENDOR)), options_(options) {
-  if (options_.read_timeout_ms < 0 || options_.read_timeout_ms > 1000) {
-    ThrowInvalid("usb: read timeout must be in [0, 1000] ms, got ", options_.read_timeout_ms,
-                 " ms");
-  }
+namespace {
+RigDeviceOptions RigOptions(const UsbDeviceOptions& o) {
+  RigDeviceOptions r;
+  r.read_timeout_ms = o.read_timeout_ms;
+  r.watchdog_timeout_ms = o.watchdog_timeout_ms;
+  return r;
+}
+}  // namespace
+
+UsbReportTransport::UsbReportTransport(RigSelector selector, UsbDeviceOptions options)
+    : selector_(std::move(selector)), options_(options) {
   if (options_.in_transfers < 1 || options_.in_transfers > 16) {
     ThrowInvalid("usb: in_transfers must be in [1, 16], got ", options_.in_transfers);
   }
-  if (options_.watchdog_timeout_ms < HR_WATCHDOG_MS_MIN ||
-      options_.watchdog_timeout_ms > HR_WATCHDOG_MS_MAX) {
-    ThrowInvalid("usb: watchdog timeout must be in [", HR_WATCHDOG_MS_MIN, ", ",
-                 HR_WATCHDOG_MS_MAX, "] ms, got ", options_.watchdog_timeout_ms, " ms");
-  }
-  uri_ = FormatRigUri(selector_);
 }
 
-UsbDevice::~UsbDevice() {
-  if (ctx_ != nullptr) {
-    SafeStop();
-    Teardown();
-  }
+UsbReportTransport::~UsbReportTransport() { Close(); }
+
+void UsbReportTransport::LearnSerial(const std::string& serial) {
+  if (selector_.serial.empty()) selector_.serial = serial;
 }
 
-void UsbDevice::DoConfigure() {
+std::size_t UsbReportTransport::Open(std::uint8_t* description, std::size_t capacity) {
   ctx_ = InitContext();
+  gone_ = false;
   libusb_device** list = nullptr;
   const ssize_t n = libusb_get_device_list(ctx_, &list);
   std::string seen;
@@ -167,16 +160,15 @@ void UsbDevice::DoConfigure() {
   if (handle_ == nullptr) {
     libusb_exit(ctx_);
     ctx_ = nullptr;
-    throw std::runtime_error("usb: no rig " + uri_ + " is attached" +
+    throw std::runtime_error("usb: no rig " + uri() + " is attached" +
                              (seen.empty() ? std::string() : " (seen:" + seen + ")") +
                              "; `hapticrig devices` lists attached rigs");
   }
-  uri_ = FormatRigUri(selector_);
   libusb_set_auto_detach_kernel_driver(handle_, 1);
   int r = libusb_claim_interface(handle_, 0);
   if (r != 0) {
-    Teardown();
-    throw std::runtime_error("usb: " + uri_ + ": cannot claim interface 0: " + UsbError(r));
+    Close();
+    throw std::runtime_error("usb: " + uri() + ": cannot claim interface 0: " + UsbError(r));
   }
   claimed_ = true;
   std::uint8_t buf[HR_REPORT_SIZE];
@@ -185,38 +177,32 @@ void UsbDevice::DoConfigure() {
       HR_USB_REQUEST_GET_DESCRIPTION, 0, 0, buf, sizeof buf,
       static_cast<unsigned>(options_.control_timeout_ms));
   if (r < 0) {
-    Teardown();
-    throw std::runtime_error("usb: " + uri_ + ": description request failed: " + UsbError(r));
+    Close();
+    throw std::runtime_error("usb: " + uri() + ": description request failed: " + UsbError(r));
   }
-  hr_description_report d;
-  const hr_reason reason = hr_decode_description(buf, static_cast<std::size_t>(r), &d);
-  if (reason != HR_OK) {
-    Teardown();
-    throw std::runtime_error("usb: " + uri_ + ": description report rejected (" +
-                             std::string(hr_reason_name(reason)) + ", " + std::to_string(r) +
-                             " bytes)");
-  }
-  link_ = std::make_unique<RigLink>(d, options_.watchdog_timeout_ms);
+  const std::size_t len = std::min(static_cast<std::size_t>(r), capacity);
+  std::memcpy(description, buf, len);
   in_buffers_.resize(static_cast<std::size_t>(options_.in_transfers));
   for (int i = 0; i < options_.in_transfers; ++i) {
     libusb_transfer* t = libusb_alloc_transfer(0);
     libusb_fill_interrupt_transfer(t, handle_, HR_USB_EP_STATE_IN, in_buffers_[i].data(),
-                                   HR_REPORT_SIZE, &UsbDevice::OnInComplete, this, 0);
+                                   HR_REPORT_SIZE, &UsbReportTransport::OnInComplete, this, 0);
     in_.push_back(t);
     r = libusb_submit_transfer(t);
     if (r != 0) {
-      Teardown();
-      throw std::runtime_error("usb: " + uri_ + ": cannot submit IN transfer: " + UsbError(r));
+      Close();
+      throw std::runtime_error("usb: " + uri() + ": cannot submit IN transfer: " + UsbError(r));
     }
     ++in_flight_;
   }
   out_ = libusb_alloc_transfer(0);
   libusb_fill_interrupt_transfer(out_, handle_, HR_USB_EP_COMMAND_OUT, out_buffer_.data(),
-                                 HR_REPORT_SIZE, &UsbDevice::OnOutComplete, this, 0);
+                                 HR_REPORT_SIZE, &UsbReportTransport::OnOutComplete, this, 0);
+  return len;
 }
 
-void UsbDevice::OnInComplete(libusb_transfer* t) {
-  auto* self = static_cast<UsbDevice*>(t->user_data);
+void UsbReportTransport::OnInComplete(libusb_transfer* t) {
+  auto* self = static_cast<UsbReportTransport*>(t->user_data);
   const IoStatus s = MapTransferStatus(t->status);
   if (s == IoStatus::kOk) {
     self->queue_.Push(t->buffer, static_cast<std::size_t>(t->actual_length));
@@ -225,139 +211,110 @@ void UsbDevice::OnInComplete(libusb_transfer* t) {
     self->transfer_error_code_ = t->status;
   }
   // Keep the endpoint polled unless the device is gone or we are cancelling.
-  if (t->status == LIBUSB_TRANSFER_COMPLETED && !self->disconnected_ &&
-      libusb_submit_transfer(t) == 0) {
+  if (t->status == LIBUSB_TRANSFER_COMPLETED && !self->gone_ && libusb_submit_transfer(t) == 0) {
     return;
   }
   --self->in_flight_;
 }
 
-void UsbDevice::OnOutComplete(libusb_transfer* t) {
-  auto* self = static_cast<UsbDevice*>(t->user_data);
+void UsbReportTransport::OnOutComplete(libusb_transfer* t) {
+  auto* self = static_cast<UsbReportTransport*>(t->user_data);
   self->out_busy_ = false;
   const IoStatus s = MapTransferStatus(t->status);
-  self->link_->OnCommandSent(s == IoStatus::kOk);
   if (s != IoStatus::kOk && s != IoStatus::kTimeout && self->transfer_error_ == IoStatus::kOk) {
     self->transfer_error_ = s;
     self->transfer_error_code_ = t->status;
   }
 }
 
-IoStatus UsbDevice::Fail(IoStatus status, const char* what, int code) noexcept {
-  std::snprintf(last_error_.data(), last_error_.size(), "%s %s: %s%s%s", uri_.c_str(),
-                status == IoStatus::kDisconnected ? "disconnected" : ToString(status), what,
-                code != 0 ? ": " : "", code != 0 ? DescribeTransferStatus(code) : "");
-  if (status == IoStatus::kDisconnected) disconnected_ = true;
-  return status;
+int UsbReportTransport::Error(IoStatus status, const char* what, int code) noexcept {
+  std::snprintf(error_.data(), error_.size(), "%s%s%s", what, code != 0 ? ": " : "",
+                code != 0 ? DescribeTransferStatus(code) : "");
+  error_status_ = status;
+  if (status == IoStatus::kDisconnected) gone_ = true;
+  return -1;
 }
 
-IoStatus UsbDevice::PumpEvents(int timeout_ms) noexcept {
+bool UsbReportTransport::PumpEvents(int timeout_ms) noexcept {
   timeval tv{timeout_ms / 1000, (timeout_ms % 1000) * 1000};
   const int r = libusb_handle_events_timeout_completed(ctx_, &tv, nullptr);
-  if (r == LIBUSB_ERROR_NO_DEVICE) return Fail(IoStatus::kDisconnected, "event handling failed", 0);
+  if (r == LIBUSB_ERROR_NO_DEVICE) {
+    Error(IoStatus::kDisconnected, "event handling failed", 0);
+    return false;
+  }
   if (transfer_error_ != IoStatus::kOk) {
     const IoStatus s = transfer_error_;
     transfer_error_ = IoStatus::kOk;
-    return Fail(s, "transfer failed", transfer_error_code_);
+    Error(s, "transfer failed", transfer_error_code_);
+    return false;
   }
-  return IoStatus::kOk;
+  return true;
 }
 
-IoStatus UsbDevice::DoRead(DeviceSample* out) noexcept {
-  if (disconnected_) return IoStatus::kDisconnected;
-  IoStatus s = PumpEvents(0);
-  if (s != IoStatus::kOk) return s;
-  bool malformed = false;
-  auto drain = [&] {
-    UsbFrameQueue::Frame f;
-    while (queue_.Pop(&f)) {
-      const hr_reason r = link_->OnReport(f.data.data(), f.length, NowNs(), &newest_);
-      if (r != HR_OK && r != HR_ERR_DUPLICATE && r != HR_ERR_OUT_OF_ORDER) malformed = true;
-    }
-  };
-  drain();
-  if (link_->pending() == 0 && options_.read_timeout_ms > 0) {
-    const auto deadline = std::chrono::steady_clock::now() +
-                          std::chrono::milliseconds(options_.read_timeout_ms);
-    while (link_->pending() == 0 && queue_.size() == 0) {
+int UsbReportTransport::Pop(std::uint8_t* buffer, std::size_t capacity) noexcept {
+  UsbFrameQueue::Frame f;
+  if (!queue_.Pop(&f)) return 0;
+  const std::size_t n = std::min(f.length, capacity);
+  if (n > 0) std::memcpy(buffer, f.data.data(), n);
+  return static_cast<int>(n);
+}
+
+int UsbReportTransport::ReadReport(std::uint8_t* buffer, std::size_t capacity,
+                                   int timeout_ms) noexcept {
+  if (gone_ || handle_ == nullptr) return Error(IoStatus::kDisconnected, "the rig is gone", 0);
+  if (queue_.size() == 0 && !PumpEvents(0)) return -1;
+  if (queue_.size() == 0 && timeout_ms > 0) {
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    while (queue_.size() == 0) {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
                             deadline - std::chrono::steady_clock::now())
                             .count();
       if (left <= 0) break;
-      s = PumpEvents(static_cast<int>(left));
-      if (s != IoStatus::kOk) return s;
+      if (!PumpEvents(static_cast<int>(left))) return -1;
     }
-    drain();
   }
-  if (in_flight_ == 0 && !disconnected_) {
-    return Fail(IoStatus::kProtocolError, "no IN transfer left in flight", 0);
-  }
-  if (link_->pending() == 0) {
-    if (malformed) return Fail(IoStatus::kProtocolError, "only malformed reports arrived", 0);
-    link_->CountTimeout();
-    return IoStatus::kTimeout;
-  }
-  link_->MarkUsed();
-  *out = newest_;
-  const bool estop = (newest_.status_flags & HR_STATUS_EMERGENCY_STOP) != 0;
-  const bool tripped = enable_ && (newest_.status_flags & HR_STATUS_WATCHDOG_TRIPPED) != 0;
-  if (estop || tripped) {
-    return Fail(IoStatus::kFault,
-                estop ? "emergency stop is active"
-                      : "device watchdog tripped (commands arrived too late)",
-                0);
-  }
-  return IoStatus::kOk;
+  if (queue_.size() > 0) return Pop(buffer, capacity);
+  if (in_flight_ == 0) return Error(IoStatus::kProtocolError, "no IN transfer left in flight", 0);
+  return 0;
 }
 
-IoStatus UsbDevice::SendCommand(double force_N, bool enable) noexcept {
-  if (disconnected_ || handle_ == nullptr) return IoStatus::kDisconnected;
-  if (out_busy_) {
-    const IoStatus s = PumpEvents(0);
-    if (s != IoStatus::kOk) return s;
+int UsbReportTransport::WriteReport(const std::uint8_t* report, std::size_t length,
+                                    int wait_ms) noexcept {
+  if (gone_ || handle_ == nullptr) return Error(IoStatus::kDisconnected, "the rig is gone", 0);
+  length = std::min(length, out_buffer_.size());
+  if (wait_ms > 0) {
+    // Synchronous (shutdown): the report has left when this returns.
+    std::uint8_t buf[HR_REPORT_SIZE];
+    std::memcpy(buf, report, length);
+    int sent = 0;
+    const int r = libusb_interrupt_transfer(handle_, HR_USB_EP_COMMAND_OUT, buf,
+                                            static_cast<int>(length), &sent,
+                                            static_cast<unsigned>(wait_ms));
+    if (r == LIBUSB_ERROR_NO_DEVICE) return Error(IoStatus::kDisconnected, "write failed", 0);
+    if (r != 0) return Error(IoStatus::kProtocolError, "synchronous write failed", 0);
+    return sent;
   }
+  if (out_busy_ && !PumpEvents(0)) return -1;
   if (out_busy_) {
     // The previous command has not left: the device is not polling its OUT
     // endpoint. Sending another would queue stale commands behind it.
-    return Fail(IoStatus::kProtocolError, "previous command still pending on the OUT endpoint",
-                0);
+    return Error(IoStatus::kProtocolError, "previous command still pending on the OUT endpoint",
+                 0);
   }
-  link_->MakeCommand(force_N, enable, NowNs(), out_buffer_.data());
+  std::memcpy(out_buffer_.data(), report, length);
+  out_->length = static_cast<int>(length);
   out_busy_ = true;
   const int r = libusb_submit_transfer(out_);
   if (r != 0) {
     out_busy_ = false;
-    link_->OnCommandSent(false);
-    return Fail(r == LIBUSB_ERROR_NO_DEVICE ? IoStatus::kDisconnected : IoStatus::kProtocolError,
-                "cannot submit the command", 0);
+    return Error(r == LIBUSB_ERROR_NO_DEVICE ? IoStatus::kDisconnected : IoStatus::kProtocolError,
+                 "cannot submit the command", 0);
   }
-  return IoStatus::kOk;
+  return static_cast<int>(length);
 }
 
-IoStatus UsbDevice::DoWrite(double force_N) noexcept { return SendCommand(force_N, enable_); }
-
-void UsbDevice::DoActivate() { enable_ = true; }
-
-void UsbDevice::DoDeactivate() {
-  enable_ = false;
-  SendCommand(0.0, false);
-}
-
-void UsbDevice::DoShutdown() {
-  enable_ = false;
-  Teardown();
-}
-
-void UsbDevice::Teardown() noexcept {
-  if (handle_ != nullptr && link_ && !disconnected_) {
-    // Best effort: a synchronous zero-force, disabled command.
-    std::uint8_t buf[HR_REPORT_SIZE];
-    link_->MakeCommand(0.0, false, NowNs(), buf);
-    int sent = 0;
-    const int r = libusb_interrupt_transfer(handle_, HR_USB_EP_COMMAND_OUT, buf, sizeof buf,
-                                            &sent, 50);
-    link_->OnCommandSent(r == 0 && sent == static_cast<int>(sizeof buf));
-  }
+void UsbReportTransport::Close() noexcept {
   for (libusb_transfer* t : in_) libusb_cancel_transfer(t);
   if (out_busy_ && out_ != nullptr) libusb_cancel_transfer(out_);
   // Let the cancellations complete (bounded: 20 x 10 ms).
@@ -383,17 +340,10 @@ void UsbDevice::Teardown() noexcept {
   }
 }
 
-std::string UsbDevice::Diagnostics() const {
-  return FormatDiagnostics(last_error_.data(), link_.get());
-}
-
-DeviceInfo UsbDevice::Info() const {
-  DeviceInfo info;
-  info.uri = uri_;
-  info.kind = "usb";
-  info.name = "hapticrig rig (vendor-class USB)";
-  if (link_) FillInfoFromDescription(link_->description(), &info);
-  return info;
-}
+UsbDevice::UsbDevice(const std::string& uri, UsbDeviceOptions options)
+    : RigDevice(std::make_unique<UsbReportTransport>(ParseRigUri(uri, "usb", HR_USB_PID_VENDOR),
+                                                     options),
+                RigOptions(options)),
+      usb_(static_cast<UsbReportTransport*>(&transport())) {}
 
 }  // namespace hapticrig

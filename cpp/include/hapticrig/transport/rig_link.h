@@ -1,8 +1,9 @@
 #pragma once
 /// @file
 /// The host side of the rig protocol (rig/protocol.md), independent of how the
-/// 64-byte reports move (hidapi, libusb). HidDevice and UsbDevice move bytes;
-/// RigLink turns them into samples and commands and accounts for every report.
+/// 64-byte reports move (hidapi, libusb). The ReportTransports move bytes;
+/// RigLink turns them into samples and commands and accounts for every report;
+/// RigDevice (rig_device.h) runs it for either transport.
 ///
 /// Conversions (description report of the device):
 ///   position_m  = encoder_counts · (1 / counts_per_m)          (x̂ = Δ·counts, quantized)

@@ -9,16 +9,18 @@
 /// The DESCRIPTION report is read with the control request
 /// bmRequestType 0xC1 (IN | vendor | interface), bRequest 0x01, wIndex 0.
 ///
-/// Asynchronous I/O: Configure() submits UsbDeviceOptions::in_transfers
-/// interrupt IN transfers that are resubmitted from their callback, so the
-/// endpoint is always polled. Callbacks run inside libusb event handling,
-/// which only Read()/Write() drive (libusb_handle_events_timeout_completed,
-/// zero timeout while reports are queued), so the tick never blocks longer
-/// than read_timeout_ms and no thread is needed. Completed IN frames go into a
-/// fixed ring (UsbFrameQueue); Read() drains it through RigLink exactly as
-/// HidDevice drains hidraw, with the same IoStatus meanings. A transfer
-/// completing with LIBUSB_TRANSFER_NO_DEVICE is kDisconnected; STALL, ERROR
-/// and OVERFLOW are kProtocolError (MapTransferStatus).
+/// UsbReportTransport moves the reports with asynchronous I/O: Open()
+/// submits UsbDeviceOptions::in_transfers interrupt IN transfers that are
+/// resubmitted from their callback, so the endpoint is always polled.
+/// Callbacks run inside libusb event handling, which only ReadReport and
+/// WriteReport drive (libusb_handle_events_timeout_completed, zero timeout
+/// while reports are queued), so the tick never blocks longer than
+/// read_timeout_ms and no thread is needed. Completed IN frames go into a
+/// fixed ring (UsbFrameQueue) that ReadReport pops. A transfer completing
+/// with LIBUSB_TRANSFER_NO_DEVICE is an error with kDisconnected; STALL,
+/// ERROR and OVERFLOW are kProtocolError (MapTransferStatus). UsbDevice is
+/// the RigDevice (rig_device.h) over it: the same lifecycle, draining and
+/// IoStatus meanings as hid://.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -27,6 +29,8 @@
 #include <vector>
 
 #include "hapticrig/device/device.h"
+#include "hapticrig/transport/report_transport.h"
+#include "hapticrig/transport/rig_device.h"
 #include "hapticrig/transport/rig_link.h"
 
 struct libusb_context;
@@ -88,37 +92,33 @@ struct UsbRigEntry {
 std::vector<UsbRigEntry> EnumerateUsbRigs(std::uint16_t vendor_id = HR_USB_VID,
                                           std::uint16_t product_id = HR_USB_PID_VENDOR);
 
-class UsbDevice final : public Device {
+class UsbReportTransport final : public ReportTransport {
  public:
-  explicit UsbDevice(const std::string& uri, UsbDeviceOptions options = {});
-  ~UsbDevice() override;
+  UsbReportTransport(RigSelector selector, UsbDeviceOptions options);
+  ~UsbReportTransport() override;
 
-  DeviceInfo Info() const override;
-  /// last_error() (if any) and the link counters (FormatCounters).
-  std::string Diagnostics() const override;
-  const RigLinkCounters& counters() const { return link_->counters(); }
-  LatencyStats latency() const { return link_->latency(); }
+  std::size_t Open(std::uint8_t* description, std::size_t capacity) override;
+  void LearnSerial(const std::string& serial) override;
+  int ReadReport(std::uint8_t* buffer, std::size_t capacity, int timeout_ms) noexcept override;
+  int WriteReport(const std::uint8_t* report, std::size_t length, int wait_ms) noexcept override;
+  void Close() noexcept override;
+  IoStatus error_status() const noexcept override { return error_status_; }
+  const char* error_text() const noexcept override { return error_.data(); }
+  bool is_open() const noexcept override { return handle_ != nullptr; }
+  std::string uri() const override { return FormatRigUri(selector_); }
+  const char* kind() const noexcept override { return "usb"; }
+  std::string name() const override { return "hapticrig rig (vendor-class USB)"; }
+  const char* description_source() const noexcept override { return "description report"; }
   std::uint64_t frames_dropped_overflow() const noexcept { return queue_.dropped_overflow(); }
-  std::string last_error() const { return last_error_.data(); }
-
- protected:
-  void DoConfigure() override;
-  void DoActivate() override;
-  void DoDeactivate() override;
-  void DoShutdown() override;
-  IoStatus DoRead(DeviceSample* out) noexcept override;
-  IoStatus DoWrite(double force_N) noexcept override;
 
  private:
   static void OnInComplete(libusb_transfer* transfer);
   static void OnOutComplete(libusb_transfer* transfer);
-  IoStatus Fail(IoStatus status, const char* what, int libusb_code) noexcept;
-  IoStatus PumpEvents(int timeout_ms) noexcept;
-  IoStatus SendCommand(double force_N, bool enable) noexcept;
-  void Teardown() noexcept;
+  int Error(IoStatus status, const char* what, int transfer_status) noexcept;
+  bool PumpEvents(int timeout_ms) noexcept;  // false: an error was kept
+  int Pop(std::uint8_t* buffer, std::size_t capacity) noexcept;
 
   RigSelector selector_;
-  std::string uri_;
   UsbDeviceOptions options_;
   libusb_context* ctx_ = nullptr;
   libusb_device_handle* handle_ = nullptr;
@@ -130,13 +130,22 @@ class UsbDevice final : public Device {
   bool out_busy_ = false;
   int in_flight_ = 0;
   UsbFrameQueue queue_;
-  std::unique_ptr<RigLink> link_;
-  bool enable_ = false;
-  bool disconnected_ = false;
+  bool gone_ = false;
   IoStatus transfer_error_ = IoStatus::kOk;  // set by callbacks
   int transfer_error_code_ = 0;
-  DeviceSample newest_;
-  std::array<char, 512> last_error_{};
+  IoStatus error_status_ = IoStatus::kOk;
+  std::array<char, 256> error_{};
+};
+
+class UsbDevice final : public RigDevice {
+ public:
+  explicit UsbDevice(const std::string& uri, UsbDeviceOptions options = {});
+  std::uint64_t frames_dropped_overflow() const noexcept {
+    return usb_->frames_dropped_overflow();
+  }
+
+ private:
+  UsbReportTransport* usb_;
 };
 
 }  // namespace hapticrig
