@@ -10,6 +10,12 @@ model simulated), with query overrides such as
 ``sim://phantom?m=0.12&b=0.2&c=0.05&delta=1.5e-3&td=0.005&kappa=0.5``; a bare
 model name or file is simulated too. Other schemes (``hid://``, ``usb://``)
 are available when their transport is built and registered.
+
+:class:`DeviceSpec` is the one place a device's text is read: the URI the
+loop opens, the ``#model=`` fragment naming the model the predictions use,
+whether the device is simulated (it alone has scripted users, an initial
+state and κ, as query keys), and the model resolution. The commands and the
+experiments take it from here and never look at a URI's scheme themselves.
 """
 
 from __future__ import annotations
