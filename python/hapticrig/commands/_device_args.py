@@ -1,11 +1,16 @@
-"""Shared CLI arguments: which device model a command works on."""
+"""Shared CLI arguments: which device model a command works on.
+
+``--device`` is read by the device layer (:class:`hapticrig.device.DeviceSpec`),
+so a model file, a shipped name, a ``sim://`` URI with query overrides or a
+rig's URI with ``#model=FILE`` all name a model the same way everywhere.
+"""
 
 from __future__ import annotations
 
 import argparse
 
 from .._core import DeviceModel
-from ..model import load_model
+from ..device import DeviceSpec
 
 __all__ = ["add_model_arguments", "model_from_args"]
 
@@ -25,7 +30,8 @@ def add_model_arguments(parser: argparse.ArgumentParser, default: str = "phantom
     group.add_argument(
         "--device",
         default=None,
-        help=f"model file or shipped name (example, phantom); default {default}",
+        help="model file, shipped name (example, phantom), sim:// URI or a rig's "
+        f"URI#model=FILE; default {default}",
     )
     for name, doc in _FIELDS:
         group.add_argument(
@@ -43,7 +49,7 @@ def model_from_args(args: argparse.Namespace) -> DeviceModel:
     given = {name: getattr(args, name) for name, _ in _FIELDS if getattr(args, name) is not None}
     if args.device is None and len(given) == len(_FIELDS):
         return DeviceModel(name="cli", **given)
-    base = load_model(args.device or args._default_device)
+    base = DeviceSpec.parse(args.device or args._default_device).model()
     if not given:
         return base
     data = base.to_dict()
