@@ -39,7 +39,7 @@ __all__ = [
     "load_results",
 ]
 
-RESULTS_SCHEMA = "hapticrig.demo_results/1"
+RESULTS_SCHEMA = "hapticrig.demo_results/2"
 
 
 class ResultsError(ValueError):

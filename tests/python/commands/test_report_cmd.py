@@ -61,7 +61,7 @@ def test_errors_name_the_problem_and_the_fix(tmp_path, capsys) -> None:
     bad = tmp_path / "r.json"
     bad.write_text('{"schema": "other"}')
     assert main(["report", "--out", str(tmp_path), "--results", str(bad)]) == 2
-    assert "schema must be 'hapticrig.demo_results/1', got 'other'" in capsys.readouterr().err
+    assert "schema must be 'hapticrig.demo_results/2', got 'other'" in capsys.readouterr().err
     assert main(["report", "--out", str(tmp_path), "--results", str(tmp_path / "no.json")]) == 2
     assert "run `hapticrig demo` first" in capsys.readouterr().err
 

@@ -77,7 +77,7 @@ def test_malformed_results_are_refused_naming_the_file_and_the_field(tmp_path) -
         load_results(path)
     path.write_text('{"schema": "other"}')
     with pytest.raises(
-        ResultsError, match="schema must be 'hapticrig.demo_results/1', got 'other'"
+        ResultsError, match="schema must be 'hapticrig.demo_results/2', got 'other'"
     ):
         load_results(path)
     with pytest.raises(FileNotFoundError, match="run `hapticrig demo` first"):
