@@ -49,6 +49,7 @@ from ._core import (
 )
 from .jsonsafe import json_safe
 from .model import calibration_dir
+from .version import __version__
 
 __all__ = [
     "IdentificationReport",
@@ -271,6 +272,7 @@ class IdentificationReport:
         provenance = {
             "date": self.date,
             "tool": "hapticrig identify",
+            "version": __version__,
             "device": info,
             "excitation": self.excitation,
             "fit": {**self.fit_settings, "objective": objective},

@@ -24,6 +24,7 @@ from hapticrig._core import (
     identification_record_from_log,
 )
 
+import hapticrig
 from hapticrig import DeviceModel
 from hapticrig.cli import main
 from hapticrig.identify import (
@@ -127,6 +128,9 @@ def test_model_has_trial_sigmas_and_provenance(report: IdentificationReport, tmp
     assert prov["excitation"]["kind"] == "chirp"
     assert prov["fit"]["objective"] == "l1"
     assert "date" in prov
+    # the device's serial (an envelope binds to it) and the package's one version
+    assert prov["device"]["serial"].startswith("SIM-")
+    assert prov["version"] == hapticrig.__version__
     path = tmp_path / "model.json"
     model.save(str(path))
     assert DeviceModel.load(str(path)).b == model.b
