@@ -88,3 +88,23 @@ def test_model_file_is_resolved_relative_to_the_scene(tmp_path: Path) -> None:
     )
     s = load_scene(tmp_path / "scene.toml")
     assert s.device == f"sim://{(tmp_path / 'dev/model.json').resolve()}"
+
+
+def test_an_experiment_table_takes_only_its_options_and_names_them() -> None:
+    # The fields of an [[experiment]] table are the law settings and the fields of
+    # that experiment's options in the registry (the run's duration as `duration`).
+    def scene(**table):
+        return {
+            "scene": {"name": "t"},
+            "device": {"uri": "sim://phantom"},
+            "environment": {"type": "spring-damper", "K": 50.0},
+            "experiment": [table],
+        }
+
+    s = parse_scene(scene(type="uncoupled-limit-cycle", B=0.2, grid_points=10), source="t.toml")
+    assert s.experiments[0].params == {"B": 0.2, "grid_points": 10}
+    parse_scene(scene(type="run", duration=2.0), source="t.toml")
+    with pytest.raises(
+        SceneError, match=r"t.toml: unknown field 'grid_points' in \[experiment\[0\]\]"
+    ):
+        parse_scene(scene(type="stability", grid_points=10), source="t.toml")
