@@ -7,7 +7,7 @@
 #include <map>
 
 #include "hapticrig/model/device_model.h"
-#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/excitation/excitation.h"
 #include "hapticrig/sysid/fit.h"
 #include "hapticrig/transport/sim_device.h"
 

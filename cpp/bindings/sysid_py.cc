@@ -1,4 +1,5 @@
-// Bindings for cpp/include/hapticrig/sysid/{fit,excitation,excitation_law}.h
+// Bindings for cpp/include/hapticrig/sysid/fit.h (the fit) and excitation/{excitation,excitation_law}.h
+// (the identification trials the loop runs), with sysid/record_from_log.h between them.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -9,8 +10,9 @@
 #include <vector>
 
 #include "hapticrig/device/device_factory.h"
-#include "hapticrig/sysid/excitation.h"
-#include "hapticrig/sysid/excitation_law.h"
+#include "hapticrig/excitation/excitation.h"
+#include "hapticrig/excitation/excitation_law.h"
+#include "hapticrig/sysid/record_from_log.h"
 #include "hapticrig/sysid/fit.h"
 #include "registry.h"
 
@@ -19,10 +21,10 @@ namespace py = pybind11;
 namespace hapticrig::bindings {
 namespace {
 
-using sysid::ExcitationKind;
-using sysid::ExcitationOptions;
-using sysid::ExcitationRun;
-using sysid::ExcitationSummary;
+using hapticrig::ExcitationKind;
+using hapticrig::ExcitationOptions;
+using hapticrig::ExcitationRun;
+using hapticrig::ExcitationSummary;
 using sysid::FitOptions;
 using sysid::FitResult;
 using sysid::FitSummary;
@@ -228,15 +230,15 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
         "Warnings for a record; raises ValueError if it cannot be fitted.");
 
   py::class_<ExcitationOptions>(m, "ExcitationOptions", R"doc(
-Options of run_excitation (see hapticrig/sysid/excitation.h): kind
+Options of run_excitation (see hapticrig/excitation/excitation.h): kind
 ("chirp", "multisine", "prbs"), duration_s, amplitude_N, band f_start_Hz ..
 f_stop_Hz, taper_s, rest_s between trials, centring_stiffness_N_per_m,
 position_range_m, max_force_N, force_noise_N (unrecorded actuator noise),
 trials, seed, clock, log_dir.)doc")
       .def(py::init<>())
       .def_property(
-          "kind", [](const ExcitationOptions& o) { return std::string(sysid::ToString(o.kind)); },
-          [](ExcitationOptions& o, const std::string& s) { o.kind = sysid::ExcitationKindFromString(s); })
+          "kind", [](const ExcitationOptions& o) { return std::string(hapticrig::ToString(o.kind)); },
+          [](ExcitationOptions& o, const std::string& s) { o.kind = ExcitationKindFromString(s); })
       .def_readwrite("duration_s", &ExcitationOptions::duration_s)
       .def_readwrite("amplitude_N", &ExcitationOptions::amplitude_N)
       .def_readwrite("f_start_Hz", &ExcitationOptions::f_start_Hz)
@@ -287,7 +289,7 @@ trials, seed, clock, log_dir.)doc")
   m.def(
       "excitation_signal",
       [](const ExcitationOptions& o, double period) {
-        return ToArray(sysid::ExcitationSignal(o, period));
+        return ToArray(ExcitationSignal(o, period));
       },
       py::arg("options"), py::arg("period"), "The excitation u_k [N] for sample period [s].");
 
@@ -298,7 +300,7 @@ trials, seed, clock, log_dir.)doc")
         DeviceOpenOptions open;
         open.calibration_dir = calibration_dir;
         std::unique_ptr<Device> device = OpenDevice(uri, open);
-        ExcitationRun run = sysid::RunExcitation(*device, o);
+        ExcitationRun run = RunExcitation(*device, o);
         const DeviceInfo info = device->Info();
         device->Shutdown();
         py::gil_scoped_acquire acquire;

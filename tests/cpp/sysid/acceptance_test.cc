@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "hapticrig/device/device_factory.h"
-#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/excitation/excitation.h"
 #include "hapticrig/sysid/fit.h"
 
 namespace hapticrig::sysid {

@@ -11,7 +11,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/excitation/excitation.h"
 #include "reference_mass.h"
 
 namespace hapticrig::sysid {

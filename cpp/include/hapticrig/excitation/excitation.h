@@ -5,7 +5,7 @@
 /// tick logged) and recorded.
 ///
 /// Commanded force per tick k (after reading x̂_k), by ExcitationLaw
-/// (sysid/excitation_law.h):
+/// (excitation/excitation_law.h):
 ///   F_k = sat( u_k + F_centre(x̂_k) ),   sat = clip to ±max_force,
 /// where u_k is the excitation signal (chirp, multisine or PRBS, amplitude A,
 /// tapered in and out) and F_centre a gentle centring policy that keeps the
@@ -54,7 +54,7 @@
 #include "hapticrig/device/device.h"
 #include "hapticrig/sysid/fit.h"
 
-namespace hapticrig::sysid {
+namespace hapticrig {
 
 enum class ExcitationKind : std::uint8_t { kChirp = 0, kMultisine = 1, kPrbs = 2 };
 const char* ToString(ExcitationKind kind) noexcept;
@@ -103,7 +103,7 @@ struct ExcitationSummary {
 };
 
 struct ExcitationRun {
-  std::vector<IdentificationRecord> records;  ///< one per trial
+  std::vector<sysid::IdentificationRecord> records;  ///< one per trial
   ExcitationSummary summary;
   std::vector<std::string> log_paths;       ///< trial logs, one per trial ("" entries: none)
   std::vector<std::string> rest_log_paths;  ///< rest logs (trials - 1 of them when rest_s > 0)
@@ -118,4 +118,4 @@ struct ExcitationRun {
 /// or a log cannot be written or read back.
 ExcitationRun RunExcitation(Device& device, const ExcitationOptions& options);
 
-}  // namespace hapticrig::sysid
+}  // namespace hapticrig

@@ -1,4 +1,4 @@
-#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/excitation/excitation.h"
 
 #include <algorithm>
 #include <cmath>
@@ -11,9 +11,10 @@
 
 #include "hapticrig/common/check.h"
 #include "hapticrig/loop/realtime_loop.h"
-#include "hapticrig/sysid/excitation_law.h"
+#include "hapticrig/excitation/excitation_law.h"
+#include "hapticrig/sysid/record_from_log.h"
 
-namespace hapticrig::sysid {
+namespace hapticrig {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
@@ -322,9 +323,9 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
       lawo.reference_position_m = law.reference_position_m();
       // The fit's record: read back from the log file, or the loop's
       // in-memory copy of the same records when there is no file.
-      IdentificationRecord rec =
-          path.empty() ? LogRecordsToIdentificationRecord(lr.records, T, delta, limit, desc.str())
-                       : IdentificationRecordFromLog(path);
+      sysid::IdentificationRecord rec =
+          path.empty() ? sysid::LogRecordsToIdentificationRecord(lr.records, T, delta, limit, desc.str())
+                       : sysid::IdentificationRecordFromLog(path);
       if (static_cast<int>(rec.time_s.size()) != n) {
         sum.warnings.push_back("trial " + std::to_string(trial + 1) + " has " +
                                std::to_string(rec.time_s.size()) + " fresh samples of " +
@@ -375,4 +376,4 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   return run;
 }
 
-}  // namespace hapticrig::sysid
+}  // namespace hapticrig

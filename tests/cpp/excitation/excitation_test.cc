@@ -1,6 +1,6 @@
 // Excitation signals and the lockstep excitation run (excitation.h), driven
 // through the Device interface of the reference frictional mass.
-#include "hapticrig/sysid/excitation.h"
+#include "hapticrig/excitation/excitation.h"
 
 #include <gtest/gtest.h>
 
@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "reference_mass.h"
+#include "../sysid/reference_mass.h"
 
 namespace hapticrig::sysid {
 namespace {

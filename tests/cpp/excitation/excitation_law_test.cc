@@ -20,9 +20,10 @@
 #include <vector>
 
 #include "hapticrig/loop/realtime_loop.h"
-#include "hapticrig/sysid/excitation.h"
-#include "hapticrig/sysid/excitation_law.h"
-#include "reference_mass.h"
+#include "hapticrig/excitation/excitation.h"
+#include "hapticrig/excitation/excitation_law.h"
+#include "hapticrig/sysid/record_from_log.h"
+#include "../sysid/reference_mass.h"
 
 namespace hapticrig::sysid {
 namespace {

@@ -1,7 +1,6 @@
 #pragma once
 /// @file
-/// The identification excitation as a ControlLaw run by the real-time loop,
-/// and the way back from the loop's log to an IdentificationRecord.
+/// The identification excitation as a ControlLaw run by the real-time loop.
 ///
 /// ExcitationLaw (open loop plus a gentle centring term). Per Update k, with
 /// the measured position x̂_k and the reference x_ref (the first sample of the
@@ -23,12 +22,8 @@
 /// actuator disturbance the fit is not told about. Safety-stop writes (zero
 /// force at the end of a run, on errors) are passed through unchanged.
 ///
-/// LogRecordsToIdentificationRecord: the ticks with a fresh sample (no read
-/// timeout / read error flag), t_k = (tick_k - tick_0) T, y_k = x_hat_m,
-/// F_k = force_command_N (IdentificationRecordFromLog does it for a trial's
-/// log file, taking T, Δ and the force limit from its header). ReadLogRecords
-/// reads the records of a log file (schema hapticrig.log/1, see
-/// logging/log_record.h), checking every record's checksum.
+/// The way back from a trial's log to the fit's IdentificationRecord is
+/// sysid/record_from_log.h.
 #include <cstdint>
 #include <random>
 #include <string>
@@ -43,7 +38,7 @@
 #include "hapticrig/loop/realtime_loop.h"
 #include "hapticrig/sysid/fit.h"
 
-namespace hapticrig::sysid {
+namespace hapticrig {
 
 class ActuatorNoiseDevice;
 
@@ -141,24 +136,4 @@ ExcitationLoopRun RunExcitationLoop(Device& device, ExcitationLaw& law,
                                     const nlohmann::json& header,
                                     const nlohmann::json& summary_extra = nlohmann::json::object());
 
-/// The records of a hapticrig log file in tick order (a torn last record is
-/// ignored). Throws std::runtime_error naming the file when it is not a
-/// hapticrig log, has another record size, or a record fails its checksum.
-std::vector<LogRecord> ReadLogRecords(const std::string& path);
-
-/// The identification record of the logged ticks with a fresh sample (see the
-/// file comment). `period_s` [s] is the loop period; delta_m, max_force_N and
-/// description are copied into the result.
-IdentificationRecord LogRecordsToIdentificationRecord(const std::vector<LogRecord>& records,
-                                                      double period_s, double delta_m,
-                                                      double max_force_N,
-                                                      const std::string& description);
-
-/// The identification record of an excitation trial's log file: the records
-/// (ReadLogRecords) converted with the period, encoder step and force limit
-/// of its header (device.period_s, 1 / device.counts_per_m,
-/// excitation.max_force_N) and its description. Throws std::runtime_error
-/// naming the file when it is not a hapticrig log or lacks those members.
-IdentificationRecord IdentificationRecordFromLog(const std::string& path);
-
-}  // namespace hapticrig::sysid
+}  // namespace hapticrig
