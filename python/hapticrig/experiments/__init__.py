@@ -91,7 +91,7 @@ from .trials import (
     current_settings,
     device_model,
     impulse_excitation,
-    run_spring_damper,
+    run_at_gains,
     run_trial,
     trial_settings,
 )
@@ -148,7 +148,7 @@ __all__ = [
     "onset_grid",
     "record_malicious_touch",
     "run_malicious_touch",
-    "run_spring_damper",
+    "run_at_gains",
     "run_trial",
     "run_uncoupled_limit_cycle",
     "run_with_impulses",

@@ -28,7 +28,7 @@ from ..analysis.quantization import predict_limit_cycle, uncoupled_lc_k_max
 from ..analysis.stability import uncoupled_k_max, uncoupled_stability
 from .detectors import detect_sustained_oscillation
 from .laws import LawSpec
-from .trials import EXCITATIONS, device_model, impulse_excitation, run_spring_damper
+from .trials import EXCITATIONS, device_model, impulse_excitation, run_at_gains
 
 __all__ = [
     "LimitCycleOptions",
@@ -239,7 +239,7 @@ def run_uncoupled_limit_cycle(
         )
     o = options
     settle = settle_time_s(model, K, B, f0, n, o)
-    rec = run_spring_damper(
+    rec = run_at_gains(
         device,
         K=K,
         B=B,

@@ -42,7 +42,7 @@ from ..analysis.quantization import malicious_k_max
 from ..device import DeviceSpec
 from .detectors import detect_sustained_oscillation
 from .laws import LawSpec
-from .trials import device_model, run_spring_damper, scripted_user_refusal
+from .trials import device_model, run_at_gains, scripted_user_refusal
 
 __all__ = [
     "HumanLikePress",
@@ -308,7 +308,7 @@ def run_malicious_touch(
             f"settle_s must be >= 0 and analyse_s > 0, got {o.settle_s} s and {o.analyse_s} s"
         )
     kappa = spec.kappa()
-    rec = run_spring_damper(
+    rec = run_at_gains(
         spec,
         K=K,
         B=B,
@@ -513,7 +513,7 @@ def record_malicious_touch(
     delta = float(model.delta)
     if not delta > 0:
         raise ValueError(f"the model of {spec.text!r} has no quantization (delta = {delta} m)")
-    rec = run_spring_damper(spec, K=K, B=B, f0=f0, n=n, duration_s=duration_s, law=law)
+    rec = run_at_gains(spec, K=K, B=B, f0=f0, n=n, duration_s=duration_s, law=law)
     det = detect_sustained_oscillation(
         rec.t, rec.x_hat, delta_m=delta, skip_s=settle_s, min_reversals=min_reversals
     )

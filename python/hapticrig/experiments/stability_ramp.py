@@ -43,7 +43,7 @@ from ..analysis.stability import uncoupled_k_max, uncoupled_stability
 from .detectors import detect_envelope_growth
 from .impulse_amplitude import friction_corrected_boundary
 from .laws import LawSpec
-from .trials import EXCITATIONS, device_model, impulse_excitation, run_spring_damper
+from .trials import EXCITATIONS, device_model, impulse_excitation, run_at_gains
 
 __all__ = [
     "StabilityRampOptions",
@@ -267,7 +267,7 @@ def measure_uncoupled_k_max(
                 f"stability ramp used all {o.max_trials} trials without resolving K_max "
                 f"(bracket so far: {_bracket(trials)}); raise max_trials or rel_tol"
             )
-        rec = run_spring_damper(
+        rec = run_at_gains(
             device,
             K=K,
             B=B,

@@ -55,7 +55,7 @@ __all__ = [
     "current_settings",
     "device_model",
     "impulse_excitation",
-    "run_spring_damper",
+    "run_at_gains",
     "run_trial",
     "scripted_user_refusal",
     "spring_damper",
@@ -347,7 +347,7 @@ def run_trial(
     )
 
 
-def run_spring_damper(
+def run_at_gains(
     device: str | os.PathLike[str] | DeviceSpec,
     *,
     K: float,

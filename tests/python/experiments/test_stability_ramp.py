@@ -101,7 +101,7 @@ def test_mode_amplitude_matches_simulated_oscillation(uri: str, B: float, f0: fl
         model, fb.k_max_N_per_m, B, f0, n, v0, damping_Ns_per_m=model.b + fb.extra_damping_Ns_per_m
     )
     P = 1.0 / mode.frequency_hz
-    rec = trials.run_spring_damper(
+    rec = trials.run_at_gains(
         uri,
         K=fb.k_max_N_per_m,
         B=B,

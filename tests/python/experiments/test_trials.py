@@ -26,8 +26,8 @@ from hapticrig.experiments import (
     TrialSettings,
     device_model,
     measure_uncoupled_k_max,
+    run_at_gains,
     run_malicious_touch,
-    run_spring_damper,
     trial_settings,
 )
 from hapticrig.experiments.detectors import detect_envelope_growth
@@ -62,11 +62,9 @@ def test_scripted_users_and_initial_velocity_are_refused_on_a_rig(tmp_path) -> N
     with pytest.raises(ScriptedUserOnHardware, match=r"simulator scene elements.*--duration"):
         run_malicious_touch(dev, 100.0, 0.2, 30.0, 1, PrimedUser())
     with pytest.raises(ScriptedUserOnHardware, match=r"record a real person's touch"):
-        run_spring_damper(dev, K=100, B=0, f0=30, n=1, duration_s=1, scene={"m_h": 0.1})
+        run_at_gains(dev, K=100, B=0, f0=30, n=1, duration_s=1, scene={"m_h": 0.1})
     with pytest.raises(ScriptedUserOnHardware, match=r"'hid://1209:4852/EMU0001' is a real"):
-        run_spring_damper(
-            dev, K=100, B=0, f0=30, n=1, duration_s=1, excitation=InitialVelocity(0.1)
-        )
+        run_at_gains(dev, K=100, B=0, f0=30, n=1, duration_s=1, excitation=InitialVelocity(0.1))
     assert issubclass(ScriptedUserOnHardware, ValueError)
 
 
@@ -84,7 +82,7 @@ def test_the_pulse_gives_the_impulse_velocity_within_the_force_limit(
         options.safety.max_force_N = max_force_N
 
     with trial_settings(TrialSettings(loop=limit)):
-        rec = run_spring_damper(
+        rec = run_at_gains(
             uri, K=0.0, B=0.0, f0=30.0, n=1, duration_s=0.5, excitation=Impulse(5e-3)
         )
     assert rec.stop_reason == "completed"
@@ -125,10 +123,10 @@ def test_pulse_and_initial_velocity_give_the_same_verdicts_around_the_boundary(
     with trial_settings(TrialSettings(loop=no_safety)):
         for factor in (0.97, 1.03):
             K = factor * k_max
-            pulse = run_spring_damper(
+            pulse = run_at_gains(
                 uri, K=K, B=B, f0=f0, n=n, duration_s=4.0, excitation=Impulse(model.m * v0)
             )
-            start = run_spring_damper(
+            start = run_at_gains(
                 uri, K=K, B=B, f0=f0, n=n, duration_s=4.0, excitation=InitialVelocity(v0)
             )
             assert pulse.pulse_ticks == 1 and pulse.stop_reason == "completed"
@@ -153,7 +151,7 @@ def test_the_safety_monitor_ends_a_growing_trial_and_the_record_keeps_the_growth
         options.safety.instability.window_s = 0.5
 
     with trial_settings(TrialSettings(loop=detector)):
-        rec = run_spring_damper(
+        rec = run_at_gains(
             uri, K=1.3 * k_max, B=0.5, f0=50.0, n=1, duration_s=10.0, excitation=Impulse(0.02)
         )
     assert rec.stop_reason == "instability"
