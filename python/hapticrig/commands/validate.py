@@ -192,6 +192,12 @@ def _options(args: argparse.Namespace, name: str) -> Any:
     return exp.options(base, **given)
 
 
+def _settings_for(args: argparse.Namespace) -> Any:
+    """The trial settings in force, with ``--clock`` if given (else the device's natural one)."""
+    s = current_settings()
+    return s if args.clock is None else s._replace(clock=args.clock)
+
+
 def _emit(args: argparse.Namespace, rows: list[dict[str, Any]], device: str) -> None:
     if len(rows) == 1:
         payload: dict[str, Any] = {"experiment": args.experiment, "device": device, **rows[0]}
@@ -214,7 +220,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     if args.device is None:
         args.device = scene.device
     device = _device(args)
-    with trial_settings(current_settings()._replace(clock=args.clock)):
+    with trial_settings(_settings_for(args)):
         result = run_scene(
             scene,
             device,
@@ -271,7 +277,7 @@ def _run(args: argparse.Namespace) -> int:
     options = _options(args, exp.name)
     settings = _settings(args, law, exp.needs_gains)
     keep = bool(args.plot)
-    with trial_settings(current_settings()._replace(clock=args.clock)):
+    with trial_settings(_settings_for(args)):
         results = [exp.run(spec, s, options, None, keep) for s in settings]
     rows = [exp.row(r) for r in results]
     if args.json:
