@@ -515,22 +515,50 @@ std::vector<std::string> CheckRecord(const IdentificationRecord& record, const F
   return warnings;
 }
 
-FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
-  const auto t_start = Clock::now();
-  FitResult out;
-  out.objective = o.objective;
-  std::vector<std::string>& warnings = out.summary.warnings;
-  const Layout L = CheckAndLayout(record, o, &warnings);
-  const double T = L.period_s;
-  const double h = T / o.substeps;
+namespace {
 
-  // 1. Warm start.
-  const WarmStart w = EquationErrorFit(record, o, L);
-  out.warm_start = PhysicalParameters{w.m, w.b, w.c, w.delay_samples * T};
+// ---------------------------------------------------------------------------
+// FitRecord, stage by stage. The stages share one FitState and fill the
+// FitResult in order: 1 warm start, 2 friction smoothing ε, 3 solve,
+// 4 residual diagnostics, 5 covariance, 6 bootstrap, 7 verdict.
+
+struct FitState {
+  FitState(const IdentificationRecord& r, const Layout& layout, const FitOptions& options)
+      : record(r), L(layout), o(options), T(layout.period_s), h(layout.period_s / options.substeps) {}
+  const IdentificationRecord& record;
+  const Layout& L;
+  const FitOptions& o;
+  const double T;  // sample period [s]
+  const double h;  // integration substep [s]
+  double f_rms = 0.0;
+  double theta[3] = {0.0, 0.0, 0.0};  // m, b, c
+  double tau = 0.0;                    // delay [samples]
+  double tau_upper = 0.0;
+  bool auto_eps = true;
+  double eps = 0.0;                    // friction smoothing [m/s]
+  WarmStart warm;
+  Segments seg;
+  SolveSetup setup{};
+  ceres::Solver::Summary cs;           // the last solve
+  std::unique_ptr<ceres::Problem> problem;
+};
+
+// 1. Warm start: equation error on smoothed signals.
+void StartFromEquationError(FitState& st, FitResult* out) {
+  const IdentificationRecord& record = st.record;
+  const FitOptions& o = st.o;
+  const double T = st.T;
+  std::vector<std::string>& warnings = out->summary.warnings;
+  st.warm = EquationErrorFit(record, o, st.L);
+  const WarmStart& w = st.warm;
+  out->warm_start = PhysicalParameters{w.m, w.b, w.c, w.delay_samples * T};
   double f2 = 0.0;
   for (double f : record.force_N) f2 += f * f;
-  const double f_rms = std::sqrt(f2 / static_cast<double>(record.force_N.size()));
-  double theta[3] = {w.m, std::max(w.b, 0.0), std::max(w.c, 0.0)};
+  st.f_rms = std::sqrt(f2 / static_cast<double>(record.force_N.size()));
+  double* theta = st.theta;
+  theta[0] = w.m;
+  theta[1] = std::max(w.b, 0.0);
+  theta[2] = std::max(w.c, 0.0);
   if (!(theta[0] > 0.0)) {
     // Equation error can fail on very coarse data; start from the force/acceleration ratio.
     double a2 = 0.0;
@@ -540,105 +568,130 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
       a2 += a * a;
       ++cnt;
     }
-    theta[0] = f_rms / std::sqrt(a2 / cnt);
+    theta[0] = st.f_rms / std::sqrt(a2 / cnt);
     warnings.push_back("equation-error warm start gave m <= 0; started from F_rms/a_rms");
   }
-  double tau = o.estimate_delay ? static_cast<double>(w.delay_samples) : o.delay_s / T;
-  const double tau_upper = o.max_delay_s / T;
+  st.tau = o.estimate_delay ? static_cast<double>(w.delay_samples) : o.delay_s / T;
+  st.tau_upper = o.max_delay_s / T;
+  st.seg = InitialSegments(st.L, w);
+}
 
-  // 2. Friction smoothing ε: a margin above the stability limit at the warm
-  // start (with c floored so that a poor warm start cannot make it tiny).
-  const bool auto_eps = o.friction_epsilon_m_s <= 0.0;
-  const double c_for_eps = std::max(theta[2], 0.05 * f_rms);
-  double eps = auto_eps ? o.epsilon_margin * EpsilonLimit(c_for_eps, theta[0], h)
-                        : o.friction_epsilon_m_s;
+// 2. Friction smoothing ε: a margin above the stability limit at the warm
+// start (with c floored so that a poor warm start cannot make it tiny).
+void ChooseFrictionSmoothing(FitState& st) {
+  const FitOptions& o = st.o;
+  st.auto_eps = o.friction_epsilon_m_s <= 0.0;
+  const double c_for_eps = std::max(st.theta[2], 0.05 * st.f_rms);
+  st.eps = st.auto_eps ? o.epsilon_margin * EpsilonLimit(c_for_eps, st.theta[0], st.h)
+                       : o.friction_epsilon_m_s;
+}
 
-  Segments seg = InitialSegments(L, w);
+// 3. Solve; if c grew so that ε fell below half its margin, widen ε and
+// re-solve; for l1, continue to the smaller refinement scale.
+void SolveOutputError(FitState& st, FitResult* out) {
+  const FitOptions& o = st.o;
+  const Layout& L = st.L;
+  double* theta = st.theta;
   std::vector<int> all(L.num_segments), ones(L.num_segments, 1);
   std::iota(all.begin(), all.end(), 0);
-
-  // 3. Solve; if c grew so that ε fell below half its margin, widen ε and re-solve.
   const double first_scale = o.objective == Objective::kL1 ? o.l1_scale_counts : 0.0;
-  SolveSetup setup{&record, &L, o.substeps, eps, first_scale, o.estimate_delay, tau_upper};
-  ceres::Solver::Summary cs;
-  std::unique_ptr<ceres::Problem> problem;
+  st.setup = SolveSetup{&st.record, &L, o.substeps, st.eps, first_scale, o.estimate_delay,
+                        st.tau_upper};
   int iterations = 0;
   bool first_solve = true;
   for (int attempt = 0; attempt < 4; ++attempt) {
-    setup.epsilon = eps;
-    cs = Solve(setup, all, ones, theta, &tau, &seg.states, false, o.max_num_iterations, o,
-               &problem);
-    if (first_solve) out.summary.initial_cost = cs.initial_cost;
+    st.setup.epsilon = st.eps;
+    st.cs = Solve(st.setup, all, ones, theta, &st.tau, &st.seg.states, false, o.max_num_iterations,
+                  o, &st.problem);
+    if (first_solve) out->summary.initial_cost = st.cs.initial_cost;
     first_solve = false;
-    iterations += static_cast<int>(cs.iterations.size());
-    if (!auto_eps) break;
-    const double limit = EpsilonLimit(theta[2], theta[0], h);
-    if (eps >= 0.5 * o.epsilon_margin * limit) break;
-    eps = o.epsilon_margin * limit;
+    iterations += static_cast<int>(st.cs.iterations.size());
+    if (!st.auto_eps) break;
+    const double limit = EpsilonLimit(theta[2], theta[0], st.h);
+    if (st.eps >= 0.5 * o.epsilon_margin * limit) break;
+    st.eps = o.epsilon_margin * limit;
   }
   // l1 continuation to a smaller scale; the parameter change in this step says
   // how close the SoftLOne optimum is to the exact l1 optimum.
   if (o.objective == Objective::kL1 && o.l1_refine_scale_counts > 0.0 &&
       o.l1_refine_scale_counts < o.l1_scale_counts) {
     const double before[3] = {theta[0], theta[1], theta[2]};
-    const double tau_before = tau;
-    setup.l1_scale = o.l1_refine_scale_counts;
-    cs = Solve(setup, all, ones, theta, &tau, &seg.states, false, o.max_num_iterations, o,
-               &problem);
-    iterations += static_cast<int>(cs.iterations.size());
+    const double tau_before = st.tau;
+    st.setup.l1_scale = o.l1_refine_scale_counts;
+    st.cs = Solve(st.setup, all, ones, theta, &st.tau, &st.seg.states, false, o.max_num_iterations,
+                  o, &st.problem);
+    iterations += static_cast<int>(st.cs.iterations.size());
     double change = 0.0;
     for (int i = 0; i < 3; ++i) {
       if (before[i] != 0.0) change = std::max(change, std::abs(theta[i] - before[i]) / std::abs(before[i]));
     }
     if (o.estimate_delay && tau_before != 0.0) {
-      change = std::max(change, std::abs(tau - tau_before) / tau_before);
+      change = std::max(change, std::abs(st.tau - tau_before) / tau_before);
     }
-    out.l1_last_step_change = change;
+    out->l1_last_step_change = change;
   }
-  out.summary.termination_type = ceres::TerminationTypeToString(cs.termination_type);
-  out.summary.iterations = iterations;
-  out.summary.final_cost = cs.final_cost;
-  out.estimate = ToPhysical(theta, tau, T);
-  out.epsilon_m_s = eps;
-  out.epsilon_limit_m_s = EpsilonLimit(theta[2], theta[0], h);
-  out.substeps = o.substeps;
-  out.segment_length_samples = L.length;
-  out.num_segments = L.num_segments;
-  out.first_sample = L.first;
-  out.num_samples_fitted = L.num_segments * L.length;
-  out.residual_unit_m = L.unit_m;
-  out.saturation_fraction = L.saturation_fraction;
+  out->summary.termination_type = ceres::TerminationTypeToString(st.cs.termination_type);
+  out->summary.iterations = iterations;
+  out->summary.final_cost = st.cs.final_cost;
+  out->estimate = ToPhysical(theta, st.tau, st.T);
+  out->epsilon_m_s = st.eps;
+  out->epsilon_limit_m_s = EpsilonLimit(theta[2], theta[0], st.h);
+  out->substeps = o.substeps;
+  out->segment_length_samples = L.length;
+  out->num_segments = L.num_segments;
+  out->first_sample = L.first;
+  out->num_samples_fitted = L.num_segments * L.length;
+  out->residual_unit_m = L.unit_m;
+  out->saturation_fraction = L.saturation_fraction;
+}
 
-  // 4. Diagnostics on the unsmoothed residuals y - ŷ.
+// 4. Diagnostics on the unsmoothed residuals y - ŷ.
+void DiagnoseResiduals(FitState& st, FitResult* out) {
+  const IdentificationRecord& record = st.record;
+  const FitOptions& o = st.o;
+  const Layout& L = st.L;
+  const double* theta = st.theta;
+  const double tau = st.tau;
+  const double eps = st.eps;
+  const Segments& seg = st.seg;
   const Prediction p = Predict(record, L, theta, tau, seg.states, o.substeps, eps);
   const ResidualStats rs = Stats(record, L, p);
-  out.residual_rms_counts = rs.rms;
-  out.residual_mean_abs_counts = rs.mean_abs;
-  out.fit_percent = rs.fit_percent;
-  if (o.objective == Objective::kL1) out.l1_mean_abs_residual_counts = rs.mean_abs;
-  out.predicted_position_m = p.x;
+  out->residual_rms_counts = rs.rms;
+  out->residual_mean_abs_counts = rs.mean_abs;
+  out->fit_percent = rs.fit_percent;
+  if (o.objective == Objective::kL1) out->l1_mean_abs_residual_counts = rs.mean_abs;
+  out->predicted_position_m = p.x;
   {
     std::vector<double> res;
-    res.reserve(out.num_samples_fitted);
+    res.reserve(out->num_samples_fitted);
     int stuck = 0;
     for (std::size_t k = 0; k < p.x.size(); ++k) {
       if (std::isnan(p.x[k])) continue;
       res.push_back((record.position_m[k] - p.x[k]) / L.unit_m);
       stuck += std::abs(p.v[k]) < 2.0 * eps ? 1 : 0;
     }
-    out.stuck_fraction = static_cast<double>(stuck) / static_cast<double>(res.size());
-    out.residual_autocorrelation = SegmentAutocorrelation(res, L.length, o.autocorrelation_lags);
+    out->stuck_fraction = static_cast<double>(stuck) / static_cast<double>(res.size());
+    out->residual_autocorrelation = SegmentAutocorrelation(res, L.length, o.autocorrelation_lags);
     const double med = Median(res);
     std::vector<double> dev(res.size());
     for (std::size_t k = 0; k < res.size(); ++k) dev[k] = std::abs(res[k] - med);
     const double sigma_robust = 1.4826 * Median(dev);
     const double thresh = std::max(6.0 * sigma_robust, 3.0);
-    for (double e : res) out.outlier_count += std::abs(e - med) > thresh ? 1 : 0;
+    for (double e : res) out->outlier_count += std::abs(e - med) > thresh ? 1 : 0;
   }
+}
 
-  // 5. Covariance (Ceres), scaled by the residual variance.
+// 5. Covariance (Ceres), scaled by the residual variance.
+void EstimateCovariance(FitState& st, FitResult* out) {
+  const FitOptions& o = st.o;
+  const Layout& L = st.L;
+  const double T = st.T;
+  double* theta = st.theta;
+  double& tau = st.tau;
+  const ceres::Solver::Summary& cs = st.cs;
+  std::vector<std::string>& warnings = out->summary.warnings;
   const int np = o.estimate_delay ? 4 : 3;
-  out.std_covariance = PhysicalParameters{kNaN, kNaN, kNaN, o.estimate_delay ? kNaN : 0.0};
+  out->std_covariance = PhysicalParameters{kNaN, kNaN, kNaN, o.estimate_delay ? kNaN : 0.0};
   if (o.compute_covariance) {
     ceres::Covariance::Options co;
     co.algorithm_type = ceres::SPARSE_QR;
@@ -651,8 +704,8 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
       blocks.push_back({theta, &tau});
       blocks.push_back({&tau, &tau});
     }
-    if (cov.Compute(blocks, problem.get())) {
-      const int dof = out.num_samples_fitted - np - 2 * L.num_segments;
+    if (cov.Compute(blocks, st.problem.get())) {
+      const int dof = out->num_samples_fitted - np - 2 * L.num_segments;
       const double s2 = 2.0 * cs.final_cost / std::max(dof, 1);
       Eigen::Matrix4d C = Eigen::Matrix4d::Zero();
       double c33[9];
@@ -668,23 +721,23 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
       }
       C *= s2;
       const Eigen::MatrixXd Cp = C.topLeftCorner(np, np);
-      out.std_covariance.m_kg = std::sqrt(Cp(0, 0));
-      out.std_covariance.b_Ns_per_m = std::sqrt(Cp(1, 1));
-      out.std_covariance.c_N = std::sqrt(Cp(2, 2));
-      if (o.estimate_delay) out.std_covariance.td_s = std::sqrt(Cp(3, 3));
+      out->std_covariance.m_kg = std::sqrt(Cp(0, 0));
+      out->std_covariance.b_Ns_per_m = std::sqrt(Cp(1, 1));
+      out->std_covariance.c_N = std::sqrt(Cp(2, 2));
+      if (o.estimate_delay) out->std_covariance.td_s = std::sqrt(Cp(3, 3));
       Eigen::MatrixXd R(np, np);
       for (int i = 0; i < np; ++i)
         for (int j = 0; j < np; ++j) {
           const double d = std::sqrt(Cp(i, i) * Cp(j, j));
           R(i, j) = d > 0.0 ? Cp(i, j) / d : (i == j ? 1.0 : 0.0);
         }
-      out.correlation_size = np;
-      out.correlation.assign(R.data(), R.data() + np * np);
+      out->correlation_size = np;
+      out->correlation.assign(R.data(), R.data() + np * np);
       Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(R);
       const double lo = es.eigenvalues().minCoeff(), hi = es.eigenvalues().maxCoeff();
-      out.correlation_condition_number = lo > 0.0 ? hi / lo : std::numeric_limits<double>::infinity();
+      out->correlation_condition_number = lo > 0.0 ? hi / lo : std::numeric_limits<double>::infinity();
       if (o.objective == Objective::kL1) {
-        out.covariance_note =
+        out->covariance_note =
             "assumes white residuals; l1: Gauss-Newton covariance of the SoftLOne-transformed "
             "residuals";
       }
@@ -693,9 +746,18 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
                          "are not all identifiable from this record");
     }
   }
+}
 
-  // 6. Bootstrap over segments.
-  out.std_bootstrap = PhysicalParameters{kNaN, kNaN, kNaN, o.estimate_delay ? kNaN : 0.0};
+// 6. Bootstrap over segments.
+void BootstrapSegments(FitState& st, FitResult* out) {
+  const FitOptions& o = st.o;
+  const Layout& L = st.L;
+  const double T = st.T;
+  const double* theta = st.theta;
+  const double tau = st.tau;
+  const Segments& seg = st.seg;
+  const SolveSetup& setup = st.setup;
+  out->std_bootstrap = PhysicalParameters{kNaN, kNaN, kNaN, o.estimate_delay ? kNaN : 0.0};
   if (o.bootstrap_resamples >= 2) {
     std::mt19937_64 rng(o.bootstrap_seed);
     std::uniform_int_distribution<int> pick(0, L.num_segments - 1);
@@ -718,7 +780,7 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
       if (bs.termination_type == ceres::FAILURE) continue;
       draws.push_back({th[0], th[1], th[2], tb * T});
     }
-    out.bootstrap_resamples = static_cast<int>(draws.size());
+    out->bootstrap_resamples = static_cast<int>(draws.size());
     if (draws.size() >= 2) {
       double sd[4];
       for (int i = 0; i < 4; ++i) {
@@ -729,12 +791,22 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
         for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
         sd[i] = std::sqrt(var / (draws.size() - 1));
       }
-      out.std_bootstrap = PhysicalParameters{sd[0], sd[1], sd[2], o.estimate_delay ? sd[3] : 0.0};
+      out->std_bootstrap = PhysicalParameters{sd[0], sd[1], sd[2], o.estimate_delay ? sd[3] : 0.0};
     }
   }
+}
 
-  // 7. Verdict.
-  FitSummary& s = out.summary;
+// 7. Verdict.
+void Judge(FitState& st, FitResult* out) {
+  const FitOptions& o = st.o;
+  const double* theta = st.theta;
+  const double tau = st.tau;
+  const double eps = st.eps;
+  const bool auto_eps = st.auto_eps;
+  const double tau_upper = st.tau_upper;
+  const ceres::Solver::Summary& cs = st.cs;
+  std::vector<std::string>& warnings = out->summary.warnings;
+  FitSummary& s = out->summary;
   const bool finite = std::isfinite(theta[0]) && std::isfinite(theta[1]) && std::isfinite(theta[2]);
   if (!finite) {
     s.usable = false;
@@ -755,15 +827,15 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
   if (o.estimate_delay && (tau <= 1e-9 || tau >= tau_upper - 1e-9)) {
     warnings.push_back("the delay estimate is at a bound of [0, max_delay_s]");
   }
-  if (!auto_eps && eps < out.epsilon_limit_m_s) {
+  if (!auto_eps && eps < out->epsilon_limit_m_s) {
     std::ostringstream os;
     os << "friction_epsilon_m_s = " << eps << " m/s is below the explicit-integration limit c h/(2m) = "
-       << out.epsilon_limit_m_s << " m/s: the fit's friction chatters; raise ε or substeps";
+       << out->epsilon_limit_m_s << " m/s: the fit's friction chatters; raise ε or substeps";
     warnings.push_back(os.str());
   }
-  if (std::isfinite(out.std_covariance.m_kg)) {
-    const double rel[3] = {out.std_covariance.m_kg / theta[0], out.std_covariance.b_Ns_per_m / theta[1],
-                           out.std_covariance.c_N / theta[2]};
+  if (std::isfinite(out->std_covariance.m_kg)) {
+    const double rel[3] = {out->std_covariance.m_kg / theta[0], out->std_covariance.b_Ns_per_m / theta[1],
+                           out->std_covariance.c_N / theta[2]};
     const char* nm[3] = {"m", "b", "c"};
     for (int i = 0; i < 3; ++i) {
       if (rel[i] > 0.5) {
@@ -772,25 +844,42 @@ FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
       }
     }
   }
-  if (out.correlation_condition_number > 1e4) {
+  if (out->correlation_condition_number > 1e4) {
     warnings.push_back("parameters are strongly correlated (correlation condition number " +
-                       std::to_string(out.correlation_condition_number) + "); widen the excitation band");
+                       std::to_string(out->correlation_condition_number) + "); widen the excitation band");
   }
-  if (out.fit_percent < 90.0) {
-    warnings.push_back("the model explains the record poorly (fit " + std::to_string(out.fit_percent) +
+  if (out->fit_percent < 90.0) {
+    warnings.push_back("the model explains the record poorly (fit " + std::to_string(out->fit_percent) +
                        " %): check the device, the delay and the units");
   }
-  if (out.stuck_fraction > 0.5) {
-    warnings.push_back("the device is stuck " + Percent(out.stuck_fraction) +
+  if (out->stuck_fraction > 0.5) {
+    warnings.push_back("the device is stuck " + Percent(out->stuck_fraction) +
                        " of the time: friction dominates, m and b are poorly excited; raise the amplitude");
   }
-  const double outlier_fraction = static_cast<double>(out.outlier_count) / out.num_samples_fitted;
+  const double outlier_fraction = static_cast<double>(out->outlier_count) / out->num_samples_fitted;
   if (outlier_fraction > 1e-3) {
-    warnings.push_back(std::to_string(out.outlier_count) + " residuals (" + Percent(outlier_fraction) +
+    warnings.push_back(std::to_string(out->outlier_count) + " residuals (" + Percent(outlier_fraction) +
                        ") are outliers (encoder glitches?)" +
                        (o.objective == Objective::kL2 ? "; the l1 objective is robust to them" : ""));
   }
-  s.fit_seconds = Seconds(t_start);
+}
+
+}  // namespace
+
+FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
+  const auto t_start = Clock::now();
+  FitResult out;
+  out.objective = o.objective;
+  const Layout L = CheckAndLayout(record, o, &out.summary.warnings);
+  FitState st(record, L, o);
+  StartFromEquationError(st, &out);  // 1
+  ChooseFrictionSmoothing(st);       // 2
+  SolveOutputError(st, &out);        // 3
+  DiagnoseResiduals(st, &out);       // 4
+  EstimateCovariance(st, &out);      // 5
+  BootstrapSegments(st, &out);       // 6
+  Judge(st, &out);                   // 7
+  out.summary.fit_seconds = Seconds(t_start);
   return out;
 }
 

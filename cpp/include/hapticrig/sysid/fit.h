@@ -173,6 +173,10 @@ struct FitResult {
 
 /// Fits one record. Throws std::invalid_argument for records that cannot give
 /// a model (NaN, never moves, saturated, too short, non-uniform sampling).
+/// Seven stages, each its own function in fit.cc: 1 equation-error warm
+/// start, 2 friction smoothing ε, 3 output-error solve (ε widened, l1
+/// continuation), 4 residual diagnostics, 5 covariance, 6 segment bootstrap,
+/// 7 verdict and warnings.
 FitResult FitRecord(const IdentificationRecord& record, const FitOptions& options = {});
 
 /// How well given parameters explain a record they were not fitted to: the
