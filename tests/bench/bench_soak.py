@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hapticrig.control import SpringDamperLaw
 from hapticrig.logfile import load, read_header, record_dtype
-from hapticrig.runner import run_spring_damper
+from hapticrig.loop import LoopOptions, run_law
 
 FLAG_LATE = 1 << 6
 
@@ -52,16 +53,13 @@ def main() -> int:
         result: dict[str, object] = {}
 
         def run() -> None:
-            result["r"] = run_spring_damper(
+            opts = LoopOptions(rate_hz=args.rate_hz, duration_s=args.duration_s, clock="host")
+            result["r"] = run_law(
                 args.device,
-                200.0,
-                0.5,
-                100.0,
-                1,
-                duration_s=args.duration_s,
-                rate_hz=args.rate_hz,
-                clock="host",
+                lambda T: SpringDamperLaw(K=200.0, B=0.5, f0=100.0, n=1, T=T),
+                opts,
                 log_path=log_path,
+                keep_records=False,
             )
 
         rss0 = rss_mib()
@@ -94,9 +92,9 @@ def main() -> int:
         rss_end = rss_mib()  # before the log is loaded into this process below
         r = result["r"]
         log = load(log_path)
-        summary = r.summary  # type: ignore[attr-defined]
+        summary = r.summary.to_dict()  # type: ignore[attr-defined]
         writer = (log.summary or {}).get("writer", {})
-        print(r.report)  # type: ignore[attr-defined]
+        print(r.summary.report())  # type: ignore[attr-defined]
         print(f"log: {len(log.records)} records, {len(log.corrupt)} corrupt; writer {writer}")
         growth = rss_end - (rss_first if rss_first is not None else rss0)
         lost = summary["ticks"] - len(log.records)
