@@ -277,10 +277,17 @@ def run_trial(
     """
     spec = DeviceSpec.parse(device)
     keys = dict(scene or {})
-    if isinstance(excitation, InitialVelocity):
-        keys["v0"] = float(excitation.velocity_m_s)
     if keys and not spec.simulated:
         raise scripted_user_refusal(spec)
+    if isinstance(excitation, InitialVelocity):
+        if not spec.simulated:
+            raise ScriptedUserOnHardware(
+                f"the initial-velocity impulse is a simulator-only excitation (the simulated "
+                f"device starts moving at v0); {spec.uri!r} is a real device: give the impulse "
+                "as the loop's force pulse (excitation 'force-pulse', the default; "
+                "hapticrig validate --excitation force-pulse)"
+            )
+        keys["v0"] = float(excitation.velocity_m_s)
     # a scripted user and the initial state are not the plant: the model is the device's
     model = spec.model()
     spec = spec.with_keys(keys)

@@ -63,7 +63,7 @@ def test_scripted_users_and_initial_velocity_are_refused_on_a_rig(tmp_path) -> N
         run_malicious_touch(dev, 100.0, 0.2, 30.0, 1, PrimedUser())
     with pytest.raises(ScriptedUserOnHardware, match=r"record a real person's touch"):
         run_at_gains(dev, K=100, B=0, f0=30, n=1, duration_s=1, scene={"m_h": 0.1})
-    with pytest.raises(ScriptedUserOnHardware, match=r"'hid://1209:4852/EMU0001' is a real"):
+    with pytest.raises(ScriptedUserOnHardware, match=r"initial-velocity impulse is a simulator-"):
         run_at_gains(dev, K=100, B=0, f0=30, n=1, duration_s=1, excitation=InitialVelocity(0.1))
     assert issubclass(ScriptedUserOnHardware, ValueError)
 
