@@ -280,8 +280,7 @@ def parse_scene(
             raise SceneError(f"{source}: {where} must be a table")
         kind = r.choice(item, where, "type", EXPERIMENT_TYPES)
         params = {k: v for k, v in item.items() if k != "type"}
-        options = EXPERIMENTS[kind].options()
-        fields = options._fields if hasattr(options, "_fields") else options.__dataclass_fields__
+        fields = EXPERIMENTS[kind].option_names
         allowed = ("type", "B", "f0", "n", "K", *fields) + (
             ("duration",) if "duration_s" in fields else ()
         )

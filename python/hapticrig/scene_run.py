@@ -362,8 +362,7 @@ def _run_config(
     params = dict(cfg.params)
     if "duration" in params:  # the scene file's name for a run's length [s]
         params["duration_s"] = params.pop("duration")
-    names = exp.options()._fields if hasattr(exp.options(), "_fields") else ()
-    if rel_tol is not None and "rel_tol" in names:
+    if rel_tol is not None and "rel_tol" in exp.option_names:
         params.setdefault("rel_tol", rel_tol)
     try:
         options = exp.options(**params)

@@ -184,12 +184,10 @@ def _options(args: argparse.Namespace, name: str) -> Any:
     else:
         flags["duration_s"] = ("--duration", args.duration)
     given = {field: value for field, (_, value) in flags.items() if value is not None}
-    base = exp.options()
-    allowed = set(base._fields if hasattr(base, "_fields") else base.__dataclass_fields__)
-    wrong = [flags[f][0] for f in given if f not in allowed]
+    wrong = [flags[f][0] for f in given if f not in exp.option_names]
     if wrong:
         raise ValueError(f"{', '.join(wrong)} does not apply to the {name} experiment; drop it")
-    return exp.options(base, **given)
+    return exp.options(**given)
 
 
 def _settings_for(args: argparse.Namespace) -> Any:

@@ -187,6 +187,12 @@ class Experiment:
     plot: Callable[[Any, Sequence[Any], str, str], None] | None = None
     needs_gains: bool = True
 
+    @property
+    def option_names(self) -> tuple[str, ...]:
+        """The fields of this experiment's options, in order."""
+        opts = self.options_type()
+        return tuple(f.name for f in fields(opts)) if is_dataclass(opts) else opts._fields
+
     def options(self, base: Any = None, **overrides: Any) -> Any:
         """Options with the given fields replaced (None values are left at the default).
 
@@ -196,7 +202,7 @@ class Experiment:
             A field this experiment's options do not have; the message lists them.
         """
         opts = base if base is not None else self.options_type()
-        names = [f.name for f in fields(opts)] if is_dataclass(opts) else list(opts._fields)
+        names = self.option_names
         given = {k: v for k, v in overrides.items() if v is not None}
         unknown = sorted(set(given) - set(names))
         if unknown:
