@@ -96,7 +96,7 @@ void TickWithLogging(benchmark::State& state, Device& dev) {
     const SequenceTracker::Step step = sequence.Observe(tr.sample.sequence);
     latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &stats);
     latency.OnWrite(tr.write_done_ns);
-    log.Push(MakeLogRecord(tr, start, step.index, TickFlags(tr), start));
+    log.Push(MakeLogRecord(tr, start, step.index, TickFlags(tr), tr.write_done_ns - start));
     benchmark::DoNotOptimize(tr);
   }
   const LogWriterSummary s = log.Close({});

@@ -201,7 +201,7 @@ struct DeviceCloser {
   }
 };
 
-py::object RecordDtype() {
+py::object MakeRecordDtype() {
   py::list names, formats, offsets;
   for (const auto& f : LogRecordSchema()) {
     names.append(f["name"].get<std::string>());
@@ -216,8 +216,16 @@ py::object RecordDtype() {
   return py::module_::import("numpy").attr("dtype")(spec);
 }
 
+// The record dtype, built once (module init) and kept for the interpreter's life.
+py::object* g_record_dtype = nullptr;
+
+const py::object& RecordDtype() {
+  if (g_record_dtype == nullptr) g_record_dtype = new py::object(MakeRecordDtype());
+  return *g_record_dtype;
+}
+
 py::object RecordsToNumpy(const std::vector<LogRecord>& records) {
-  py::object dtype = RecordDtype();
+  const py::object& dtype = RecordDtype();
   const std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(records.size())};
   py::array a(py::dtype::from_args(dtype), shape);
   if (!records.empty()) {
@@ -352,7 +360,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
     writer = log->Close(closing).ToJson();
   }
   py::dict result;
-  result["summary"] = summary;
+  result["summary"] = py::cast(std::move(summary));
   result["records"] = keep_records ? RecordsToNumpy(records) : py::none();
   result["device"] = JsonToPy(description);
   result["header"] = JsonToPy(header);

@@ -57,6 +57,7 @@ device; nothing here branches on the URI's scheme.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -149,6 +150,13 @@ class LoopRun:
         if self.records is None:
             raise ValueError("this run kept no records (keep_records=False); read its log")
         return (self.records["flags"] & NO_SAMPLE_FLAGS) == 0
+
+
+@functools.lru_cache(maxsize=8)
+def _shipped_models(override: str | None) -> str:
+    """calibration_dir() as text, once per process and HAPTICRIG_CALIBRATION_DIR value
+    (it resolves paths on disk: a tenth of a millisecond, more than a short run)."""
+    return str(calibration_dir())
 
 
 def _device_argument(device: object) -> str | Device:
@@ -244,7 +252,7 @@ def run_law(
         log_header=log_header,
         before_run=before_run,
         keep_records=keep_records,
-        calibration_dir=str(calibration_dir()),
+        calibration_dir=_shipped_models(os.environ.get("HAPTICRIG_CALIBRATION_DIR")),
     )
     return LoopRun(
         summary=out["summary"],

@@ -136,7 +136,7 @@ std::uint32_t TickFlags(const TickRecord& tr) noexcept {
 }
 
 LogRecord MakeLogRecord(const TickRecord& tr, std::int64_t host_time_ns, std::uint64_t tick,
-                        std::uint32_t flags, std::int64_t start_ns) noexcept {
+                        std::uint32_t flags, std::int64_t compute_ns) noexcept {
   LogRecord r;
   r.host_time_ns = host_time_ns;
   r.device_time_us = tr.sample.device_time_us;
@@ -151,7 +151,7 @@ LogRecord MakeLogRecord(const TickRecord& tr, std::int64_t host_time_ns, std::ui
   r.echoed_sequence = tr.sample.echoed_sequence;
   r.device_status = tr.sample.status_flags;
   r.flags = flags;
-  const std::int64_t c = tr.write_done_ns - start_ns;
+  const std::int64_t c = compute_ns;
   r.compute_ns = static_cast<std::uint32_t>(c < 0 ? 0 : (c > 0xFFFFFFFFLL ? 0xFFFFFFFFLL : c));
   return r;
 }

@@ -83,13 +83,14 @@ nlohmann::json Histogram::ToJson() const {
           {"unit_us", us(unit_ns_)}};
 }
 
-LoopStatistics::LoopStatistics(std::int64_t period_ns) : nominal_ns_(period_ns) {
+LoopStatistics::LoopStatistics(std::int64_t period_ns, bool paced) : nominal_ns_(period_ns) {
   if (period_ns <= 0) ThrowInvalid("loop period must be positive, got ", period_ns, " ns");
   // 10 ns units: exact to 10 ns below 10.24 µs, to 0.2 % above.
+  compute_ = Histogram(10);
+  if (!paced) return;
   period_ = Histogram(10);
   jitter_ = Histogram(10);
   wake_late_ = Histogram(10);
-  compute_ = Histogram(10);
   latency_ = Histogram(10);
 }
 

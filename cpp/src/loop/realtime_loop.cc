@@ -196,7 +196,8 @@ LoopSummary RealtimeLoop::Run() {
       static_cast<std::uint64_t>(std::llround(o.duration_s * o.rate_hz));
 
   LoopSummary sum;
-  sum.statistics = LoopStatistics(period_ns);
+  const bool lockstep = o.clock == ClockSource::kLockstep;
+  sum.statistics = LoopStatistics(period_ns, !lockstep);
   sum.deadlines_planned = n_planned;
   if (device_.state() == LifecycleState::kUnconfigured) device_.Configure();
   if (device_.state() == LifecycleState::kInactive) device_.Activate();
@@ -209,7 +210,7 @@ LoopSummary RealtimeLoop::Run() {
   if (safety.max_force_N == 0.0) safety.max_force_N = device_.Info().max_force_N;
   SafetyMonitor monitor(safety);
   LoopCore core(device_, law_, o.enable_safety ? &monitor : nullptr);
-  core.set_timestamps(true);
+  core.set_timestamps(!lockstep);  // lockstep: the tick's start and end are its times
   EchoLatency latency;
   SequenceTracker sequence(SequenceTracker::MaxStepFor(o.watchdog_s, o.rate_hz));
 
@@ -246,6 +247,7 @@ LoopSummary RealtimeLoop::Run() {
 
     // Read -> update -> write.
     const IoStatus status = core.Tick(&tr);
+    const std::int64_t end = lockstep ? MonotonicNs() : tr.write_done_ns;
 
     // Bookkeeping: sequence tracking, latency, statistics.
     const bool fresh = tr.read_status == IoStatus::kOk;
@@ -255,7 +257,7 @@ LoopSummary RealtimeLoop::Run() {
     std::uint64_t tick_index = pacer.deadline();
     const char* sequence_fault = nullptr;
     if (fresh) {
-      stop.NoteFresh(tr.read_done_ns);
+      stop.NoteFresh(lockstep ? end : tr.read_done_ns);
       const SequenceTracker::Step step = sequence.Observe(tr.sample.sequence);
       if (step.fault) {
         sequence_fault = sequence.message();
@@ -270,14 +272,14 @@ LoopSummary RealtimeLoop::Run() {
         sum.statistics.AddPeriod(start - prev_start);
       }
       prev_start = start;
-      sum.statistics.AddCompute(tr.write_done_ns - start);
+      sum.statistics.AddCompute(end - start);
     } else if (tr.read_status == IoStatus::kTimeout) {
       ++sum.read_timeouts;
     }
 
     // The log record.
     if (log_ != nullptr || records_ != nullptr) {
-      LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, start);
+      LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, end - start);
       if (records_ != nullptr && records_->size() < records_->capacity()) {
         SealRecord(&r);
         records_->push_back(r);
@@ -300,7 +302,7 @@ LoopSummary RealtimeLoop::Run() {
     in.safety_sample_fault = monitor.sample_fault();
     in.safety_message = monitor.trip_message();
     in.tick_index = tick_index;
-    in.now_ns = MonotonicNs();
+    in.now_ns = lockstep ? end : MonotonicNs();
     if (stop.Check(in, &reason)) {
       std::snprintf(message, sizeof(message), "%s", stop.message());
       pacer.Finish(tick_index);

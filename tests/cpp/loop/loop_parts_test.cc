@@ -186,7 +186,7 @@ TEST(LogRecordPart, CarriesTheTickAsReadAndWrittenWithItsFlags) {
             static_cast<std::uint32_t>(kFlagReadTimeout));
   EXPECT_EQ(TickFlags(Tick(IoStatus::kFault, IoStatus::kFault)),
             static_cast<std::uint32_t>(kFlagReadError | kFlagWriteError));
-  const LogRecord r = MakeLogRecord(t, 1'000, 5, flags, 2'000'000);
+  const LogRecord r = MakeLogRecord(t, 1'000, 5, flags, t.write_done_ns - 2'000'000);
   EXPECT_EQ(r.host_time_ns, 1'000);
   EXPECT_EQ(r.tick, 5u);
   EXPECT_EQ(r.encoder_counts, -12);
@@ -197,6 +197,8 @@ TEST(LogRecordPart, CarriesTheTickAsReadAndWrittenWithItsFlags) {
   EXPECT_EQ(r.echoed_sequence, 76u);
   EXPECT_EQ(r.flags, flags);
   EXPECT_EQ(r.compute_ns, 500u);  // write done 500 ns after the tick started
+  EXPECT_EQ(MakeLogRecord(t, 0, 0, 0, -3).compute_ns, 0u);
+  EXPECT_EQ(MakeLogRecord(t, 0, 0, 0, 1LL << 40).compute_ns, 0xFFFFFFFFu);
 }
 
 }  // namespace

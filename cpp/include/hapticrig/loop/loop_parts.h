@@ -143,9 +143,10 @@ class EchoLatency {
 std::uint32_t TickFlags(const TickRecord& tr) noexcept;
 
 /// The log record of one tick (not sealed: LogWriter::Push seals; a copy kept
-/// elsewhere is sealed with SealRecord). host_time_ns counts from the time origin.
+/// elsewhere is sealed with SealRecord). host_time_ns counts from the time
+/// origin; compute_ns [ns] is clipped to [0, 2^32 - 1].
 LogRecord MakeLogRecord(const TickRecord& tr, std::int64_t host_time_ns, std::uint64_t tick,
-                        std::uint32_t flags, std::int64_t start_ns) noexcept;
+                        std::uint32_t flags, std::int64_t compute_ns) noexcept;
 
 /// The stop decision after each tick: the first way out that applies, in
 /// this order — a sequence fault, a failed log write, a safety trip, a device

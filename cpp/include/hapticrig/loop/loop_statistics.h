@@ -56,8 +56,11 @@ class Histogram {
 
 class LoopStatistics {
  public:
-  /// Allocates the histograms for nominal period `period_ns`.
-  explicit LoopStatistics(std::int64_t period_ns);
+  /// Allocates the histograms for nominal period `period_ns`. `paced` false
+  /// (a lockstep run, which has no period, wake-up or echo timing) allocates
+  /// only the compute histogram: the other Adds are no-ops and those
+  /// histograms report no samples.
+  explicit LoopStatistics(std::int64_t period_ns, bool paced = true);
 
   void AddPeriod(std::int64_t period_ns) noexcept;
   void AddWakeLate(std::int64_t late_ns) noexcept { wake_late_.Add(late_ns); }

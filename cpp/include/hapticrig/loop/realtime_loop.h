@@ -19,7 +19,9 @@
 ///    A Read that ends without a report (timeout, rejected report) is a tick
 ///    too (logged, flagged, tick index = the next expected report), so
 ///    ticks = samples + read_timeouts + protocol_errors.
-///  - kLockstep: no pacing, N ticks as fast as possible (the simulator).
+///  - kLockstep: no pacing, N ticks as fast as possible (the simulator): two
+///    clock reads per tick (its start and end: host_time_ns, compute_ns, the
+///    watchdog), compute statistics only (no period, wake-up or latency).
 /// with N = round(duration_s · rate_hz).
 ///
 /// The tick does no allocation, takes no lock, throws nothing and does no I/O:
@@ -104,7 +106,7 @@ struct LoopSummary {
   double last_force_command_N = 0.0;   ///< force of the last tick before the final zero [N]
   bool force_zeroed = false;           ///< SafeStop was sent at the end
   std::vector<std::string> warnings;   ///< real-time requests that were refused
-  LoopStatistics statistics{1000000};
+  LoopStatistics statistics{1000000, false};
   nlohmann::json ToJson() const;
   std::string Report() const;          ///< multi-line end-of-run printout
 };
