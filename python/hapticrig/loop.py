@@ -66,8 +66,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
 from ._core import (
+    LOG_RECORD_DTYPE,
     ControlLaw,
     Device,
     ForcePulse,
@@ -77,7 +77,9 @@ from ._core import (
     RealtimeOptions,
     SafetyOptions,
 )
+from ._core import run_law as _run_law
 from .model import calibration_dir
+from .version import __version__
 
 __all__ = [
     "RECORD_DTYPE",
@@ -92,7 +94,7 @@ __all__ = [
 ]
 
 #: The numpy dtype of one loop record (the log file's record layout).
-RECORD_DTYPE: np.dtype = _core.LOG_RECORD_DTYPE
+RECORD_DTYPE: np.dtype = LOG_RECORD_DTYPE
 
 #: Log flags that mean "this tick read no fresh sample" (read timeout, read error).
 NO_SAMPLE_FLAGS = 0b11
@@ -215,7 +217,7 @@ def run_law(
     log_path : path-like, optional
         Log file to write (every tick, :mod:`hapticrig.logfile`).
     log_header : dict, optional
-        Extra members for the log header.
+        Extra members for the log header (which always has ``hapticrig_version``).
     before_run : callable, optional
         ``before_run(description) -> dict | None``, called with the opened
         device's description before the first tick; raise to refuse the run.
@@ -243,13 +245,13 @@ def run_law(
             f"subclass of ControlLaw) or a callable period_s -> ControlLaw, "
             f"got {type(law).__name__}"
         )
-    out = _core.run_law(
+    out = _run_law(
         _device_argument(device),
         law,
         opts,
         excitation=excitation,
         log_path=None if log_path is None else os.fspath(log_path),
-        log_header=log_header,
+        log_header={"hapticrig_version": __version__, **(log_header or {})},
         before_run=before_run,
         keep_records=keep_records,
         calibration_dir=_shipped_models(os.environ.get("HAPTICRIG_CALIBRATION_DIR")),

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import hapticrig
 from hapticrig import logfile
 from hapticrig.control import ControlLaw, LtiLaw, SpringDamperLaw, VirtualWall
 from hapticrig.loop import (
@@ -249,6 +250,7 @@ def test_before_run_sees_the_description_and_may_refuse(tmp_path: Path) -> None:
         keep_records=False,
     )
     assert run.header["checked"].startswith("SIM-") and run.header["operator"] == "test"
+    assert run.header["hapticrig_version"] == hapticrig.__version__
     assert run.records is None
 
 

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
-from ..envelope import GainsOutsideEnvelope, check_gains, load_envelope
+from ..device import DeviceSpec
+from ..envelope import GainsOutsideEnvelope, check_device, check_gains, load_envelope
 from ..experiments.laws import LawSpec
 from ..loop import ForcePulse, LoopOptions, RealtimeOptions, run_law
 
@@ -20,6 +22,8 @@ EPILOG = """examples:
   hapticrig run --law lti:law.json --device hid://1209:4852 --duration 5 --log lti.hrlog
   hapticrig run --device 'sim://phantom?x0=0.002' --K 800 --B 0.5 --f0 100 --n 2 \\
       --duration 5 --log run.hrlog --gains gains.json
+  hapticrig run --device 'hid://1209:4852/SN1#model=calibration/rig/model.json' \\
+      --K 300 --B 0.2 --f0 50 --n 1 --gains gains.json
   hapticrig run --device hid://1209:4852 --clock device --K 300 --B 0.2 --f0 50 --n 1 \\
       --duration 30 --log rig.hrlog --fifo 80 --mlock --cpu 1
 
@@ -42,7 +46,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--device", default="sim://phantom", help="device URI (default sim://phantom)")
+    p.add_argument(
+        "--device",
+        default="sim://phantom",
+        help="device URI, optionally with #model=FILE (the model the gains were exported "
+        "for), or a model file or shipped name simulated (default sim://phantom)",
+    )
     p.add_argument(
         "--law",
         default="spring-damper",
@@ -160,18 +169,32 @@ def options_from_args(args: argparse.Namespace) -> LoopOptions:
     return opts
 
 
-def envelope_guard(gains: str | None, spec: LawSpec, *, unsafe: bool) -> Any:
+def _named_model(device: DeviceSpec) -> Any:
+    """The model the user named with ``#model=``: its file (hashed as it is), or the
+    shipped model of that name; None when none was named."""
+    ref = device.model_ref
+    if ref is None:
+        return None
+    return ref if Path(ref).is_file() else device.model()
+
+
+def envelope_guard(
+    gains: str | None, spec: LawSpec, *, unsafe: bool, device: DeviceSpec | None = None
+) -> Any:
     """The ``before_run`` check of ``--gains``: refuse gains outside the envelope.
 
     The envelope binds to the device's serial (when it names one) and to the
-    model file it was built from; the gains must lie in one of its regions.
+    model file it was built from (when ``device`` names one with ``#model=``);
+    the gains must lie in one of its regions.
     """
     envelope = None if gains is None else load_envelope(gains)
+    model = None if device is None else _named_model(device)
 
     def before_run(description: dict[str, Any]) -> dict[str, Any]:
         header: dict[str, Any] = {"envelope": None}
         if envelope is None:
             return header
+        binding = check_device(envelope, description, model=model)
         if not spec.has_gains:
             violations = [
                 "the envelope bounds spring-damper gains (K, B, f0, n); an LTI law has none, "
@@ -179,15 +202,19 @@ def envelope_guard(gains: str | None, spec: LawSpec, *, unsafe: bool) -> Any:
             ]
             check: dict[str, Any] = {"inside": False, "violations": violations}
         else:
-            result = check_gains(
+            # The binding (serial, model) is check_device's; here only the gains.
+            gains_check = check_gains(
                 envelope,
                 spec.K,
                 spec.B,
                 float(spec.f0 or 0.0),
                 spec.n,
-                device_serial=description.get("serial"),
+                device_serial=envelope.get("device_serial"),
             )
-            check = result.to_dict()
+            check = gains_check.to_dict()
+        if binding:
+            check["violations"] = [*binding, *check["violations"]]
+            check["inside"] = False
         header["envelope"] = {
             "file": envelope["_path"],
             "model_hash": envelope["model_hash"],
@@ -210,17 +237,18 @@ def envelope_guard(gains: str | None, spec: LawSpec, *, unsafe: bool) -> Any:
 
 
 def _run(args: argparse.Namespace) -> int:
+    device = DeviceSpec.parse(args.device)
     spec = law_from_args(args)
     opts = options_from_args(args)
     excitation = ForcePulse.from_impulse(args.impulse) if args.impulse != 0.0 else None
     run = run_law(
-        args.device,
+        device,
         spec.build,
         opts,
         excitation=excitation,
         log_path=args.log,
         log_header={"command": "hapticrig run", "law_spec": spec.describe()},
-        before_run=envelope_guard(args.gains, spec, unsafe=args.unsafe),
+        before_run=envelope_guard(args.gains, spec, unsafe=args.unsafe, device=device),
         keep_records=False,
     )
     summary = run.summary

@@ -262,3 +262,42 @@ def test_law_flags_that_do_not_fit_the_law_are_refused(
     assert "--wall-position is a wall's parameter; add --law wall" in capsys.readouterr().err
     assert main(["run", "--law", "spring", "--K", "5"]) == 2
     assert "law 'spring' is not understood; use spring-damper, wall" in capsys.readouterr().err
+
+
+def test_gains_bound_to_a_model_file_refuse_another_named_model(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--gains checks the model named with #model= against the file the envelope was
+    exported from: the same file runs, a re-identified one (another t_d) is refused."""
+    from hapticrig.envelope import model_file_hash, model_hash
+
+    phantom = Path(__file__).resolve().parents[3] / "calibration/phantom/model.json"
+    data = json.loads(phantom.read_text())
+    envelope = {
+        "schema": "hapticrig.gains_envelope/1",
+        "device_model": data,
+        "model_hash": model_hash(data),
+        "model_file": {"path": str(phantom), "hash": model_file_hash(phantom)},
+        "criterion": "uncoupled stability (Eq. 22)",
+        "margin": 0.8,
+        "regions": [
+            {
+                "name": "n1",
+                "n": 1,
+                "f0_Hz": [20.0, 100.0],
+                "B_Ns_per_m": [0.0, 1.0],
+                "K_N_per_m": [0.0, 300.0],
+            }  # fmt: skip
+        ],
+    }
+    gains = tmp_path / "gains.json"
+    gains.write_text(json.dumps(envelope))
+    argv = ["run", "--K", "100", "--B", "0.2", "--f0", "50", "--n", "1", "--duration", "0.05"]
+    assert main([*argv, "--device", f"sim://phantom#model={phantom}", "--gains", str(gains)]) == 0
+    capsys.readouterr()
+    other = tmp_path / "reidentified.json"
+    other.write_text(json.dumps(dict(data, td_s=0.005)))
+    assert main([*argv, "--device", f"sim://phantom#model={other}", "--gains", str(gains)]) == 2
+    err = capsys.readouterr().err
+    assert f"gains refused by {gains}: the envelope was exported from model file" in err
+    assert "is another file or was re-identified" in err
