@@ -14,6 +14,9 @@ which the analysis uses as the shared definition of Q(z).
 - :class:`ControlLaw`: subclass in Python with ``update(x_hat) -> float`` and
   ``reset()`` (call ``super().__init__()``); an exception or a non-finite
   force stops a simulation with an error naming it.
+
+Any of them runs on any device with :func:`hapticrig.loop.run_law` (the real-time
+loop, its safety monitor and log); a Python law on a paced clock must keep time.
 """
 
 from __future__ import annotations
