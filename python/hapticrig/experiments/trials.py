@@ -341,11 +341,16 @@ def run_trial(
             f"trial of {type(law).__name__} on {spec.uri} ended early: {reason}: {summary.message}"
         )
     rec = run.records
-    rec = rec[(rec["flags"] & _NO_SAMPLE) == 0]
+    fresh = (rec["flags"] & _NO_SAMPLE) == 0
+    every = bool(fresh.all())  # the lockstep clock: no copy of the selection
+
+    def column(name: str) -> np.ndarray:
+        return np.array(rec[name] if every else rec[name][fresh], dtype=np.float64)
+
     return Record(
-        t=rec["tick"].astype(np.float64) * float(model.T),
-        x_hat=rec["x_hat_m"].astype(np.float64),
-        F_a=rec["force_command_N"].astype(np.float64),
+        t=column("tick") * float(model.T),
+        x_hat=column("x_hat_m"),
+        F_a=column("force_command_N"),
         stop_reason=reason,
         message=str(summary.message),
         pulse_force_N=float(run.excitation.get("pulse_force_N", 0.0)) if pulse else 0.0,
