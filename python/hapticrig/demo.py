@@ -266,7 +266,7 @@ def run_demo(
                 LoopOptions(duration_s=LOOP_RUN_S),
                 excitation=pulse,
                 log_path=out / LOOP_LOG,
-                log_header={"demo": "exported B1 gains after an impulse", "version": __version__},
+                log_header={"demo": "exported B1 gains after an impulse"},
                 before_run=_guard(env, K1, B1, f1, n1),
                 keep_records=False,
             )

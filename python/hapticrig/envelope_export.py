@@ -66,7 +66,8 @@ def export_region_envelope(
         model was identified on (none for a hand-written model).
     model_file : path-like, optional
         The identified model's file, recorded with the hash of its bytes
-        (:func:`hapticrig.envelope.check_device` refuses another or a re-identified file).
+        (`hapticrig run --gains`, through :func:`hapticrig.envelope.check_device`, refuses
+        another or a re-identified file).
 
     Returns
     -------

@@ -89,7 +89,7 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
-    # an identified model file is recorded with its hash (check_device refuses another
+    # an identified model file is recorded with its hash (run --gains refuses another
     # or a re-identified file); not when --td changed the model
     model_file = args.model if args.td is None and Path(args.model).is_file() else None
     env = export_region_envelope(

@@ -11,7 +11,7 @@ import pytest
 from hapticrig.analysis import uncoupled_k_max
 from hapticrig.cli import main
 from hapticrig.device import device_model
-from hapticrig.envelope import check_device, check_gains, load_envelope
+from hapticrig.envelope import check_gains, load_envelope
 
 DEVICE = "sim://phantom?td=0.005"
 
@@ -138,8 +138,8 @@ def test_json_prints_the_recommended_gains(tmp_path, capsys) -> None:
 
 def test_identify_export_run_on_sim_as_on_a_rig(tmp_path, capsys) -> None:
     # identify -> export-gains -> run --gains: the envelope binds to the serial of the
-    # device identified (and records the model file's hash), so the same device with
-    # that model file runs and another device is refused by name
+    # device identified and to the model file's bytes, so the same device with that
+    # model file runs; another device or a re-identified file is refused by name
     model = tmp_path / "m" / "model.json"
     identify = ["identify", "--trials", "2", "--duration", "2", "--objective", "l2"]
     assert main([*identify, "--out", str(model), "--log-dir", str(tmp_path / "logs")]) == 0
@@ -155,5 +155,5 @@ def test_identify_export_run_on_sim_as_on_a_rig(tmp_path, capsys) -> None:
     assert "not the connected device" in capsys.readouterr().err
     # a re-identified model file is not the one the envelope was exported from
     model.write_text(model.read_text().replace('"name"', '"name" ', 1))
-    bad = check_device(env, {"serial": env["device_serial"]}, model=model)
-    assert bad and "is another file or was re-identified" in bad[0]
+    assert _run(gains, rec["K_N_per_m"], rec, device=device) == 2
+    assert "is another file or was re-identified" in capsys.readouterr().err
