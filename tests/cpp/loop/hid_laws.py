@@ -146,8 +146,8 @@ def test_run_cli_renders_the_wall_and_an_lti_law_on_hid(
     r, _ = rig
     guard = run_command.envelope_guard
 
-    def start_rig_then_guard(gains, spec, *, unsafe):  # the rig starts once the host opened it
-        check = guard(gains, spec, unsafe=unsafe)
+    def start_rig_then_guard(gains, spec, **kwargs):  # the rig starts once the host opened it
+        check = guard(gains, spec, **kwargs)
         return lambda description: {**r.start(description), **check(description)}
 
     monkeypatch.setattr(run_command, "envelope_guard", start_rig_then_guard)
