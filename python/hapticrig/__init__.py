@@ -9,6 +9,9 @@ Typical use::
     hr.stiffest(model, grid="paper").regions["B1"]   # Table I: ~1063 N/m
     law = hr.SpringDamperLaw(K=500.0, B=2.0, f0=50.0, n=2, k=3, T=model.T)
     run = hr.simulate("sim://example", law, duration_s=1.0, impulse_Ns=0.01)
+    # the same law on the real-time loop of any device, with the safety monitor and a log
+    loop = hr.run_law("sim://example", law, hr.LoopOptions(duration_s=1.0),
+                      excitation=hr.ForcePulse.from_impulse(impulse_Ns=0.01))
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ __path__ = extend_path(__path__, __name__)
 
 import importlib  # noqa: E402
 from typing import TYPE_CHECKING, Any  # noqa: E402
+
+from .version import __version__  # noqa: E402
 
 # Names are imported on first use (PEP 562), so ``hapticrig --help`` and a one-
 # configuration ``classify`` do not pay for scipy.signal, matplotlib and the
@@ -38,7 +43,9 @@ _LAZY = {
     "SpringDamperLaw": ".control",
     "VirtualWall": ".control",
     "run_demo": ".demo",
+    "DeviceSpec": ".device",
     "SimDevice": ".device",
+    "device_model": ".device",
     "open_device": ".device",
     "GainsOutsideEnvelope": ".envelope",
     "build_envelope": ".envelope",
@@ -46,15 +53,20 @@ _LAZY = {
     "load_envelope": ".envelope",
     "framework_limits": ".gains_formats",
     "write_gains": ".gains_formats",
-    "LiveStream": ".live",
     "IdentificationReport": ".identify",
     "identify": ".identify",
+    "LiveStream": ".live",
+    "ForcePulse": ".loop",
+    "InstabilityOptions": ".loop",
+    "LoopOptions": ".loop",
+    "LoopRun": ".loop",
+    "LoopSummary": ".loop",
+    "RealtimeOptions": ".loop",
+    "SafetyOptions": ".loop",
+    "run_law": ".loop",
     "calibration_dir": ".model",
     "load_model": ".model",
     "model_names": ".model",
-    "LoopSettings": ".runner",
-    "RunResult": ".runner",
-    "run_spring_damper": ".runner",
     "Scene": ".scene",
     "load_scene": ".scene",
     "plan_scene": ".scene_run",
@@ -88,7 +100,9 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
     from . import analysis, experiments  # noqa: F401
-    from ._core import DeviceModel  # noqa: F401
+    from ._core import (  # noqa: F401
+        DeviceModel,
+    )
     from .analysis import (  # noqa: F401
         classify,
         describing_function,
@@ -97,17 +111,87 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
         stiffest,
         uncoupled_k_max,
     )
+    from .control import (  # noqa: F401
+        ControlLaw,
+        LtiLaw,
+        SpringDamperLaw,
+        VirtualWall,
+    )
+    from .demo import (  # noqa: F401
+        run_demo,
+    )
+    from .device import (  # noqa: F401
+        DeviceSpec,
+        SimDevice,
+        device_model,
+        open_device,
+    )
+    from .envelope import (  # noqa: F401
+        GainsOutsideEnvelope,
+        build_envelope,
+        check_gains,
+        load_envelope,
+    )
+    from .gains_formats import (  # noqa: F401
+        framework_limits,
+        write_gains,
+    )
+    from .identify import (  # noqa: F401
+        IdentificationReport,
+        identify,
+    )
+    from .live import (  # noqa: F401
+        LiveStream,
+    )
+    from .logfile import info as log_info  # noqa: F401
+    from .logfile import load as load_log  # noqa: F401
+    from .loop import (  # noqa: F401
+        ForcePulse,
+        InstabilityOptions,
+        LoopOptions,
+        LoopRun,
+        LoopSummary,
+        RealtimeOptions,
+        SafetyOptions,
+        run_law,
+    )
+    from .model import (  # noqa: F401
+        calibration_dir,
+        load_model,
+        model_names,
+    )
+    from .scene import (  # noqa: F401
+        Scene,
+        load_scene,
+    )
+    from .scene_run import (  # noqa: F401
+        plan_scene,
+        run_scene,
+    )
+    from .sim import (  # noqa: F401
+        HumanCoupling,
+        SimulationError,
+        SimulationResult,
+        simulate,
+    )
 
 __all__ = [
+    "__version__",
     "ControlLaw",
     "DeviceModel",
+    "DeviceSpec",
+    "ForcePulse",
     "GainsOutsideEnvelope",
     "HumanCoupling",
     "IdentificationReport",
+    "InstabilityOptions",
     "LiveStream",
-    "LoopSettings",
+    "LoopOptions",
+    "LoopRun",
+    "LoopSummary",
     "LtiLaw",
-    "RunResult",
+    "RealtimeOptions",
+    "SafetyOptions",
     "Scene",
     "SimDevice",
     "SimulationError",
@@ -120,6 +204,7 @@ __all__ = [
     "check_gains",
     "classify",
     "describing_function",
+    "device_model",
     "experiments",
     "framework_limits",
     "identify",
@@ -133,12 +218,11 @@ __all__ = [
     "open_device",
     "plan_scene",
     "run_demo",
+    "run_law",
     "run_scene",
-    "run_spring_damper",
     "simulate",
     "spring_damper_q",
     "stiffest",
     "uncoupled_k_max",
     "write_gains",
 ]
-__version__ = "0.1.0"

@@ -716,19 +716,19 @@ def with_live_view(func: Callable[[argparse.Namespace], int]) -> Callable[..., i
     """Wrap a command whose trials run through the loop (``validate``) with ``--live``.
 
     With ``--live`` every trial keeps its log in a temporary directory that the
-    stream follows, and ``sim://`` trials run through the real-time loop (lockstep
-    clock) so there is a loop to watch; without it the command is unchanged.
+    stream follows (every trial runs through the real-time loop, lockstep on
+    ``sim://``); without it the command is unchanged.
     """
 
     @functools.wraps(func)
     def run(args: argparse.Namespace) -> int:
         if not getattr(args, "live", False):
             return func(args)
-        from .experiments.device_trials import current_settings, device_trial_settings
+        from .experiments.trials import current_settings, trial_settings
 
         with live_view(args, None, directory=True) as folder:
-            settings = current_settings()._replace(log_dir=str(folder), simulated_via_loop=True)
-            with device_trial_settings(settings):
+            settings = current_settings()._replace(log_dir=str(folder))
+            with trial_settings(settings):
                 return func(args)
 
     return run

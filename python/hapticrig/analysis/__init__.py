@@ -14,7 +14,7 @@ Typical use::
 from __future__ import annotations
 
 from .accuracy import EffectiveImpedance, effective_impedance
-from .batch import ClassificationArrays, classify_many, uncoupled_k_max_many
+from .batch import ClassificationArrays, classify, classify_many, uncoupled_k_max_many
 from .boundaries import (
     BoundaryCurves,
     boundary_curves,
@@ -48,7 +48,7 @@ from .quantization import (
     quantization_passive_k_max,
     uncoupled_lc_k_max,
 )
-from .regions import REGION_NAMES, Classification, RegionSets, classify, parse_region, region_sets
+from .regions import REGION_NAMES, Classification, RegionSets, parse_region, region_sets
 from .search import (
     PAPER_GRID,
     RegionOptimum,

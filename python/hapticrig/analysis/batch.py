@@ -42,7 +42,7 @@ from .plant import zoh_plant
 from .quantization import baf_factor
 from .stability import DEFAULT_TOLERANCES as DEFAULT_TOL
 
-__all__ = ["ClassificationArrays", "classify_many", "uncoupled_k_max_many"]
+__all__ = ["ClassificationArrays", "classify", "classify_many", "uncoupled_k_max_many"]
 
 #: Rows whose characteristic polynomial has a higher degree go to the scalar path.
 MAX_BATCH_DEGREE = 24
@@ -724,3 +724,38 @@ def classify_many(
         baf_convention,
         fallback,
     )
+
+
+def _damper_parts(f0: np.ndarray, n: int, T: float) -> tuple[np.ndarray, ...]:
+    """(g(0), sum_{j>=1} |g(j)|, D(-1) H(-1)^n) of the damper kernel per f0 [1/s]."""
+    x = 2.0 * math.pi * np.asarray(f0, dtype=float) * T
+    a, oma = np.exp(-x), -np.expm1(-x)
+    h0 = oma**n
+    hmax = _negbin_max(n, a, oma)
+    return h0 / T, (2.0 * hmax - h0) / T, 2.0 / T * (oma / (1.0 + a)) ** n
+
+
+def classify(
+    model,
+    K,
+    B,
+    f0,
+    n,
+    *,
+    baf_convention: str = "abs",
+    n_theta: int | None = None,
+):
+    """Classify one configuration, or arrays of them, for a device model.
+
+    Scalar K [N/m], B [Ns/m], f0 [Hz], n go to the per-configuration reference path,
+    :func:`hapticrig.analysis.regions.classify`, and return its ``Classification``;
+    when any of them is an array the configurations are classified together by
+    :func:`classify_many` and a :class:`ClassificationArrays` is returned (the same
+    answers, row by row).
+    """
+    if any(np.ndim(x) > 0 for x in (K, B, f0, n)):
+        return classify_many(model, K, B, f0, n, baf_convention=baf_convention, n_theta=n_theta)
+    from .regions import classify as classify_one
+
+    kw = {} if n_theta is None else {"n_theta": n_theta}
+    return classify_one(model, K, B, f0, n, baf_convention=baf_convention, **kw)

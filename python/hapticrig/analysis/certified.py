@@ -373,8 +373,7 @@ def _passive_hi_many(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
 
 def _centre_values(dev: _Dev, region: str, n: int, Bc, fc):
     """(feasible K estimate, uncoupled K_max, theta*, passive-theta*) at box centres."""
-    from .batch import uncoupled_k_max_many
-    from .search import _damper_parts
+    from .batch import _damper_parts, uncoupled_k_max_many
 
     stab, quant, conv = parse_region(region)
     if stab == "A":

@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import _validate as v
+from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid
 from .quantization import baf_factor
@@ -295,17 +296,6 @@ def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarra
     Bs = np.asarray(grid.B, dtype=float)
     bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[pos][None, None, :]
     return np.min(bounds, axis=2)
-
-
-def _damper_parts(f0: np.ndarray, n: int, T: float) -> tuple[np.ndarray, ...]:
-    """(g(0), sum_{j>=1} |g(j)|, D(-1) H(-1)^n) of the damper kernel per f0 [1/s]."""
-    from .batch import _negbin_max
-
-    x = 2.0 * math.pi * np.asarray(f0, dtype=float) * T
-    a, oma = np.exp(-x), -np.expm1(-x)
-    h0 = oma**n
-    hmax = _negbin_max(n, a, oma)
-    return h0 / T, (2.0 * hmax - h0) / T, 2.0 / T * (oma / (1.0 + a)) ** n
 
 
 def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int, np.ndarray]:

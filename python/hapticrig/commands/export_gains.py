@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
+from pathlib import Path
 
 from ..analysis.regions import REGION_NAMES
 from ..gains_formats import FORMATS, framework_limits, write_gains
+from ..jsonsafe import dumps
 
 __all__ = ["register"]
 
@@ -73,10 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _load(spec: str, td: float | None):
     from .._core import DeviceModel
-    from ..experiments.trials import device_model
-    from ..model import load_model
+    from ..device import DeviceSpec
 
-    model = device_model(spec) if spec.startswith("sim://") else load_model(spec)
+    # a model file, a shipped name, or a device URI (a simulated device's own model,
+    # or the one named by its '#model=' fragment)
+    model = DeviceSpec.parse(spec).model()
     if td is not None:
         if not td >= 0:
             raise ValueError(f"--td must be >= 0 s, got {td}")
@@ -87,7 +89,7 @@ def _load(spec: str, td: float | None):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..demo import export_region_envelope
+    from ..envelope_export import export_region_envelope
 
     region = args.region.upper()
     if region not in REGION_NAMES or region.startswith("C"):
@@ -98,17 +100,21 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
+    # an identified model file is recorded with its hash (run --gains refuses another
+    # or a re-identified file); not when --td changed the model
+    model_file = args.model if args.td is None and Path(args.model).is_file() else None
     env = export_region_envelope(
         model,
         region,
         margin=args.margin,
         orders=args.orders,
         provenance={"model_source": args.model},
+        model_file=model_file,
     )
     write_gains(env, args.out, args.format)
     rec = env["recommended"]
     if args.json:
-        print(json.dumps(rec, indent=2))
+        print(dumps(rec, indent=2))
     elif args.format != "json":
         lim = framework_limits(env)
         print(

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
 
 from ..identify import identify, make_excitation_options
+from ..jsonsafe import dumps
 from ..live import add_live_arguments, live_view
 
 __all__ = ["register"]
@@ -89,14 +89,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     eo = make_excitation_options(
         kind=args.excitation,
-        duration=args.duration,
+        duration_s=args.duration,
         trials=args.trials,
-        amplitude=args.amplitude,
-        band=tuple(args.band),
-        rest=args.rest,
-        force_noise=args.force_noise,
-        position_range=args.position_range,
-        max_force=args.max_force,
+        amplitude_N=args.amplitude,
+        band_Hz=tuple(args.band),
+        rest_s=args.rest,
+        force_noise_N=args.force_noise,
+        position_range_m=args.position_range,
+        max_force_N=args.max_force,
         seed=args.seed,
         clock=args.clock,
     )
@@ -135,7 +135,7 @@ def _run(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         model.save(str(args.out))
     if args.json:
-        print(json.dumps(report.to_json(), indent=2))
+        print(dumps(report.to_json(), indent=2))
     else:
         print(f"{report.device_info.get('name', args.device)} ({args.device})")
         print(

@@ -14,9 +14,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def dump_dom(index: Path) -> str:
-    """tests/python/test_report.py's headless-Chromium loader, imported by path."""
+    """tests/python/report/test_page.py's headless-Chromium loader, imported by path."""
     spec = importlib.util.spec_from_file_location(
-        "hapticrig_test_report", Path(__file__).resolve().parents[1] / "test_report.py"
+        "hapticrig_test_page", Path(__file__).resolve().parents[1] / "report" / "test_page.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -61,7 +61,7 @@ def test_errors_name_the_problem_and_the_fix(tmp_path, capsys) -> None:
     bad = tmp_path / "r.json"
     bad.write_text('{"schema": "other"}')
     assert main(["report", "--out", str(tmp_path), "--results", str(bad)]) == 2
-    assert "schema must be 'hapticrig.demo_results/1', got 'other'" in capsys.readouterr().err
+    assert "schema must be 'hapticrig.demo_results/2', got 'other'" in capsys.readouterr().err
     assert main(["report", "--out", str(tmp_path), "--results", str(tmp_path / "no.json")]) == 2
     assert "run `hapticrig demo` first" in capsys.readouterr().err
 

@@ -2,6 +2,10 @@
 /// @file
 /// The paced loop around LoopCore::Tick (read -> law -> safety -> write).
 ///
+/// Its body reads like ros2_control's: pacing, read -> update -> write, then
+/// bookkeeping (sequence tracking, echo latency, statistics, the log record)
+/// and the stop decision, each a named part of loop_parts.h.
+///
 /// Clocks (ClockSource):
 ///  - kHost: deadlines t_k = t_0 + k T on CLOCK_MONOTONIC, slept to with
 ///    clock_nanosleep(TIMER_ABSTIME) (next += T, never a relative sleep). A tick
@@ -15,7 +19,9 @@
 ///    A Read that ends without a report (timeout, rejected report) is a tick
 ///    too (logged, flagged, tick index = the next expected report), so
 ///    ticks = samples + read_timeouts + protocol_errors.
-///  - kLockstep: no pacing, N ticks as fast as possible (the simulator).
+///  - kLockstep: no pacing, N ticks as fast as possible (the simulator): two
+///    clock reads per tick (its start and end: host_time_ns, compute_ns, the
+///    watchdog), compute statistics only (no period, wake-up or latency).
 /// with N = round(duration_s · rate_hz).
 ///
 /// The tick does no allocation, takes no lock, throws nothing and does no I/O:
@@ -41,26 +47,16 @@
 #include "hapticrig/device/device.h"
 #include "hapticrig/logging/log_writer.h"
 #include "hapticrig/loop/loop_core.h"
+#include "hapticrig/loop/loop_parts.h"
 #include "hapticrig/loop/loop_statistics.h"
 #include "hapticrig/safety/safety_monitor.h"
 
 namespace hapticrig {
 
-enum class ClockSource : std::uint8_t { kHost, kDevice, kLockstep };
 const char* ToString(ClockSource clock) noexcept;
 /// "host", "device" or "lockstep"; throws std::invalid_argument otherwise.
 ClockSource ParseClockSource(const std::string& name);
 
-enum class StopReason : std::uint8_t {
-  kCompleted,     ///< all N deadlines/reports done
-  kInterrupted,   ///< SIGINT / SIGTERM
-  kStopRequested, ///< RequestStop() from another thread
-  kInstability,   ///< the instability detector tripped
-  kDisconnected,  ///< the device went away
-  kDeviceError,   ///< protocol error, fault, refused or invalid command
-  kWatchdog,      ///< no fresh sample for watchdog_s
-  kLogFailed,     ///< the log writer could not write (disk full, I/O error)
-};
 const char* ToString(StopReason reason) noexcept;
 
 struct RealtimeOptions {
@@ -110,7 +106,7 @@ struct LoopSummary {
   double last_force_command_N = 0.0;   ///< force of the last tick before the final zero [N]
   bool force_zeroed = false;           ///< SafeStop was sent at the end
   std::vector<std::string> warnings;   ///< real-time requests that were refused
-  LoopStatistics statistics{1000000};
+  LoopStatistics statistics{1000000, false};
   nlohmann::json ToJson() const;
   std::string Report() const;          ///< multi-line end-of-run printout
 };
