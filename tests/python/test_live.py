@@ -26,7 +26,7 @@ import pytest
 websockets = pytest.importorskip("websockets")
 pytest.importorskip("foxglove")
 
-from hapticrig import _core  # noqa: E402
+import hapticrig as hr  # noqa: E402
 from hapticrig.live import (  # noqa: E402
     EVENTS_TOPIC,
     GAINS_TOPIC,
@@ -37,7 +37,6 @@ from hapticrig.live import (  # noqa: E402
     LiveViewError,
 )
 from hapticrig.logfile import load  # noqa: E402
-from hapticrig.model import calibration_dir  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -101,6 +100,24 @@ def _start(argv: list[str]) -> tuple[subprocess.Popen, str]:
             return proc, m.group(1)
     proc.wait()
     raise AssertionError(f"no live view line; exit {proc.returncode}")
+
+
+def _run_sim(
+    uri: str,
+    K: float,
+    B: float,
+    f0: float,
+    n: int,
+    *,
+    duration_s: float,
+    log: Path,
+    max_force_N: float = 0.0,
+) -> None:
+    """The spring-damper on the simulated device's loop (lockstep), logged at ``log``."""
+    opts = hr.LoopOptions(duration_s=duration_s)
+    opts.safety.max_force_N = max_force_N
+    law = lambda period_s: hr.SpringDamperLaw(K=K, B=B, f0=f0, n=n, k=0, T=period_s)  # noqa: E731
+    hr.run_law(uri, law, opts, log_path=log, keep_records=False)
 
 
 def test_live_run_streams_the_logged_ticks_stats_gains_and_end(tmp_path) -> None:
@@ -229,10 +246,7 @@ def test_a_stream_behind_the_loop_drops_the_oldest_samples_and_counts_them(tmp_p
     """A 2 s lockstep run streamed every tick with room for 10 messages per read: the
     stream sends the newest 10 and counts the other 1990 dropped (none lost uncounted)."""
     log = tmp_path / "lockstep.hrlog"
-    _core.run_spring_damper(
-        "sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=2.0, clock="lockstep",
-        log_path=str(log), calibration_dir=str(calibration_dir()),
-    )  # fmt: skip
+    _run_sim("sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=2.0, log=log)
     n = load(log).records.size
     stream = LiveStream(log, LiveOptions(port=0, rate_hz=0, max_lag_s=0.01))
     stream.start()
@@ -247,10 +261,9 @@ def test_a_directory_of_trial_logs_is_streamed_log_by_log_with_flag_events(tmp_p
     log is announced, its records streamed, its end reported; a force clipped at
     0.1 N from the first tick (K x0 = 0.6 N) raises one 'saturated' event at tick 0."""
     for name, max_force in (("trial-1.hrlog", 0.0), ("trial-2.hrlog", 0.1)):
-        _core.run_spring_damper(
-            "sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=0.2, clock="lockstep",
-            log_path=str(tmp_path / name), calibration_dir=str(calibration_dir()),
-            max_force_N=max_force,
+        _run_sim(
+            "sim://phantom?x0=0.002", 300.0, 0.5, 100.0, 2, duration_s=0.2,
+            log=tmp_path / name, max_force_N=max_force,
         )  # fmt: skip
         time.sleep(0.01)  # distinct modification times: the order they were written
     stream = LiveStream(tmp_path, LiveOptions(port=0, rate_hz=0, max_lag_s=10))
@@ -296,10 +309,7 @@ def test_shipped_layout_plots_channels_the_live_view_serves(tmp_path) -> None:
     topic and field the live view publishes (record fields from a real log's header)."""
     layout = json.loads((ROOT / "rig/foxglove/hapticrig-live.json").read_text())
     log = tmp_path / "l.hrlog"
-    _core.run_spring_damper(
-        "sim://phantom", 100.0, 0.0, 100.0, 1, duration_s=0.01, clock="lockstep",
-        log_path=str(log), calibration_dir=str(calibration_dir()),
-    )  # fmt: skip
+    _run_sim("sim://phantom", 100.0, 0.0, 100.0, 1, duration_s=0.01, log=log)
     header = load(log).header
     fields = {
         TICK_TOPIC: {f["name"] for f in header["fields"]}

@@ -27,8 +27,7 @@ import os
 import pytest
 
 from hapticrig.experiments import StabilityRampOptions, measure_uncoupled_k_max
-from hapticrig.experiments.device_trials import DeviceTrialSettings, device_trial_settings
-from hapticrig.runner import LoopSettings
+from hapticrig.experiments.trials import TrialSettings, trial_settings
 
 URI = "hid://1209:4852/EMU0001"
 MODEL = {
@@ -102,14 +101,14 @@ def write_model(tmp_path, **changes) -> str:
 def rig(tmp_path):
     model_path = write_model(tmp_path)
     r = AvrRig(model_path)
-    settings = DeviceTrialSettings(
+    settings = TrialSettings(
         clock="device",
-        loop=LoopSettings(watchdog_s=5.0),
+        loop=lambda o: setattr(o, "watchdog_s", 5.0),
         before_open=r.before_open,
         after_configure=r.after_configure,
         log_dir=str(tmp_path / "logs"),
     )
-    with device_trial_settings(settings):
+    with trial_settings(settings):
         yield r, model_path, tmp_path
     r.close()
 
@@ -128,7 +127,7 @@ def test_validate_stability_on_hid_through_the_firmware_lies_within_its_added_de
     options = StabilityRampOptions(
         impulse_velocity_m_s=V0, rel_tol=0.02, ramp_factor=1.08, start_fraction=0.95
     )
-    with device_trial_settings(DeviceTrialSettings()):
+    with trial_settings(TrialSettings()):
         sim = measure_uncoupled_k_max(f"sim://{model_path}", B, F0, N, options)
         later = write_model(tmp_path, td_s=MODEL["td_s"] + MODEL["T_s"])
         sim_late = measure_uncoupled_k_max(f"sim://{later}", B, F0, N, options)
