@@ -1,5 +1,6 @@
-// Bindings for cpp/include/hapticrig/sysid/fit.h (the fit) and excitation/{excitation,excitation_law}.h
-// (the identification trials the loop runs), with sysid/record_from_log.h between them.
+// Bindings for cpp/include/hapticrig/sysid/ (the fit: fit.h; a trial's log back to
+// its IdentificationRecord: record_from_log.h). The excitation that produces the
+// trials is bound by excitation_py.cc.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -9,9 +10,6 @@
 #include <string>
 #include <vector>
 
-#include "hapticrig/device/device_factory.h"
-#include "hapticrig/excitation/excitation.h"
-#include "hapticrig/excitation/excitation_law.h"
 #include "hapticrig/sysid/record_from_log.h"
 #include "hapticrig/sysid/fit.h"
 #include "registry.h"
@@ -21,10 +19,6 @@ namespace py = pybind11;
 namespace hapticrig::bindings {
 namespace {
 
-using hapticrig::ExcitationKind;
-using hapticrig::ExcitationOptions;
-using hapticrig::ExcitationRun;
-using hapticrig::ExcitationSummary;
 using sysid::FitOptions;
 using sysid::FitResult;
 using sysid::FitSummary;
@@ -229,95 +223,12 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
   m.def("check_record", &sysid::CheckRecord, py::arg("record"), py::arg("options") = FitOptions{},
         "Warnings for a record; raises ValueError if it cannot be fitted.");
 
-  py::class_<ExcitationOptions>(m, "ExcitationOptions", R"doc(
-Options of run_excitation (see hapticrig/excitation/excitation.h): kind
-("chirp", "multisine", "prbs"), duration_s, amplitude_N, band f_start_Hz ..
-f_stop_Hz, taper_s, rest_s between trials, centring_stiffness_N_per_m,
-position_range_m, max_force_N, force_noise_N (unrecorded actuator noise),
-trials, seed, clock, log_dir.)doc")
-      .def(py::init<>())
-      .def_property(
-          "kind", [](const ExcitationOptions& o) { return std::string(hapticrig::ToString(o.kind)); },
-          [](ExcitationOptions& o, const std::string& s) { o.kind = ExcitationKindFromString(s); })
-      .def_readwrite("duration_s", &ExcitationOptions::duration_s)
-      .def_readwrite("amplitude_N", &ExcitationOptions::amplitude_N)
-      .def_readwrite("f_start_Hz", &ExcitationOptions::f_start_Hz)
-      .def_readwrite("f_stop_Hz", &ExcitationOptions::f_stop_Hz)
-      .def_readwrite("logarithmic_sweep", &ExcitationOptions::logarithmic_sweep)
-      .def_readwrite("taper_s", &ExcitationOptions::taper_s)
-      .def_readwrite("num_tones", &ExcitationOptions::num_tones)
-      .def_readwrite("seed", &ExcitationOptions::seed)
-      .def_readwrite("rest_s", &ExcitationOptions::rest_s)
-      .def_readwrite("centring_stiffness_N_per_m", &ExcitationOptions::centring_stiffness_N_per_m)
-      .def_readwrite("position_range_m", &ExcitationOptions::position_range_m)
-      .def_readwrite("max_force_N", &ExcitationOptions::max_force_N)
-      .def_readwrite("force_noise_N", &ExcitationOptions::force_noise_N)
-      .def_readwrite("trials", &ExcitationOptions::trials)
-      .def_readwrite("clock", &ExcitationOptions::clock,
-                     "loop clock: auto (lockstep on sim, device clock otherwise), host, device, "
-                     "lockstep")
-      .def_readwrite("log_dir", &ExcitationOptions::log_dir,
-                     "directory of the trial logs trial_NN.hrlog / rest_NN.hrlog (\"\": none, "
-                     "records from the loop's in-memory copy)")
-      .def("validate", &ExcitationOptions::Validate);
-
-  py::class_<ExcitationSummary>(m, "ExcitationSummary")
-      .def_readonly("usable", &ExcitationSummary::usable)
-      .def_readonly("message", &ExcitationSummary::message)
-      .def_readonly("warnings", &ExcitationSummary::warnings)
-      .def_readonly("trials_recorded", &ExcitationSummary::trials_recorded)
-      .def_readonly("peak_force_N", &ExcitationSummary::peak_force_N)
-      .def_readonly("peak_excursion_m", &ExcitationSummary::peak_excursion_m)
-      .def_readonly("saturated_fraction", &ExcitationSummary::saturated_fraction)
-      .def("brief_report", &ExcitationSummary::BriefReport);
-
-  py::class_<ExcitationRun>(m, "ExcitationRun",
-                            "records (one per trial), summary, log_paths (one per trial), "
-                            "rest_log_paths, clock.")
-      .def_readonly("records", &ExcitationRun::records)
-      .def_readonly("summary", &ExcitationRun::summary)
-      .def_readonly("log_paths", &ExcitationRun::log_paths)
-      .def_readonly("rest_log_paths", &ExcitationRun::rest_log_paths)
-      .def_readonly("clock", &ExcitationRun::clock);
-
   m.def("identification_record_from_log", &sysid::IdentificationRecordFromLog, py::arg("path"),
         py::call_guard<py::gil_scoped_release>(),
         "The IdentificationRecord of an excitation trial log (ticks with a fresh sample:\n"
         "x_hat_m and force_command_N; T, delta and max_force from the header). Raises\n"
         "RuntimeError for a file that is not an intact excitation log.");
 
-  m.def(
-      "excitation_signal",
-      [](const ExcitationOptions& o, double period) {
-        return ToArray(ExcitationSignal(o, period));
-      },
-      py::arg("options"), py::arg("period"), "The excitation u_k [N] for sample period [s].");
-
-  m.def(
-      "run_excitation",
-      [](const std::string& uri, const ExcitationOptions& o, const std::string& calibration_dir) {
-        py::gil_scoped_release release;
-        DeviceOpenOptions open;
-        open.calibration_dir = calibration_dir;
-        std::unique_ptr<Device> device = OpenDevice(uri, open);
-        ExcitationRun run = RunExcitation(*device, o);
-        const DeviceInfo info = device->Info();
-        device->Shutdown();
-        py::gil_scoped_acquire acquire;
-        py::dict d;
-        d["uri"] = info.uri;
-        d["kind"] = info.kind;
-        d["name"] = info.name;
-        d["serial"] = info.serial;
-        d["firmware_version"] = info.firmware_version;
-        d["counts_per_m"] = info.counts_per_m;
-        d["max_force_N"] = info.max_force_N;
-        d["period_s"] = info.period_s;
-        return py::make_tuple(std::move(run), d);
-      },
-      py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
-      "Open the device at uri, play options.trials excitation trials through the\n"
-      "real-time loop (logged to options.log_dir) and return (ExcitationRun, device_info).");
 }
 
 const Registrar kReg(40, "sysid", &InitSysid);

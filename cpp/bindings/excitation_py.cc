@@ -1,0 +1,117 @@
+// Bindings for cpp/include/hapticrig/excitation/ (the identification excitation:
+// signals, and trials played through the real-time loop). Registered after
+// sysid_py.cc, whose IdentificationRecord an ExcitationRun holds.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hapticrig/device/device_factory.h"
+#include "hapticrig/excitation/excitation.h"
+#include "hapticrig/excitation/excitation_law.h"
+#include "registry.h"
+
+namespace py = pybind11;
+
+namespace hapticrig::bindings {
+namespace {
+
+py::array_t<double> ToArray(const std::vector<double>& v) {
+  py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
+  std::copy(v.begin(), v.end(), a.mutable_data());
+  return a;
+}
+
+void InitExcitation(py::module_& m) {
+  py::class_<ExcitationOptions>(m, "ExcitationOptions", R"doc(
+Options of run_excitation (see hapticrig/excitation/excitation.h): kind
+("chirp", "multisine", "prbs"), duration_s, amplitude_N, band f_start_Hz ..
+f_stop_Hz, taper_s, rest_s between trials, centring_stiffness_N_per_m,
+position_range_m, max_force_N, force_noise_N (unrecorded actuator noise),
+trials, seed, clock, log_dir.)doc")
+      .def(py::init<>())
+      .def_property(
+          "kind", [](const ExcitationOptions& o) { return std::string(hapticrig::ToString(o.kind)); },
+          [](ExcitationOptions& o, const std::string& s) { o.kind = ExcitationKindFromString(s); })
+      .def_readwrite("duration_s", &ExcitationOptions::duration_s)
+      .def_readwrite("amplitude_N", &ExcitationOptions::amplitude_N)
+      .def_readwrite("f_start_Hz", &ExcitationOptions::f_start_Hz)
+      .def_readwrite("f_stop_Hz", &ExcitationOptions::f_stop_Hz)
+      .def_readwrite("logarithmic_sweep", &ExcitationOptions::logarithmic_sweep)
+      .def_readwrite("taper_s", &ExcitationOptions::taper_s)
+      .def_readwrite("num_tones", &ExcitationOptions::num_tones)
+      .def_readwrite("seed", &ExcitationOptions::seed)
+      .def_readwrite("rest_s", &ExcitationOptions::rest_s)
+      .def_readwrite("centring_stiffness_N_per_m", &ExcitationOptions::centring_stiffness_N_per_m)
+      .def_readwrite("position_range_m", &ExcitationOptions::position_range_m)
+      .def_readwrite("max_force_N", &ExcitationOptions::max_force_N)
+      .def_readwrite("force_noise_N", &ExcitationOptions::force_noise_N)
+      .def_readwrite("trials", &ExcitationOptions::trials)
+      .def_readwrite("clock", &ExcitationOptions::clock,
+                     "loop clock: auto (lockstep on sim, device clock otherwise), host, device, "
+                     "lockstep")
+      .def_readwrite("log_dir", &ExcitationOptions::log_dir,
+                     "directory of the trial logs trial_NN.hrlog / rest_NN.hrlog (\"\": none, "
+                     "records from the loop's in-memory copy)")
+      .def("validate", &ExcitationOptions::Validate);
+
+  py::class_<ExcitationSummary>(m, "ExcitationSummary")
+      .def_readonly("usable", &ExcitationSummary::usable)
+      .def_readonly("message", &ExcitationSummary::message)
+      .def_readonly("warnings", &ExcitationSummary::warnings)
+      .def_readonly("trials_recorded", &ExcitationSummary::trials_recorded)
+      .def_readonly("peak_force_N", &ExcitationSummary::peak_force_N)
+      .def_readonly("peak_excursion_m", &ExcitationSummary::peak_excursion_m)
+      .def_readonly("saturated_fraction", &ExcitationSummary::saturated_fraction)
+      .def("brief_report", &ExcitationSummary::BriefReport);
+
+  py::class_<ExcitationRun>(m, "ExcitationRun",
+                            "records (one per trial), summary, log_paths (one per trial), "
+                            "rest_log_paths, clock.")
+      .def_readonly("records", &ExcitationRun::records)
+      .def_readonly("summary", &ExcitationRun::summary)
+      .def_readonly("log_paths", &ExcitationRun::log_paths)
+      .def_readonly("rest_log_paths", &ExcitationRun::rest_log_paths)
+      .def_readonly("clock", &ExcitationRun::clock);
+
+  m.def(
+      "excitation_signal",
+      [](const ExcitationOptions& o, double period) {
+        return ToArray(ExcitationSignal(o, period));
+      },
+      py::arg("options"), py::arg("period"), "The excitation u_k [N] for sample period [s].");
+
+  m.def(
+      "run_excitation",
+      [](const std::string& uri, const ExcitationOptions& o, const std::string& calibration_dir) {
+        py::gil_scoped_release release;
+        DeviceOpenOptions open;
+        open.calibration_dir = calibration_dir;
+        std::unique_ptr<Device> device = OpenDevice(uri, open);
+        ExcitationRun run = RunExcitation(*device, o);
+        const DeviceInfo info = device->Info();
+        device->Shutdown();
+        py::gil_scoped_acquire acquire;
+        py::dict d;
+        d["uri"] = info.uri;
+        d["kind"] = info.kind;
+        d["name"] = info.name;
+        d["serial"] = info.serial;
+        d["firmware_version"] = info.firmware_version;
+        d["counts_per_m"] = info.counts_per_m;
+        d["max_force_N"] = info.max_force_N;
+        d["period_s"] = info.period_s;
+        return py::make_tuple(std::move(run), d);
+      },
+      py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
+      "Open the device at uri, play options.trials excitation trials through the\n"
+      "real-time loop (logged to options.log_dir) and return (ExcitationRun, device_info).");
+}
+
+const Registrar kReg(45, "excitation", &InitExcitation);
+
+}  // namespace
+}  // namespace hapticrig::bindings
