@@ -170,6 +170,20 @@ def test_framework_formats_refuse_what_they_cannot_write(envelope, tmp_path) -> 
         framework_limits(wrong)
 
 
+def test_without_format_the_out_suffix_names_it(tmp_path, files) -> None:
+    """No --format: .h is the CHAI3D snippet, .yaml the ROS 2 file, anything else the
+    json envelope (the same bytes --format writes)."""
+    argv = ["export-gains", "--model", DEVICE, "--region", "B1", "--orders", "2"]
+    stamp = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ")  # the export's creation time
+    for name, fmt in (("g.h", "chai3d"), ("g.yaml", "ros2"), ("g.envelope", "json")):
+        assert main([*argv, "--out", str(tmp_path / name)]) == 0
+        got = stamp.sub("T", (tmp_path / name).read_text())
+        if fmt != "chai3d":
+            assert got == stamp.sub("T", files[fmt].read_text()), name
+        else:
+            assert "m_maxLinearStiffness" in got
+
+
 def test_export_gains_refuses_an_unknown_format(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["export-gains", "--model", "phantom", "--format", "urdf", "--out", "x"])

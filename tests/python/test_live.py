@@ -140,6 +140,8 @@ def test_live_run_streams_the_logged_ticks_stats_gains_and_end(tmp_path) -> None
             "2",
             "--duration",
             "1.5",
+            "--clock",
+            "host",
             "--log",
             str(log),
             "--live",

@@ -63,10 +63,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--format",
         choices=FORMATS,
-        default="json",
-        help="json: the envelope `hapticrig run --gains` enforces (default); chai3d: a C++ "
+        default=None,
+        help="json: the envelope `hapticrig run --gains` enforces; chai3d: a C++ "
         "snippet setting m_specifications.m_maxLinearStiffness/m_maxLinearDamping; ros2: a "
-        "ROS 2 parameter file (ros2_control joint_limits + the envelope's limits)",
+        "ROS 2 parameter file (ros2_control joint_limits + the envelope's limits); default: "
+        "from --out's suffix (.h/.hpp chai3d, .yaml/.yml ros2, anything else json)",
     )
     p.add_argument("--json", action="store_true", help="print the recommended gains as JSON")
     p.set_defaults(func=_run)
@@ -86,6 +87,20 @@ def _load(spec: str, td: float | None):
         d["td_s"] = td
         model = DeviceModel.from_dict(d, source="--td override")
     return model
+
+
+_SUFFIX_FORMATS = {
+    ".h": "chai3d",
+    ".hpp": "chai3d",
+    ".hh": "chai3d",
+    ".yaml": "ros2",
+    ".yml": "ros2",
+}
+
+
+def _format_of(out: str) -> str:
+    """The --format an output file's suffix implies (json unless .h/.hpp/.hh or .yaml/.yml)."""
+    return _SUFFIX_FORMATS.get(Path(out).suffix.lower(), "json")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -111,14 +126,15 @@ def _run(args: argparse.Namespace) -> int:
         provenance={"model_source": args.model},
         model_file=model_file,
     )
-    write_gains(env, args.out, args.format)
+    fmt = args.format or _format_of(args.out)
+    write_gains(env, args.out, fmt)
     rec = env["recommended"]
     if args.json:
         print(dumps(rec, indent=2))
-    elif args.format != "json":
+    elif fmt != "json":
         lim = framework_limits(env)
         print(
-            f"wrote {args.out} ({args.format}): K <= {lim.K_max_N_per_m:.4g} N/m with "
+            f"wrote {args.out} ({fmt}): K <= {lim.K_max_N_per_m:.4g} N/m with "
             f"B <= {lim.B_max_Ns_per_m:.4g} Ns/m, filter n = {lim.n}, f0 = {lim.f0_Hz:.4g} Hz "
             f"(region {region}, margin {args.margin:g}, model {env['model_hash'][:19]})"
         )

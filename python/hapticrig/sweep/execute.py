@@ -147,11 +147,11 @@ def _clean(x: Any) -> float:
 
 
 def _validate_point(p: dict[str, float], B: float, f0: float | None, n: int | None) -> float:
+    from ..device import DeviceSpec
     from ..experiments import measure_uncoupled_k_max
-    from ..experiments.trials import with_query
 
-    uri = with_query("sim://example", p)
-    res = measure_uncoupled_k_max(uri, B, f0 if n else None, int(n or 0))
+    device = DeviceSpec.parse("sim://example").with_keys(p, what="design parameters")
+    res = measure_uncoupled_k_max(str(device), B, f0 if n else None, int(n or 0))
     return float(res.measured_K_max)
 
 
@@ -217,7 +217,9 @@ def compute_chunk(task: ChunkTask) -> dict[str, Any]:
                     f0 = _clean(r.f0) / sigma
                     n = None if r.n is None else int(r.n)
                     binding = r.binding
-                    gap = _clean(getattr(r, "certified_gap", None)) * mu / sigma**2
+                    # relative (K_max proven within a factor 1 + gap): invariant under the
+                    # scaling that maps this point onto the design's representative
+                    gap = _clean(r.certified_gap)
                 cols["point"].append(int(task.point[j]))
                 cols["design"].append(int(task.design[j]))
                 cols["computed"].append(bool(j == members[0]))

@@ -71,6 +71,8 @@ def _check_against_limits(capsys, rows: list[dict], spec) -> None:
         assert _same(row["B"], ref["B"], max(rel, 1e-12)), (row, ref)
         assert _same(row["f0"], ref["f0"], max(rel, 1e-12)), (row, ref)
         assert row["n"] == ref["n"] and row["binding"] == ref["binding"], (row, ref)
+        # the proven gap is relative: the same at every point of a normalized design
+        assert _same(row["certified_gap"], ref.get("certified_gap"), 1e-12), (row, ref)
         assert row["error"] is None
 
 
