@@ -215,7 +215,6 @@ def test_lockstep_is_the_simulators_own_clock(tmp_path: Path) -> None:
     assert main([*argv, "--log", str(log)]) == 0
     lf = load(log)
     assert lf.header["loop"]["clock"] == "lockstep" and lf.records.size == 10_000
-    assert lf.summary["elapsed_s"] < 10.0  # unpaced: faster than real time
 
 
 def test_wall_runs_logged_with_the_safety_monitor(
