@@ -197,8 +197,12 @@ Outcome RunOnRig(const std::string& name, const RigRun& setup) {
   }
   out.link = dev.counters();
   out.device_error = dev.last_error();
-  // A free-running firmware takes queued commands at its next 1 ms tick.
-  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  // A free-running firmware takes queued commands at its next 1 ms tick. The
+  // x86 firmware logic drains at once; the compiled firmware on simavr drains
+  // at the simulator's pace, which under the sanitizers on a loaded 2-core
+  // machine is many times slower than real time (48 of 133 queued commands in
+  // 5 s was seen), so the wait is generous: it ends as soon as all arrived.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   do {
     out.device = rig.stats();
     if (out.device.commands.received >= out.link.commands_sent) break;
