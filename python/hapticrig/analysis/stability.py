@@ -32,7 +32,7 @@ import numpy as np
 
 from . import _validate as v
 from .errors import BoundaryPrecisionError, NumericalPrecisionWarning
-from .plant import DiscretePlant, HumanImpedance, zoh_plant
+from .plant import DiscretePlant, HumanImpedance, plant_elements, zoh_plant
 from .transfer_function import LTIQ, spring_damper_q
 
 __all__ = [
@@ -158,14 +158,17 @@ class _Loop:
         q = spring_damper_q(0.0, B, f0, n, k, T)
         self.plant, self.q, self.T, self.k, self.n, self.B = plant, q, T, k, q.n, B
         e = 1 if q.n == 0 else 0
-        dz = plant.zero_offset
         da = -q.one_minus_a
-        # Each factor (z - c)(1 - w) with c = 1 + d is a linear polynomial in s.
+        # G = gain prod(W - zeros)/prod(W - poles) with order np poles and np - 1
+        # zeros. Each factor (z - c)(1 - w) with c = 1 + d is a linear polynomial
+        # in s; poles and filter poles are divided by T ("scaled"), zeros are not.
+        np_ = plant.order
+        zs = [_unscaled(dz, T) for dz in plant.zero_offsets]
         scaled = [*plant.pole_offsets, *([da] * q.n)]
         t1 = [_scaled(d, T) for d in scaled] + [_unscaled(-1.0, T)] * (k + e)
-        t2 = [_unscaled(dz, T), _scaled(0.0, T)] + [_unscaled(-1.0, T)] * (q.n - 1 + e)
+        t2 = [*zs, _scaled(0.0, T)] + [_unscaled(-1.0, T)] * (q.n - 1 + e)
         t2 += [_PAD(T)] * (k + 1)
-        r = [_unscaled(dz, T)] + [_scaled(da, T) for _ in range(q.n)]
+        r = [*zs] + [_scaled(da, T) for _ in range(q.n)]
         r += [_unscaled(-1.0, T)] * e + [_PAD(T)] * (k + 1)
         # Balance: s = s0 sigma with s0 the geometric mean of the root magnitudes of
         # the first term, and every factor normalized (log-scale tracked), so that
@@ -176,8 +179,8 @@ class _Loop:
         p1, l1 = _balanced_prod(t1, self.s0)
         p2, l2 = _balanced_prod(t2, self.s0)
         pr, lr = _balanced_prod(r, self.s0)
-        c2_unit = (plant.b1 / T**2) * (q.one_minus_a / T) ** q.n
-        cr = plant.b1 / T**2
+        c2_unit = (plant.gain / T**np_) * (q.one_minus_a / T) ** q.n
+        cr = plant.gain / T**np_
         with np.errstate(over="raise", under="ignore"):
             try:
                 s2 = c2_unit * math.exp(l2 - l1)
@@ -351,14 +354,16 @@ def _loop(model, B, f0, n, extra_damping=0.0, human=None) -> _Loop:
     f0 = v.cutoff(f0, n)
     if f0 is None:
         n = 0
-    degree = 2 + n + k + (1 if n == 0 else 0)
+    elements = plant_elements(model)
+    order = 2 + (2 if elements.has_mode else 0) + (1 if elements.has_amp_lag else 0)
+    degree = order + n + k + (1 if n == 0 else 0)
     if degree > MAX_DEGREE:
         raise BoundaryPrecisionError(
             f"the characteristic polynomial has degree {degree} (delay k = {k} samples, "
-            f"n = {n}); double-precision root finding is not trusted above degree "
-            f"{MAX_DEGREE}: use a longer sample period T so that td/T is smaller"
+            f"n = {n}, plant order {order}); double-precision root finding is not trusted "
+            f"above degree {MAX_DEGREE}: use a longer sample period T so that td/T is smaller"
         )
-    plant = zoh_plant(m, b + extra, T, human)
+    plant = zoh_plant(m, b + extra, T, human, elements)
     return _Loop(plant, B, f0, n, k, T)
 
 
@@ -535,7 +540,7 @@ def law_stability(
     m, b, _c, _d, T, _k = v.model_params(model)
     if abs(q.T - T) > 1e-12 * T:
         raise ValueError(f"law sample period {q.T} s differs from the model's T = {T} s")
-    plant = zoh_plant(m, b, T, human)
+    plant = zoh_plant(m, b, T, human, plant_elements(model))
     P = np.polynomial.polynomial
     char = P.polyadd(P.polymul(plant.den, q.den), P.polymul(plant.num, q.num))
     char = np.trim_zeros(char, "b")
