@@ -7,10 +7,11 @@ the loop is stable just below the boundary and unstable just above it.
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import pytest
-from mp_reference import MpLoop
+from mp_reference import MpElementsLoop, MpLoop
 
 import hapticrig as hr
 from hapticrig.analysis import (
@@ -75,3 +76,87 @@ def test_unrepresentable_loop_is_refused_not_answered(make_device, k, f0):
     dev = make_device(m=0.25, b=0.5, T=1e-6, td=k * 1e-6)
     with pytest.raises(BoundaryPrecisionError, match="double-precision root finding"):
         uncoupled_stability(dev, 1.0, 5.0, f0, 4)
+
+
+# Lightly damped structural mode (zeta = 0.01) between motor and handle, near and
+# above the Nyquist frequency, and with an amplifier lag: the general G(z) of the
+# plant elements against a 40-digit state-space reference (MpElementsLoop).
+MODE_CASES = {
+    "mode 450 Hz (Nyquist 500 Hz), boundary at the mode": dict(
+        m=0.25, b=0.5, T=1e-3, k=0, B=20.0, f0=None, n=0, mf=450.0, z=0.01, r=0.6, amp=0.0
+    ),
+    "mode 250 Hz, boundary at the mode": dict(
+        m=0.25, b=0.5, T=1e-3, k=0, B=20.0, f0=None, n=0, mf=250.0, z=0.01, r=0.6, amp=0.0
+    ),
+    "mode 520 Hz (above Nyquist)": dict(
+        m=0.25, b=0.5, T=1e-3, k=1, B=2.0, f0=100.0, n=2, mf=520.0, z=0.01, r=0.3, amp=0.0
+    ),
+    "mode 1.7 kHz (3.4 x Nyquist)": dict(
+        m=0.25, b=0.5, T=1e-3, k=0, B=1.0, f0=50.0, n=1, mf=1700.0, z=0.01, r=0.3, amp=0.0
+    ),
+    "mode 49 kHz at T=10us, 3 samples, n=4": dict(
+        m=0.25, b=0.5, T=1e-5, k=3, B=5.0, f0=5000.0, n=4, mf=49000.0, z=0.01, r=0.3, amp=0.0
+    ),
+    "mode 80 Hz at T=10us (w T = 5e-3)": dict(
+        m=0.25, b=0.5, T=1e-5, k=3, B=5.0, f0=5000.0, n=4, mf=80.0, z=0.01, r=0.3, amp=0.0
+    ),
+    "mode 480 Hz + amplifier 800 Hz": dict(
+        m=0.25, b=0.5, T=1e-3, k=1, B=2.0, f0=100.0, n=2, mf=480.0, z=0.01, r=0.3, amp=800.0
+    ),
+    "amplifier 300 Hz alone": dict(
+        m=0.25, b=0.5, T=1e-3, k=1, B=2.0, f0=100.0, n=2, mf=0.0, z=0.0, r=0.0, amp=300.0
+    ),
+}
+
+
+def _mode_device(c):
+    return hr.DeviceModel(
+        m=c["m"],
+        b=c["b"],
+        c=0.1,
+        delta=1e-5,
+        T=c["T"],
+        td=c["k"] * c["T"],
+        mode_f_hz=c["mf"],
+        mode_zeta=c["z"],
+        mode_mass_ratio=c["r"],
+        amp_bw_hz=c["amp"],
+    )
+
+
+def _mode_reference(c):
+    return MpElementsLoop(
+        c["m"], c["b"], c["T"], c["k"], c["B"], c["f0"], c["n"], c["mf"], c["z"], c["r"],
+        c["amp"], dps=40,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(MODE_CASES))
+def test_boundary_with_a_lightly_damped_mode_matches_mpmath(name):
+    c = MODE_CASES[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", NumericalPrecisionWarning)
+        res = uncoupled_stability(_mode_device(c), 1.0, c["B"], c["f0"], c["n"])
+    ref = _mode_reference(c)
+    k_ref, theta_ref = ref.crossing(res.w_star * c["T"])
+    assert res.k_max == pytest.approx(float(k_ref), rel=1e-10)
+    assert res.w_star * c["T"] == pytest.approx(float(theta_ref), rel=1e-8)
+    # first crossing: the 40-digit loop (mode poles within 1e-2 of |z| = 1) is
+    # stable just below and at half the boundary, unstable just above
+    assert ref.spectral_radius(k_ref * (1 - 1e-7)) < 1 < ref.spectral_radius(k_ref * (1 + 1e-7))
+    assert ref.spectral_radius(k_ref / 2) < 1
+    if "at the mode" in name:  # the crossing is the mode's, not the rigid loop's
+        w_mode = 2 * math.pi * c["mf"]
+        assert 0.9 < res.w_star / w_mode < 1.1
+
+
+def test_damper_that_excites_a_mode_has_no_stable_stiffness():
+    # A 120 Hz mode (zeta 0.01, 60 % of the mass on the handle) with B = 20 Ns/m and
+    # two samples of delay: the damping law pumps the mode for every K > 0, so the
+    # analysis returns K_max = 0, and the 40-digit loop agrees at small and large K.
+    c = dict(m=0.25, b=0.5, T=1e-3, k=2, B=20.0, f0=None, n=0, mf=120.0, z=0.01, r=0.6, amp=0.0)
+    res = uncoupled_stability(_mode_device(c), 1.0, c["B"], c["f0"], c["n"])
+    assert res.k_max == 0.0 and res.intervals == () and not res.stable
+    ref = _mode_reference(c)
+    for K in (1e-3, 1.0, 100.0, 1e4):
+        assert ref.spectral_radius(K) > 1
