@@ -46,6 +46,7 @@ __all__ = [
     "DiscretePlant",
     "HumanImpedance",
     "PlantElements",
+    "condition_notes",
     "device_plant",
     "plant_elements",
     "zoh_plant",
@@ -144,6 +145,97 @@ def plant_elements(model: Any) -> PlantElements:
             getattr(model, "amp_bw_hz", 0.0),
         )
     )
+
+
+_MODE_NOTES = {
+    "passivity (13)": (
+        "general, sufficient: (13) does not involve the mass, so it holds at the motor "
+        "node (motor-side mass, b); the mode's spring-damper and the handle mass are a "
+        "passive two-port, so the handle port is passive too (with a mode the condition "
+        "is sufficient, not necessary)"
+    ),
+    "stability (21)/(22)": "exact: G(z) of the motor/handle plant, encoder on the motor side",
+    "describing function (25-27)": "general: L = G Q with the two-mass G(z)",
+    "quantization passivity (44)/(45)": (
+        "general: the quantization-error force acts on the motor side, where b and c act; "
+        "the energy bound does not involve the mass"
+    ),
+    "limit cycles (52)/(53)": (
+        "general: the back-and-forth motion is the motor side's, where the force, b and c "
+        "act; (53) neglects the mode damper's dissipation, as the rigid derivation "
+        "neglects inertia (stricter than needed)"
+    ),
+    "effective impedance": (
+        "general: the motor node (motor-side mass, b, law) in series with the mode's "
+        "spring-damper, plus the handle mass"
+    ),
+}
+_AMP_NOTES = {
+    "passivity (13)": (
+        "rigid model only: (13) assumes the held force acts without lag; the amplifier "
+        "lag is not included in this result"
+    ),
+    "stability (21)/(22)": "exact: G(z) includes the amplifier lag state",
+    "describing function (25-27)": "general: L = G Q with the lag in G(z)",
+    "quantization passivity (44)/(45)": (
+        "general: the lag's impulse response is positive with unit area, so the applied "
+        "force error never exceeds ||Q||_l1 Delta"
+    ),
+    "limit cycles (52)/(53)": (
+        "generalized: the alternating force reaches the device as tanh(pi amp_bw_hz T) "
+        "of its held value, which multiplies |Q|_BAF"
+    ),
+    "effective impedance": "general: the law's force passes through the lag w_a/(jw + w_a)",
+}
+_STICTION_NOTE = (
+    "conservative: the motion conditions use the sliding friction c; stiction "
+    "(c_static > c) only holds the motor at rest"
+)
+_JITTER_NOTE = (
+    "rigid model only: the conditions assume |position error| <= Delta; encoder jitter "
+    "(enc_jitter_counts) is not included"
+)
+
+
+def condition_notes(model: Any) -> dict[str, str]:
+    """How each analysis condition treats the model's plant elements.
+
+    Parameters
+    ----------
+    model : hapticrig.DeviceModel
+
+    Returns
+    -------
+    dict
+        Condition (e.g. ``"passivity (13)"``) to a note that starts with "exact",
+        "general", "generalized", "conservative" or "rigid model only"; notes of
+        several elements on one condition are joined by "; ". Empty for a rigid
+        model without stiction or jitter.
+    """
+    el = plant_elements(model)
+    out: dict[str, list[str]] = {}
+
+    def add(notes: dict[str, str], tag: str) -> None:
+        for cond, note in notes.items():
+            out.setdefault(cond, []).append(f"{tag}: {note}")
+
+    if el.has_mode:
+        add(_MODE_NOTES, "mode")
+    if el.has_amp_lag:
+        add(_AMP_NOTES, "amplifier lag")
+    c = float(getattr(model, "c", 0.0))
+    c_static = getattr(model, "c_static", None)
+    if c_static is not None and float(c_static) > c:
+        for cond in ("quantization passivity (44)/(45)", "limit cycles (52)/(53)"):
+            out.setdefault(cond, []).append(f"stiction: {_STICTION_NOTE}")
+    if float(getattr(model, "enc_jitter_counts", 0.0) or 0.0) > 0.0:
+        for cond in (
+            "quantization passivity (44)/(45)",
+            "limit cycles (52)/(53)",
+            "describing function (25-27)",
+        ):
+            out.setdefault(cond, []).append(f"encoder jitter: {_JITTER_NOTE}")
+    return {cond: "; ".join(notes) for cond, notes in out.items()}
 
 
 class DiscretePlant(NamedTuple):

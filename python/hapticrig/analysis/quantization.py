@@ -14,6 +14,21 @@ Table I of the paper (B2 = 1892 N/m at B = 14.74 Ns/m, w0 = 503 rad/s, n = 4)
 is reproduced with the stricter c > |Q(-1)| Delta (convention ``"table1"``:
 the full quantization interval, as in the l1 condition (44)); ``"printed"`` keeps
 the signed sum with Delta/2 for comparison.
+
+Plant elements (issue 14)
+-------------------------
+The energy arguments of (44)-(53) involve only the force the law applies where the
+encoder, b and c are, so they carry over to a structural mode unchanged (the
+encoder, the actuator, b and c are all on the motor side; the mode's spring,
+damper and handle mass are passive). An amplifier lag with impulse response
+w_a e^{-w_a t} (positive, unit area) cannot raise the peak of the applied force
+error, so (44)/(45) are unchanged; the alternating force of a back-and-forth
+cycle, a +/-1 square wave of period 2T after the hold, reaches the device as
++/- tanh(w_a T/2), so (52)/(53) use |Q|_BAF tanh(pi amp_bw_hz T)
+(:func:`baf_attenuation`, 1 without a lag). Stiction only holds the motor at
+rest; the conditions use the sliding c (conservative). Encoder jitter is not
+covered: the conditions assume |position error| <= Delta
+(see :func:`hapticrig.analysis.plant.condition_notes`).
 """
 
 from __future__ import annotations
@@ -24,12 +39,14 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as v
+from .plant import plant_elements
 from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
 
 __all__ = [
     "BAF_CONVENTIONS",
     "L1Norm",
     "LimitCyclePrediction",
+    "baf_attenuation",
     "baf_factor",
     "coulomb_equivalent_damping",
     "describing_function",
@@ -129,8 +146,22 @@ def baf_factor(convention: str) -> tuple[float, bool]:
     )
 
 
-def _baf_value(q: LTIQ, use_abs: bool) -> float:
-    s = q.baf_sum()
+def baf_attenuation(model) -> float:
+    """Factor tanh(pi amp_bw_hz T) by which an amplifier lag shrinks |Q|_BAF (1 without).
+
+    The back-and-forth force alternates every sample; held, it is a +/-1 square
+    wave of period 2T, whose steady response through the lag w_a/(s + w_a) swings
+    between +/- tanh(w_a T/2). Multiplies |Q|_BAF in Inequalities (52), (53).
+    """
+    el = plant_elements(model)
+    if not el.has_amp_lag:
+        return 1.0
+    T = v.positive(model.T, "sample period T", "s")
+    return math.tanh(math.pi * el.amp_bw_hz * T)
+
+
+def _baf_value(q: LTIQ, use_abs: bool, attenuation: float = 1.0) -> float:
+    s = q.baf_sum() * attenuation
     return abs(s) if use_abs else s
 
 
@@ -141,19 +172,22 @@ def quantization_error_passive(model, q: LTIQ) -> bool:
 
 
 def no_malicious_limit_cycles(model, q: LTIQ, convention: str = "abs") -> bool:
-    """Inequality (52): c > |Q|_BAF Delta/2 (see the module notes on conventions)."""
+    """Inequality (52): c > |Q|_BAF Delta/2 (see the module notes on conventions).
+
+    With an amplifier lag |Q|_BAF is multiplied by :func:`baf_attenuation`.
+    """
     c, delta = _c_delta(model)
     frac, use_abs = baf_factor(convention)
-    return bool(c > _baf_value(q, use_abs) * frac * delta)
+    return bool(c > _baf_value(q, use_abs, baf_attenuation(model)) * frac * delta)
 
 
 def no_uncoupled_limit_cycles(model, q: LTIQ, convention: str = "abs") -> bool:
-    """Inequality (53): c + b Delta/T > |Q|_BAF Delta/2."""
+    """Inequality (53): c + b Delta/T > |Q|_BAF Delta/2 (|Q|_BAF times :func:`baf_attenuation`)."""
     c, delta = _c_delta(model)
     frac, use_abs = baf_factor(convention)
     b = v.non_negative(model.b, "viscous damping b", "Ns/m")
     T = v.positive(model.T, "sample period T", "s")
-    return bool(c + b * delta / T > _baf_value(q, use_abs) * frac * delta)
+    return bool(c + b * delta / T > _baf_value(q, use_abs, baf_attenuation(model)) * frac * delta)
 
 
 def _c_delta(model) -> tuple[float, float]:
@@ -188,7 +222,7 @@ def _baf_k_max(model, B, f0, n, budget_N: float, convention: str) -> float:
     frac, use_abs = baf_factor(convention)
     if delta == 0.0:
         return math.inf
-    bound = budget_N / (frac * delta)
+    bound = budget_N / (frac * delta * baf_attenuation(model))
     damp = q.B * q.damper_baf()
     if use_abs:
         return bound - damp  # |K + damp| < bound, upper end

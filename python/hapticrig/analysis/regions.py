@@ -20,7 +20,8 @@ from typing import Any, NamedTuple
 
 from . import _validate as v
 from .passivity import DEFAULT_N_THETA, passivity_k_interval, sampled_data_passive
-from .quantization import BAF_CONVENTIONS, baf_factor
+from .plant import condition_notes
+from .quantization import BAF_CONVENTIONS, baf_attenuation, baf_factor
 from .stability import uncoupled_k_max, uncoupled_stability
 from .transfer_function import spring_damper_q
 
@@ -64,6 +65,10 @@ class Classification(NamedTuple):
         sup of the right side of (13) [Ns/m].
     baf_convention : str
         Convention used for (52), (53) (see :mod:`hapticrig.analysis.quantization`).
+    plant_notes : tuple of str
+        How each condition treats the model's plant elements ("condition: note",
+        e.g. "passivity (13): rigid model only: ..."); empty for a rigid model
+        (:func:`hapticrig.analysis.plant.condition_notes`).
     """
 
     sampled_data_passive: bool
@@ -80,6 +85,7 @@ class Classification(NamedTuple):
     k_max_uncoupled: float
     passivity_required_damping: float
     baf_convention: str
+    plant_notes: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (non-finite numbers become None)."""
@@ -87,7 +93,7 @@ class Classification(NamedTuple):
         for key, val in self._asdict().items():
             if isinstance(val, float) and not math.isfinite(val):
                 val = None
-            out[key] = val
+            out[key] = list(val) if isinstance(val, tuple) else val
         return out
 
 
@@ -131,7 +137,7 @@ def classify(
     pas = sampled_data_passive(model, q, n_theta)
     l1 = q.l1_norm()
     baf = q.baf_sum()
-    bafv = abs(baf) if use_abs else baf
+    bafv = (abs(baf) if use_abs else baf) * baf_attenuation(model)
     qp = bool(c > l1 * delta)
     nm = bool(c > bafv * frac * delta)
     nu = bool(c + b * delta / T > bafv * frac * delta)
@@ -152,6 +158,7 @@ def classify(
         st.k_max,
         pas.required_damping,
         baf_convention,
+        tuple(f"{cond}: {note}" for cond, note in condition_notes(model).items()),
     )
 
 
@@ -242,9 +249,10 @@ def quantization_sets(
     q1 = _iv(-cb + abs(q.B) * s1 - q.B * g0, cb - abs(q.B) * s1 - q.B * g0)
     frac, use_abs = baf_factor(convention)
     d = q.B * q.damper_baf()
+    att = baf_attenuation(model)
 
     def baf_set(budget: float) -> Intervals:
-        bound = budget / (frac * delta)
+        bound = budget / (frac * delta * att)
         if use_abs:
             return _iv(-bound - d, bound - d)
         return _iv(-bound - d, math.inf) if k % 2 else _iv(-math.inf, bound - d)

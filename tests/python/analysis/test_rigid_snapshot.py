@@ -40,7 +40,9 @@ def _close(a, b, scale: float) -> bool:
 
 def _compare(path: str, new, old, bad: list[str]) -> None:
     if isinstance(old, dict):
-        assert set(new) == set(old), path
+        # fields added since (Classification.plant_notes) are empty for a rigid model
+        assert set(old) <= set(new), path
+        assert all(new[key] in ((), []) for key in set(new) - set(old)), path
         for key in old:
             _compare(f"{path}/{key}", new[key], old[key], bad)
         return
