@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hapticrig.analysis import (
+    baf_attenuation,
     describing_function,
     malicious_k_max,
     no_malicious_limit_cycles,
@@ -18,6 +19,7 @@ from hapticrig.analysis import (
     uncoupled_lc_k_max,
     uncoupled_stability,
 )
+from hapticrig.analysis.regions import classify
 
 
 def test_describing_function_limits():
@@ -99,3 +101,36 @@ def test_zero_quantization_means_no_quantization_limit(make_device):
     assert quantization_passive_k_max(dev, 1.0, 50.0, 1) == math.inf
     assert malicious_k_max(dev, 1.0, 50.0, 1) == math.inf
     assert np.isinf(uncoupled_lc_k_max(dev, 1.0, 50.0, 1))
+
+
+def test_amplifier_lag_attenuates_the_back_and_forth_force_by_tanh(make_device):
+    # The back-and-forth force alternates every sample; held, it is a +/-1 square wave.
+    # Through the lag w_a/(s + w_a) (exact per-sample recursion) its steady swing at the
+    # sample instants is +/- tanh(w_a T/2), the factor (52)/(53) apply to |Q|_BAF.
+    T, f_a = 1e-3, 300.0
+    dev = make_device(T=T, amp_bw_hz=f_a)
+    decay = math.exp(-2 * math.pi * f_a * T)
+    y = 0.0
+    for k in range(400):
+        u = 1.0 if k % 2 == 0 else -1.0
+        y = u + (y - u) * decay
+    assert baf_attenuation(dev) == pytest.approx(abs(y), rel=1e-12)
+    assert baf_attenuation(make_device(T=T)) == 1.0
+
+
+def test_limit_cycle_onsets_with_an_amplifier_lag(make_device):
+    # |K + B D(-1) H(-1)^n| tanh(pi f_a T) < budget / (frac Delta): the onsets grow by
+    # 1/tanh on the K + damper part, and classify agrees on both sides of them.
+    B, f0, n = 2.0, 60.0, 2
+    rigid, lag = make_device(td=1e-3), make_device(td=1e-3, amp_bw_hz=200.0)
+    att = baf_attenuation(lag)
+    assert 0.0 < att < 1.0
+    damp = B * spring_damper_q(0.0, B, f0, n, 1, 1e-3).damper_baf()
+    for onset in (malicious_k_max, uncoupled_lc_k_max):
+        assert onset(lag, B, f0, n) + damp == pytest.approx((onset(rigid, B, f0, n) + damp) / att)
+    k = malicious_k_max(lag, B, f0, n)
+    assert no_malicious_limit_cycles(lag, spring_damper_q(k * (1 - 1e-9), B, f0, n, 1, 1e-3))
+    assert not no_malicious_limit_cycles(lag, spring_damper_q(k * (1 + 1e-9), B, f0, n, 1, 1e-3))
+    k = uncoupled_lc_k_max(lag, B, f0, n)
+    assert classify(lag, k * (1 - 1e-9), B, f0, n).no_uncoupled_limit_cycles
+    assert not classify(lag, k * (1 + 1e-9), B, f0, n).no_uncoupled_limit_cycles

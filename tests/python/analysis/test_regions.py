@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -76,3 +77,21 @@ def test_unknown_region_name_lists_the_choices():
 def test_non_finite_gain_margin_becomes_null_in_json(make_device):
     d = classify(make_device(td=0.0), 10.0, 0.0, None, 0).to_dict()
     assert d["gain_margin"] is None or math.isfinite(d["gain_margin"])
+
+
+def test_classification_says_how_each_condition_treats_the_plant_elements(make_device):
+    # A rigid model has no notes; a mode keeps (13) as a sufficient condition, an
+    # amplifier lag is outside (13) ("rigid model only"), jitter outside (44)-(53).
+    assert classify(make_device(), 300.0, 2.0, 50.0, 2).plant_notes == ()
+    mode = make_device(mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3)
+    notes = classify(mode, 300.0, 2.0, 50.0, 2).plant_notes
+    assert any(n.startswith("passivity (13): mode: general, sufficient") for n in notes)
+    assert any(n.startswith("stability (21)/(22): mode: exact") for n in notes)
+    amp = classify(make_device(amp_bw_hz=300.0, enc_jitter_counts=0.3), 300.0, 2.0, 50.0, 2)
+    assert any(
+        n.startswith("passivity (13): amplifier lag: rigid model only") for n in amp.plant_notes
+    )
+    assert any("encoder jitter: rigid model only" in n for n in amp.plant_notes)
+    d = amp.to_dict()
+    assert d["plant_notes"] == list(amp.plant_notes)
+    json.dumps(d)

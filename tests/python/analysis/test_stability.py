@@ -15,6 +15,7 @@ from hapticrig.analysis import (
     batched_uncoupled_k_max,
     coulomb_equivalent_damping,
     coupled_k_max,
+    coupled_stability,
     law_stability,
     lti_q,
     spring_damper_q,
@@ -172,3 +173,34 @@ def test_no_warning_for_ordinary_devices(example):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         uncoupled_k_max(example, 5.0, 50.0, 2)
+
+
+def test_a_clamped_handle_grounds_the_mode_spring(make_device):
+    # Coupled stability (22) with a structural mode: a hand of 1e6 kg and 1e8 Ns/m holds
+    # the handle still, so the loop sees the motor-side mass on the mode's spring-damper
+    # to ground, G = 1/((1 - r) m s^2 + (b + b_m) s + k_m); the boundaries agree to 1e-5.
+    m, r, f, zeta = 0.25, 0.3, 80.0, 0.05
+    dev = make_device(td=1e-3, mode_f_hz=f, mode_zeta=zeta, mode_mass_ratio=r)
+    w, mu = 2 * math.pi * f, r * (1 - r) * m
+    km, bm = w * w * mu, 2 * zeta * w * mu
+    motor = make_device(m=(1 - r) * m, b=dev.b + bm, td=1e-3)
+    held = coupled_k_max(dev, 2.0, 50.0, 2, HumanImpedance(1e6, 1e8, 0.0))
+    grounded = coupled_k_max(motor, 2.0, 50.0, 2, HumanImpedance(0.0, 0.0, km))
+    assert held == pytest.approx(grounded, rel=1e-5)
+
+
+def test_a_heavy_free_hand_is_limited_by_the_slow_negative_damping(make_device):
+    # Held by a free 1e6 kg mass (no damping), device and hand swing slowly on the
+    # virtual spring K in series with the mode spring k_m. Quasi-statically the motor
+    # moves v1 = k_m/(K + k_m) v2 and the mode spring stretches by K/(K + k_m) v2, so
+    # the cycle's damping (b + B - K (T/2 + td)) (k_m/(K+k_m))^2 + b_m (K/(K+k_m))^2
+    # vanishes at the boundary, at w* = sqrt(K k_m / (K + k_m) / m_h).
+    dev = make_device(td=1e-3, mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3)
+    res = coupled_stability(dev, 100.0, 2.0, 50.0, 2, HumanImpedance(1e6, 0.0, 0.0))
+    w, mu = 2 * math.pi * 80.0, 0.3 * 0.7 * dev.m
+    km, bm, tau = w * w * mu, 2 * 0.05 * w * mu, 0.5e-3 + 1e-3
+    K = (dev.b + 2.0) / tau
+    for _ in range(20):  # b + B - K tau + b_m (K/k_m)^2 = 0
+        K = (dev.b + 2.0 + bm * (K / km) ** 2) / tau
+    assert res.k_max == pytest.approx(K, rel=1e-3)
+    assert res.w_star == pytest.approx(math.sqrt(K * km / (K + km) / 1e6), rel=1e-2)
