@@ -204,3 +204,21 @@ def test_a_heavy_free_hand_is_limited_by_the_slow_negative_damping(make_device):
         K = (dev.b + 2.0 + bm * (K / km) ** 2) / tau
     assert res.k_max == pytest.approx(K, rel=1e-3)
     assert res.w_star == pytest.approx(math.sqrt(K * km / (K + km) / 1e6), rel=1e-2)
+
+
+def test_general_law_path_agrees_with_the_spring_damper_boundary_on_a_mode(make_device):
+    # law_stability (expanded den_G den_Q + num_G num_Q in z^-1) and the bilinear K
+    # boundary are independent paths through the element plant: the spring-damper law
+    # given as a general LTI law is stable just below K_max and unstable just above.
+    dev = make_device(
+        td=1e-3, mode_f_hz=120.0, mode_zeta=0.02, mode_mass_ratio=0.4, amp_bw_hz=500.0
+    )
+    B, f0, n = 2.0, 80.0, 2
+    k_max = uncoupled_k_max(dev, B, f0, n)
+    for K, stable in ((0.99 * k_max, True), (1.01 * k_max, False)):
+        q = spring_damper_q(K, B, f0, n, 1, dev.T)
+        res = law_stability(dev, lti_q(q.num, q.den, dev.T))
+        assert res.stable is stable
+        assert res.spectral_radius == pytest.approx(
+            uncoupled_stability(dev, K, B, f0, n).spectral_radius, rel=1e-9
+        )
