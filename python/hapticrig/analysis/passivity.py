@@ -1,5 +1,13 @@
 """Sampled-data passivity (Section IV-A, Inequalities 13, 16, 17).
 
+Plant elements (issue 14): the condition involves only the law and the damping b
+at the node where the force is applied, not the mass. With a structural mode that
+node is the motor side (actuator, encoder and b there), and the mode's
+spring-damper and handle mass form a passive two-port to the hand, so (13) with
+the motor-side b stays sufficient for passivity at the handle (no longer
+necessary). An amplifier lag between the hold and the device is not in (13): the
+result is then for the rigid model only, and says so (``PassivityResult.scope``).
+
 Colgate and Schenkel's condition for the display of Fig. 2(a) rendering Q(z)::
 
     b > (T/2) sup_{0 <= theta <= pi} Re{(1 - e^{-j theta}) Q(e^{j theta})} / (1 - cos theta)
@@ -25,6 +33,7 @@ import numpy as np
 
 from . import _validate as v
 from ._scalar import bounded_min
+from .plant import condition_notes
 from .transfer_function import LTIQ, SpringDamperQ, spring_damper_q
 
 __all__ = [
@@ -94,11 +103,16 @@ class PassivityResult(NamedTuple):
         sup_theta Pi(theta) [Ns/m].
     w_worst : float
         Frequency [rad/s] of the supremum.
+    scope : str
+        How (13) treats the model's plant elements: "" for the rigid plant (exact),
+        else the note of :func:`hapticrig.analysis.plant.condition_notes` (sufficient
+        with a mode; "rigid model only" with an amplifier lag).
     """
 
     passive: bool
     required_damping: float
     w_worst: float
+    scope: str = ""
 
 
 def passivity_required_damping(q: LTIQ, n_theta: int = DEFAULT_N_THETA) -> tuple[float, float]:
@@ -114,7 +128,8 @@ def sampled_data_passive(model, q: LTIQ, n_theta: int = DEFAULT_N_THETA) -> Pass
     if abs(q.T - T) > 1e-12 * T:
         raise ValueError(f"law sample period {q.T} s differs from the model's T = {T} s")
     need, w = passivity_required_damping(q, n_theta)
-    return PassivityResult(bool(b > need), need, w)
+    scope = condition_notes(model).get("passivity (13)", "")
+    return PassivityResult(bool(b > need), need, w, scope)
 
 
 def passivity_damping_coefficient(

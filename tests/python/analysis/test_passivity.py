@@ -73,3 +73,17 @@ def test_supremum_is_not_missed_between_grid_points(example):
 def test_delay_that_is_not_whole_samples_is_rejected():
     with pytest.raises(ValueError, match="delay td = 0.0025 s is not a whole number of samples"):
         passivity_damping_coefficient(1e-3, 2.5e-3, 50.0, 1)
+
+
+def test_passivity_result_says_where_13_holds_with_plant_elements(make_device):
+    # Rigid: exact (no scope note). Mode: (13) holds at the motor node, sufficient at
+    # the handle, and the number is that of the rigid device (the mass does not enter).
+    # Amplifier lag: not in (13), so marked "rigid model only".
+    q = spring_damper_q(200.0, 2.0, 50.0, 2, 0, 1e-3)
+    rigid = sampled_data_passive(make_device(), q)
+    assert rigid.scope == ""
+    mode = sampled_data_passive(make_device(mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3), q)
+    assert mode.scope.startswith("mode: general, sufficient")
+    assert mode.required_damping == rigid.required_damping
+    amp = sampled_data_passive(make_device(amp_bw_hz=300.0), q)
+    assert amp.scope.startswith("amplifier lag: rigid model only")
