@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .passivity import DEFAULT_N_THETA, passivity_k_interval
-from .plant import HumanImpedance
+from .plant import HumanImpedance, plant_elements
 from .quantization import malicious_k_max, quantization_passive_k_max, uncoupled_lc_k_max
 from .regions import parse_region
 from .search import PAPER_GRID, SearchGrid, _grid_k_stab, _grid_passive_hi, _grid_quant_hi
@@ -94,13 +94,19 @@ def region_envelope(
     """For each B, the largest K in each region over the f0 grid and the orders (Fig. 7).
 
     Uses the grid bounds of the search (exact for the stability and quantization
-    limits; passivity to the resolution of a 512-point frequency grid).
+    limits; passivity to the resolution of a 512-point frequency grid). A model with
+    plant elements (mode, amplifier lag) is evaluated node by node with the general
+    plant (:func:`uncoupled_k_max`, the (52)/(53) onsets with the lag's attenuation).
     """
     Bs = np.asarray(PAPER_GRID.B if B is None else B, dtype=float)
     fs = np.asarray(PAPER_GRID.f0 if f0 is None else f0, dtype=float)
     grid = SearchGrid(Bs, fs)
     out = {"B": Bs}
-    kst = {n: _grid_k_stab(model, grid, n, DEFAULT_TOLERANCES) for n in orders}
+    general = not plant_elements(model).rigid
+    if general:
+        kst = {n: _nodes(lambda b, f, n=n: uncoupled_k_max(model, b, f, n), Bs, fs) for n in orders}
+    else:
+        kst = {n: _grid_k_stab(model, grid, n, DEFAULT_TOLERANCES) for n in orders}
     kpas = None
     for region in regions:
         stab, quant, conv = parse_region(region)
@@ -113,10 +119,32 @@ def region_envelope(
                 s = np.minimum(s, np.maximum(kpas[n], 0.0))
             elif stab == "C":
                 raise ValueError("region_envelope plots the stable regions A* and B* only")
-            qh = _grid_quant_hi(model, grid, n, conv)
+            qh = (
+                _node_quant_hi(model, Bs, fs, n, conv)
+                if general
+                else _grid_quant_hi(model, grid, n, conv)
+            )
             val = np.minimum(s, qh[quant]) if quant < 4 else s
             env = np.maximum(env, np.max(val, axis=1))
         out[region] = env
+    return out
+
+
+def _nodes(fun, Bs: np.ndarray, fs: np.ndarray) -> np.ndarray:
+    """fun(B, f0) on the (B, f0) grid, shape (len(B), len(f0))."""
+    return np.array([[fun(float(b), float(f)) for f in fs] for b in Bs])
+
+
+def _node_quant_hi(model, Bs, fs, n: int, convention: str) -> dict[int, np.ndarray]:
+    """Upper ends of the (44), (52), (53) K-intervals per node (>= 0), general plant."""
+    out = {}
+    for q, fun in (
+        (1, lambda b, f: quantization_passive_k_max(model, b, f, n)),
+        (2, lambda b, f: malicious_k_max(model, b, f, n, convention)),
+        (3, lambda b, f: uncoupled_lc_k_max(model, b, f, n, convention)),
+    ):
+        x = _nodes(fun, Bs, fs)
+        out[q] = np.where(x > 0, x, 0.0)
     return out
 
 

@@ -37,3 +37,17 @@ def test_pngs_are_written(tmp_path, example):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Fig. 7: B1 reaches far beyond A1 once damping is added.
     assert env["B1"].max() > 5 * env["A1"].max()
+
+
+def test_region_envelope_of_a_model_with_elements_uses_the_general_plant(make_device):
+    # Node by node with the element plant: a mode at 1 MHz is invisible (the rigid grid's
+    # envelope to 1e-8), an amplifier lag of 150 Hz lowers the stability-bound B1 envelope.
+    B, f0 = [0.5, 2.0, 5.0], [30.0, 100.0]
+    kw = dict(regions=("B1", "B2"), B=B, f0=f0, orders=(1, 2))
+    rigid = region_envelope(make_device(td=1e-3), **kw)
+    stiff = make_device(td=1e-3, mode_f_hz=1e6, mode_zeta=0.05, mode_mass_ratio=0.3)
+    env = region_envelope(stiff, **kw)
+    for region in ("B1", "B2"):
+        np.testing.assert_allclose(env[region], rigid[region], rtol=1e-8)
+    lag = region_envelope(make_device(td=1e-3, amp_bw_hz=150.0), **kw)
+    assert np.all(lag["B1"] < rigid["B1"])
