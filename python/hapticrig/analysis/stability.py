@@ -20,6 +20,12 @@ z = 1, so the coefficients stay well scaled for fast sampling. Then
 
 The gain margin of L(z) (Eq. 22) at K is K_max / K, with w* the phase-crossover
 frequency of the crossing that bounds the stable interval containing (0, K_max).
+
+G(z) is the model's plant with its elements (:func:`hapticrig.analysis.plant.device_plant`:
+a structural mode, an amplifier lag, the human on the handle side), factored as
+gain prod(W - zeros) / prod(W - poles) with np poles and np - 1 zeros; every factor
+enters P~ and R~ the same way as the rigid plant's two poles and one zero, so the
+boundary is exact for any order (degree np + n + k + e).
 """
 
 from __future__ import annotations
