@@ -79,9 +79,14 @@ class StabilityTolerances(NamedTuple):
 
 DEFAULT_TOLERANCES = StabilityTolerances()
 
-#: Largest characteristic-polynomial degree (2 + n + k) the analysis accepts; the
-#: mpmath comparisons in tests/python/analysis/test_extremes.py cover up to 46.
-MAX_DEGREE = 120
+#: Largest characteristic-polynomial degree (order + n + k + e) the analysis accepts;
+#: the mpmath comparisons in tests/python/analysis/test_extremes.py cover up to 46.
+#: The k delay poles sit at z = 0 (s = -2/T), a k-fold root that double-precision
+#: root finding scatters by ~eps^(1/k) of its size: on m = 0.25 kg, b = 0.5 Ns/m,
+#: B = 0, n = 2 at T = 1e-4 and 1e-3 s the boundary agrees with mpmath to 1e-15 up
+#: to degree 107 (k = 103) and at degree 109 (k = 105) the loop is wrongly found
+#: unstable at every K; 100 keeps a margin below that.
+MAX_DEGREE = 100
 
 
 class StabilityResult(NamedTuple):

@@ -11,6 +11,7 @@ import pytest
 
 from hapticrig.analysis import (
     PAPER_GRID,
+    BoundaryPrecisionError,
     HumanImpedance,
     batched_uncoupled_k_max,
     coulomb_equivalent_damping,
@@ -222,3 +223,24 @@ def test_general_law_path_agrees_with_the_spring_damper_boundary_on_a_mode(make_
         assert res.spectral_radius == pytest.approx(
             uncoupled_stability(dev, K, B, f0, n).spectral_radius, rel=1e-9
         )
+
+
+def test_degree_limit_counts_the_plant_elements(make_device):
+    # 94 samples of delay with n = 2: degree 98 for the rigid plant (accepted; the
+    # boundary is the delay's b/(T/2 + td) to 1 %), 101 with a mode and an amplifier
+    # lag (plant order 5), refused with the reason.
+    kw = dict(T=1e-4, td=94e-4)
+    assert uncoupled_k_max(make_device(**kw), 0.0, 50.0, 2) == pytest.approx(
+        0.5 / (0.5e-4 + 94e-4), rel=1e-2
+    )
+    dev = make_device(**kw, mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3, amp_bw_hz=300.0)
+    with pytest.raises(BoundaryPrecisionError, match=r"degree 101 .*plant order 5\)"):
+        uncoupled_k_max(dev, 0.0, 50.0, 2)
+
+
+def test_a_delay_that_double_precision_cannot_resolve_is_refused(make_device):
+    # 105 samples (degree 109): the 105-fold delay root at z = 0 scatters past the unit
+    # circle in double precision and the loop would be called unstable at every K
+    # (the mpmath crossing: K_max = 47.56 N/m); the analysis refuses instead of answering.
+    with pytest.raises(BoundaryPrecisionError, match="degree 109"):
+        uncoupled_k_max(make_device(T=1e-4, td=105e-4), 0.0, 50.0, 2)
