@@ -48,12 +48,15 @@ from pathlib import Path
 from typing import Any
 
 from ._core import MAX_FILTER_ORDER
+from .device import DeviceSpec
 from .experiments import EXPERIMENTS, LAW_KINDS, LawSpec
+from .plant_relevance import DEFAULT_TOLERANCE, Relevance, assess_elements, dropped_keys
 
 __all__ = [
     "ENVIRONMENT_TYPES",
     "EXPERIMENT_TYPES",
     "INTERACTION_TYPES",
+    "NYQUIST_PREDICTIONS",
     "PREDICTIONS",
     "Environment",
     "ExperimentSpec",
@@ -69,6 +72,9 @@ ENVIRONMENT_TYPES = LAW_KINDS
 INTERACTION_TYPES = ("uncoupled", "human", "malicious")
 #: The registered experiments (:data:`hapticrig.experiments.EXPERIMENTS`).
 EXPERIMENT_TYPES = tuple(EXPERIMENTS)
+#: Predictions evaluated at the Nyquist frequency: the band of "model only what
+#: the scene requires" (:mod:`hapticrig.plant_relevance`) extends to 1/(2T) for them.
+NYQUIST_PREDICTIONS = ("passivity", "quantization", "limit-cycles")
 PREDICTIONS = (
     "passivity",
     "uncoupled-stability",
@@ -149,8 +155,61 @@ class Scene:
     predictions: tuple[str, ...]
     source: str
 
+    def plant_relevance(self, model: Any, *, tolerance: float = DEFAULT_TOLERANCE) -> Relevance:
+        """Which of the model's plant elements (mode, amplifier lag, stiction,
+        jitter) matter in this scene's band (the rule of :mod:`hapticrig.plant_relevance`).
+
+        Parameters
+        ----------
+        model : DeviceModel
+            The device model with its elements.
+        tolerance : float
+            Relative effect below which an element is dropped [-] (default 1 %).
+        """
+        to_nyquist = any(p in NYQUIST_PREDICTIONS for p in self.predictions)
+        return assess_elements(model, self.environment, to_nyquist=to_nyquist, tolerance=tolerance)
+
+    def reduce_device(
+        self, device: str | DeviceSpec | None = None, *, tolerance: float = DEFAULT_TOLERANCE
+    ) -> tuple[DeviceSpec, Relevance]:
+        """The simulated device without the elements this scene does not need.
+
+        The dropped elements are switched off by sim:// query keys (e.g.
+        ``mode_f_hz=0``), so the simulator does not integrate them and the
+        predictions use the same reduced model; a device without elements is
+        returned unchanged.
+
+        Parameters
+        ----------
+        device : str or DeviceSpec, optional
+            Default the scene's ``[device]``; must be simulated.
+        tolerance : float
+            See :meth:`plant_relevance`.
+
+        Raises
+        ------
+        ValueError
+            For a real device (its elements are physical, not switched off).
+        """
+        spec = DeviceSpec.parse(device or self.device)
+        if not spec.simulated:
+            raise ValueError(
+                f"{self.source}: only a simulated device's elements can be dropped; "
+                f"{spec.uri!r} is a real device (use its model file's elements as identified)"
+            )
+        model = spec.model()
+        relevance = self.plant_relevance(model, tolerance=tolerance)
+        keys = dropped_keys(model, relevance)
+        return spec.with_keys(keys, what="dropped plant elements"), relevance
+
     def model_elements(
-        self, *, c: float, delta: float, td: float, b: float | None = None
+        self,
+        *,
+        c: float,
+        delta: float,
+        td: float,
+        b: float | None = None,
+        relevance: Relevance | None = None,
     ) -> list[ModelElement]:
         """Which model elements and analyses this scene needs, and why.
 
@@ -164,6 +223,9 @@ class Scene:
             Delay [s].
         b : float, optional
             Viscous damping [Ns/m].
+        relevance : Relevance, optional
+            The decisions on the device's plant elements (:meth:`reduce_device`);
+            each becomes an entry, dropped ones with the figure that dropped them.
         """
         env, hum = self.environment, self.interaction
         out = [
@@ -191,6 +253,8 @@ class Scene:
                 f"{hum.kind}: m_h = {hum.m_h:g}, b_h = {hum.b_h:g}, k_h = {hum.k_h:g}",
             ),
         ]
+        if relevance is not None:
+            out += [ModelElement(d.name, d.kept, d.reason) for d in relevance.decisions]
         for name in PREDICTIONS:
             out.append(
                 _element(

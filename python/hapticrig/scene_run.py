@@ -177,9 +177,14 @@ def plan_scene(scene: Scene, device: str | DeviceSpec | None = None) -> ScenePla
                         )
                     configs.append(PlannedConfig(spec.kind, B, f0, n, K, ((f0, n),), extra))
     if dev.simulated:
+        dev, relevance = scene.reduce_device(dev)  # model only what the scene requires
         model = dev.model()
         elements = scene.model_elements(
-            c=float(model.c), delta=float(model.delta), td=float(model.td), b=float(model.b)
+            c=float(model.c),
+            delta=float(model.delta),
+            td=float(model.td),
+            b=float(model.b),
+            relevance=relevance,
         )
     else:
         device_parts = ("viscous damping", "Coulomb friction", "encoder quantizer", "delay stage")
