@@ -117,14 +117,15 @@ class Relevance(NamedTuple):
 
     Attributes
     ----------
-    band : LoopBand
+    band : LoopBand or None
+        The scene's band (None for a model without elements: nothing to decide).
     decisions : tuple of ElementDecision
         One per element present in the model (none for a rigid model).
     tolerance : float
         eps [-].
     """
 
-    band: LoopBand
+    band: LoopBand | None
     decisions: tuple[ElementDecision, ...]
     tolerance: float
 
@@ -384,9 +385,11 @@ def assess_elements(
         raise ValueError(
             f"relevance tolerance must be in (0, 1) (a relative effect, e.g. 0.01), got {tolerance}"
         )
-    band = loop_band(model, law, to_nyquist=to_nyquist)
     eps = tolerance
     out: list[ElementDecision] = []
+    if not model.has_elements:
+        return Relevance(None, (), eps)
+    band = loop_band(model, law, to_nyquist=to_nyquist)
     if model.mode_f_hz > 0.0:
         out.append(_linear_decision("structural mode", model, law, band, eps, mode=True, amp=False))
     if model.amp_bw_hz > 0.0:

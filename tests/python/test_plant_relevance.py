@@ -129,6 +129,14 @@ def test_nyquist_predictions_widen_the_band() -> None:
     assert mode.included and "receptance below Nyquist" in mode.reason
 
 
+def test_rigid_device_needs_no_decision() -> None:
+    """Without elements nothing is computed (a fractional delay, which the discrete
+    analysis refuses, does not matter) and the scene's device is unchanged."""
+    rel = assess_elements(device_model("sim://phantom?td=0.0015"), LAW)
+    assert rel.band is None and rel.decisions == ()
+    assert plan_scene(_scene("sim://phantom?td=0.0015")).device == "sim://phantom?td=0.0015"
+
+
 def test_errors_name_the_value_and_the_fix() -> None:
     with pytest.raises(ValueError, match=r"tolerance must be in \(0, 1\).*got 2"):
         assess_elements(device_model("sim://phantom"), LAW, tolerance=2.0)
