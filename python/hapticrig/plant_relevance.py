@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -363,15 +364,22 @@ def _linear_decision(
 
 
 def assess_elements(
-    model: Any, law: Any, *, to_nyquist: bool = False, tolerance: float = DEFAULT_TOLERANCE
+    model: Any,
+    law: Any | Sequence[Any],
+    *,
+    to_nyquist: bool = False,
+    tolerance: float = DEFAULT_TOLERANCE,
 ) -> Relevance:
     """Decide, for each element ``model`` carries, whether the scene keeps it.
 
     Parameters
     ----------
     model : DeviceModel
-    law : LawSpec
-        The scene's law (see :func:`loop_band`).
+    law : LawSpec or sequence of LawSpec
+        The scene's law, or every law it runs (its environment and each
+        experiment's B, f0, n): an element is kept when it matters for any of
+        them; the band and the reason are those of the law where its effect
+        is largest.
     to_nyquist : bool
         The scene asks for a prediction evaluated at the Nyquist frequency.
     tolerance : float
@@ -389,11 +397,23 @@ def assess_elements(
     out: list[ElementDecision] = []
     if not model.has_elements:
         return Relevance(None, (), eps)
-    band = loop_band(model, law, to_nyquist=to_nyquist)
+    laws = list(law) if isinstance(law, Sequence) else [law]
+    if not laws:
+        raise ValueError("assess_elements needs at least one law (the scene's environment)")
+    bands = [loop_band(model, x, to_nyquist=to_nyquist) for x in laws]
+    band = max(bands, key=lambda b: b.band_hz)
+
+    def worst(name: str, *, mode: bool, amp: bool) -> ElementDecision:
+        found = [
+            _linear_decision(name, model, x, b, eps, mode=mode, amp=amp)
+            for x, b in zip(laws, bands, strict=True)
+        ]
+        return max(found, key=lambda d: d.effect)
+
     if model.mode_f_hz > 0.0:
-        out.append(_linear_decision("structural mode", model, law, band, eps, mode=True, amp=False))
+        out.append(worst("structural mode", mode=True, amp=False))
     if model.amp_bw_hz > 0.0:
-        out.append(_linear_decision("amplifier lag", model, law, band, eps, mode=False, amp=True))
+        out.append(worst("amplifier lag", mode=False, amp=True))
     if model.c_static is not None and model.c_static != model.c:
         c = float(model.c)
         e = math.inf if c == 0.0 else model.c_static / c - 1.0

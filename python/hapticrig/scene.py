@@ -39,6 +39,7 @@ Example::
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import tomllib
@@ -167,7 +168,33 @@ class Scene:
             Relative effect below which an element is dropped [-] (default 1 %).
         """
         to_nyquist = any(p in NYQUIST_PREDICTIONS for p in self.predictions)
-        return assess_elements(model, self.environment, to_nyquist=to_nyquist, tolerance=tolerance)
+        return assess_elements(model, self.laws(), to_nyquist=to_nyquist, tolerance=tolerance)
+
+    def laws(self) -> list[Environment]:
+        """The environment's law and each experiment's (B, f0, n) variants of it.
+
+        A spring-damper or wall environment takes each experiment's B, f0 and
+        n lists (the environment's values where one is not given); an LTI
+        environment is one law.
+        """
+        env = self.environment
+        out = [env]
+        if not env.has_gains:
+            return out
+        for spec in self.experiments:
+            p = spec.params
+
+            def values(key: str, default: Any, p: Mapping[str, Any] = p) -> list[Any]:
+                v = p.get(key, default)
+                return list(v) if isinstance(v, list) else [v]
+
+            for B, f0, n in itertools.product(
+                values("B", env.B), values("f0", env.f0), values("n", env.n)
+            ):
+                law = env.with_gains(env.K, float(B), None if f0 is None else float(f0), int(n))
+                if law not in out:
+                    out.append(law)
+        return out
 
     def reduce_device(
         self, device: str | DeviceSpec | None = None, *, tolerance: float = DEFAULT_TOLERANCE

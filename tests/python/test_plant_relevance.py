@@ -129,6 +129,24 @@ def test_nyquist_predictions_widen_the_band() -> None:
     assert mode.included and "receptance below Nyquist" in mode.reason
 
 
+def test_an_element_that_matters_for_any_experiment_is_kept() -> None:
+    """A 30 kHz lag adds 1/(2 pi 30 kHz) = 5.3 us to the loop's T/2 = 500 us of effective
+    delay: K_max moves by 0.97 % at the environment's law (dropped alone) but by 1.04 %
+    with an experiment's B = 2 Ns/m: the scene keeps it, with the largest figure."""
+    uri = "sim://phantom?delta=0.0015&amp_bw_hz=30000"
+    alone = _scene(uri)
+    assert [d.kept for d in alone.plant_relevance(device_model(uri)).decisions] == [False]
+    data = {
+        "device": {"uri": uri},
+        "environment": {"type": "spring-damper", "K": 350.0, "B": 0.2, "f0": 30.0, "n": 1},
+        "experiment": [{"type": "stability", "B": [0.2, 2.0], "f0": [30.0, 300.0]}],
+    }
+    scene = parse_scene(data, source="t.toml")
+    assert len(scene.laws()) == 4
+    (lag,) = scene.plant_relevance(device_model(uri)).decisions
+    assert lag.kept and lag.effect > 0.0104 and lag.reason.endswith("(> 1 %)")
+
+
 def test_rigid_device_needs_no_decision() -> None:
     """Without elements nothing is computed (a fractional delay, which the discrete
     analysis refuses, does not matter) and the scene's device is unchanged."""
