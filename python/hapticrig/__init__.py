@@ -67,6 +67,7 @@ _LAZY = {
     "calibration_dir": ".model",
     "load_model": ".model",
     "model_names": ".model",
+    "assess_elements": ".plant_relevance",
     "Scene": ".scene",
     "load_scene": ".scene",
     "plan_scene": ".scene_run",
@@ -160,6 +161,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the eager imports
         load_model,
         model_names,
     )
+    from .plant_relevance import (  # noqa: F401
+        assess_elements,
+    )
     from .scene import (  # noqa: F401
         Scene,
         load_scene,
@@ -199,6 +203,7 @@ __all__ = [
     "SpringDamperLaw",
     "VirtualWall",
     "analysis",
+    "assess_elements",
     "build_envelope",
     "calibration_dir",
     "check_gains",

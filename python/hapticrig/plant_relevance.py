@@ -30,6 +30,9 @@ relative change of the device's continuous motor-side receptance. Kept when
 the effect exceeds eps. (A mode's frequency alone is not the criterion: a
 lag at 57 x the crossover still moves K_max of the Phantom by 23 %, because
 the rigid loop's phase is nearly flat at -180 deg around its crossover.)
+A first-order lag adds about 1/(2 pi f_a) to the loop's effective delay
+T/2 + t_d, so it moves K_max by roughly (1/(2 pi f_a)) / (T/2 + t_d): the
+scale a lag is measured against is the loop's delay, not its crossover.
 
 *Encoder jitter.* Kept when its variance is more than eps of the
 quantizer's own error variance Delta^2/12: sigma > sqrt(eps / 12) counts
