@@ -34,6 +34,10 @@ A first-order lag adds about 1/(2 pi f_a) to the loop's effective delay
 T/2 + t_d, so it moves K_max by roughly (1/(2 pi f_a)) / (T/2 + t_d): the
 scale a lag is measured against is the loop's delay, not its crossover.
 
+With a hand on the device (a scene's human or malicious interaction) a mode
+is always kept: the hand acts on the handle side, beyond the mode, and the
+uncoupled boundary does not bound the coupled loop.
+
 *Encoder jitter.* Kept when its variance is more than eps of the
 quantizer's own error variance Delta^2/12: sigma > sqrt(eps / 12) counts
 (0.029 counts at eps = 1 %).
@@ -371,6 +375,7 @@ def assess_elements(
     law: Any | Sequence[Any],
     *,
     to_nyquist: bool = False,
+    coupled: bool = False,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> Relevance:
     """Decide, for each element ``model`` carries, whether the scene keeps it.
@@ -385,6 +390,10 @@ def assess_elements(
         is largest.
     to_nyquist : bool
         The scene asks for a prediction evaluated at the Nyquist frequency.
+    coupled : bool
+        Someone touches the device: a structural mode is then always kept (the
+        hand acts on the handle side, and the uncoupled boundary the rule
+        measures says nothing about the coupled loop).
     tolerance : float
         eps, the relative effect below which an element is dropped [-], in (0, 1).
 
@@ -413,7 +422,17 @@ def assess_elements(
         ]
         return max(found, key=lambda d: d.effect)
 
-    if model.mode_f_hz > 0.0:
+    if model.mode_f_hz > 0.0 and coupled:
+        out.append(
+            ElementDecision(
+                "structural mode",
+                True,
+                math.inf,
+                f"mode at {model.mode_f_hz:g} Hz kept: the hand acts on the handle side and "
+                "the rule's uncoupled K_max (21) does not bound the coupled loop",
+            )
+        )
+    elif model.mode_f_hz > 0.0:
         out.append(worst("structural mode", mode=True, amp=False))
     if model.amp_bw_hz > 0.0:
         out.append(worst("amplifier lag", mode=False, amp=True))

@@ -168,7 +168,13 @@ class Scene:
             Relative effect below which an element is dropped [-] (default 1 %).
         """
         to_nyquist = any(p in NYQUIST_PREDICTIONS for p in self.predictions)
-        return assess_elements(model, self.laws(), to_nyquist=to_nyquist, tolerance=tolerance)
+        return assess_elements(
+            model,
+            self.laws(),
+            to_nyquist=to_nyquist,
+            coupled=self.interaction.has_human,
+            tolerance=tolerance,
+        )
 
     def laws(self) -> list[Environment]:
         """The environment's law and each experiment's (B, f0, n) variants of it.

@@ -147,6 +147,19 @@ def test_an_element_that_matters_for_any_experiment_is_kept() -> None:
     assert lag.kept and lag.effect > 0.0104 and lag.reason.endswith("(> 1 %)")
 
 
+def test_a_hand_on_the_device_keeps_the_mode() -> None:
+    """The hand acts on the handle side: the far mode dropped uncoupled is kept with a human."""
+    data = {
+        "device": {"uri": f"sim://phantom?delta=0.0015&{FAR_MODE}"},
+        "environment": {"type": "spring-damper", "K": 350.0, "B": 0.2, "f0": 30.0, "n": 1},
+        "interaction": {"type": "human", "m_h": 0.2, "b_h": 2.0, "k_h": 100.0},
+        "experiment": [{"type": "stability"}],
+    }
+    plan = plan_scene(parse_scene(data, source="t.toml"))
+    (mode,) = [e for e in plan.elements if e.name == "structural mode"]
+    assert mode.included and "the hand acts on the handle side" in mode.reason
+
+
 def test_rigid_device_needs_no_decision() -> None:
     """Without elements nothing is computed (a fractional delay, which the discrete
     analysis refuses, does not matter) and the scene's device is unchanged."""
