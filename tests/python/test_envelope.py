@@ -106,7 +106,10 @@ def test_edited_or_malformed_files_are_rejected_naming_the_problem(
         load_envelope(bad)
     data["schema"] = "other/1"
     bad.write_text(json.dumps(data))
-    with pytest.raises(EnvelopeError, match="schema must be 'hapticrig.gains_envelope/1'"):
+    with pytest.raises(
+        EnvelopeError,
+        match=r"schema must be 'hapticrig.gains_envelope/2' \(or the older 'hapticrig.gains_envelope/1'\), got 'other/1'",
+    ):
         load_envelope(bad)
 
 
