@@ -108,6 +108,15 @@ Construction validates; a bad field raises ValueError naming it.)doc")
       .def_property(
           "provenance", [](const DeviceModel& d) { return JsonToPy(d.provenance); },
           [](DeviceModel& d, py::object o) { d.provenance = PyToJson(o); })
+      .def_property(
+          "uncertainty",
+          [](const DeviceModel& d) { return d.uncertainty.is_null() ? py::object(py::none()) : JsonToPy(d.uncertainty); },
+          [](DeviceModel& d, py::object o) {
+            d.uncertainty = o.is_none() ? nlohmann::json() : PyToJson(o);
+            d.ValidateUncertainty();
+          },
+          "joint uncertainty of the identified parameters (dict: parameters, mean, std, "
+          "covariance [SI units squared], method, ...) or None")
       .def("validate", &DeviceModel::Validate, "Raise ValueError naming the first bad field.")
       .def("delay_samples", &DeviceModel::DelaySamples,
            "td/T as an int; ValueError if td is not a whole number of samples.")

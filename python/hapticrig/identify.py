@@ -29,6 +29,7 @@ Example::
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -60,6 +61,7 @@ __all__ = [
     "identify",
     "make_excitation_options",
     "make_fit_options",
+    "model_uncertainty",
 ]
 
 OBJECTIVES = ("l2", "l1")
@@ -280,7 +282,7 @@ class IdentificationReport:
             "uncertainty": "m_std, b_std, c_std: standard deviation over trials (Table IV)",
         }
         provenance["table"].pop("diagnostics", None)
-        return DeviceModel(
+        model = DeviceModel(
             m=r.m.mean,
             b=r.b.mean,
             c=r.c.mean,
@@ -295,6 +297,76 @@ class IdentificationReport:
             description=desc,
             provenance=provenance,
         )
+        model.uncertainty = model_uncertainty(r, bool(self.fit_settings.get("estimate_delay")))
+        return model
+
+
+# -- the model file's "uncertainty" block (issue #13) -------------------------------------
+_UNCERTAIN = (("m_kg", "m"), ("b_Ns_per_m", "b"), ("c_N", "c"), ("td_s", "td"))
+
+
+def model_uncertainty(result: ObjectiveResult, estimate_delay: bool) -> dict[str, Any]:
+    """The joint uncertainty of one objective's model (the mean over its trials).
+
+    The model's parameters are the mean of ``N`` per-trial estimates, so their
+    covariance is ``Sigma_single / N``, with ``Sigma_single`` the covariance of one
+    trial's estimate. That is estimated twice, independently: from the spread of the
+    trials (sample covariance, ``ddof = 1``; rank ``N - 1``) and from each fit's own
+    uncertainty (the Ceres correlation scaled by the larger of the covariance and
+    segment-bootstrap sigma of each parameter, averaged over fits). Few trials make
+    the first unreliable and coloured residuals make the second optimistic, so the
+    file records their **sum** (conservative, ``Sigma = (S_trials + mean Sigma_fit) / N``),
+    and the trial estimates that regenerate the spread.
+
+    Parameters
+    ----------
+    result : ObjectiveResult
+        The fits of one objective.
+    estimate_delay : bool
+        Whether t_d was estimated (then ``td_s`` is a parameter).
+
+    Returns
+    -------
+    dict
+        ``{"parameters", "mean", "std", "covariance", "method", "trials",
+        "trial_estimates", "covariance_trials", "covariance_fits"}`` in SI units
+        (covariances in the squared units of the parameters).
+    """
+    keys = _UNCERTAIN if estimate_delay else _UNCERTAIN[:3]
+    d = len(keys)
+    est = np.array([[float(getattr(f.estimate, a)) for _, a in keys] for f in result.fits])
+    n_trials = est.shape[0]
+    s_trials = np.cov(est, rowvar=False, ddof=1).reshape(d, d) if n_trials > 1 else np.zeros((d, d))
+    fit_covs = []
+    for f in result.fits:
+        sd = []
+        for _, a in keys:
+            cands = [float(getattr(f.std_covariance, a)), float(getattr(f.std_bootstrap, a))]
+            finite = [x for x in cands if math.isfinite(x)]
+            sd.append(max(finite) if finite else 0.0)
+        corr = np.asarray(f.correlation, dtype=float)
+        if corr.ndim == 2 and corr.shape[0] == corr.shape[1] >= d:
+            corr = corr[:d, :d]  # (m, b, c) of an (m, b, c, td) correlation
+        if corr.shape != (d, d) or not np.all(np.isfinite(corr)):
+            corr = np.eye(d)  # no covariance computed: sigmas without correlation
+        sdv = np.asarray(sd)
+        fit_covs.append(corr * np.outer(sdv, sdv))
+    s_fits = np.mean(fit_covs, axis=0) if fit_covs else np.zeros((d, d))
+    cov = (s_trials + s_fits) / n_trials
+    cov = 0.5 * (cov + cov.T)
+    return {
+        "parameters": [k for k, _ in keys],
+        "mean": [float(x) for x in est.mean(axis=0)],
+        "std": [float(math.sqrt(max(cov[i, i], 0.0))) for i in range(d)],
+        "covariance": [[float(x) for x in row] for row in cov],
+        "method": "covariance of the mean of the trials: (trial-to-trial sample covariance "
+        "+ mean per-fit covariance (Ceres correlation, max of covariance and bootstrap "
+        "sigma)) / trials",
+        "trials": int(n_trials),
+        "trial_estimates": [[float(x) for x in row] for row in est],
+        "covariance_trials": [[float(x) for x in row] for row in s_trials],
+        "covariance_fits": [[float(x) for x in row] for row in s_fits],
+    }
 
 
 def make_excitation_options(

@@ -1,5 +1,6 @@
 #include "hapticrig/model/device_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -91,6 +92,69 @@ void DeviceModel::Validate() const {
   if (b_std_Ns_per_m) CheckNonNegative(*b_std_Ns_per_m, "standard deviation of b", "Ns/m");
   if (c_std_N) CheckNonNegative(*c_std_N, "standard deviation of c", "N");
   elements.Validate(c_N, delta_m);
+  ValidateUncertainty();
+}
+
+// -- uncertainty block (issue #13) -------------------------------------------------------
+void DeviceModel::ValidateUncertainty() const {
+  if (uncertainty.is_null()) return;
+  const char* fix = "; re-run `hapticrig identify` or remove 'uncertainty'";
+  if (!uncertainty.is_object()) ThrowInvalid("'uncertainty' must be an object, got ", uncertainty.dump(), fix);
+  if (!uncertainty.contains("parameters") || !uncertainty.at("parameters").is_array() ||
+      uncertainty.at("parameters").empty()) {
+    ThrowInvalid("'uncertainty.parameters' must be a non-empty list of parameter names", fix);
+  }
+  const auto& names = uncertainty.at("parameters");
+  for (const auto& p : names) {
+    if (!p.is_string() || (p != "m_kg" && p != "b_Ns_per_m" && p != "c_N" && p != "td_s")) {
+      ThrowInvalid("'uncertainty.parameters' entry ", p.dump(),
+                   " is not one of \"m_kg\", \"b_Ns_per_m\", \"c_N\", \"td_s\"", fix);
+    }
+  }
+  const std::size_t d = names.size();
+  auto vector_of = [&](const char* key, bool non_negative) {
+    if (!uncertainty.contains(key)) return;
+    const auto& v = uncertainty.at(key);
+    if (!v.is_array() || v.size() != d) {
+      ThrowInvalid("'uncertainty.", key, "' must be a list of ", d, " numbers (one per parameter), got ",
+                   v.dump(), fix);
+    }
+    for (const auto& x : v) {
+      if (!x.is_number() || !std::isfinite(x.get<double>()) || (non_negative && x.get<double>() < 0)) {
+        ThrowInvalid("'uncertainty.", key, "' entry ", x.dump(), " must be a finite number",
+                     non_negative ? " >= 0" : "", fix);
+      }
+    }
+  };
+  vector_of("mean", false);
+  vector_of("std", true);
+  if (!uncertainty.contains("covariance")) ThrowInvalid("'uncertainty.covariance' is missing", fix);
+  const auto& cov = uncertainty.at("covariance");
+  if (!cov.is_array() || cov.size() != d) {
+    ThrowInvalid("'uncertainty.covariance' must be a ", d, " x ", d, " matrix, got ", cov.dump(), fix);
+  }
+  for (std::size_t i = 0; i < d; ++i) {
+    if (!cov[i].is_array() || cov[i].size() != d) {
+      ThrowInvalid("'uncertainty.covariance' row ", i, " must have ", d, " numbers, got ", cov[i].dump(), fix);
+    }
+    for (std::size_t k = 0; k < d; ++k) {
+      if (!cov[i][k].is_number() || !std::isfinite(cov[i][k].get<double>())) {
+        ThrowInvalid("'uncertainty.covariance'[", i, "][", k, "] must be a finite number, got ",
+                     cov[i][k].dump(), fix);
+      }
+    }
+  }
+  for (std::size_t i = 0; i < d; ++i) {
+    const double cii = cov[i][i].get<double>();
+    if (cii < 0) ThrowInvalid("'uncertainty.covariance'[", i, "][", i, "] is a variance, must be >= 0, got ", cii, fix);
+    for (std::size_t k = 0; k < i; ++k) {
+      const double a = cov[i][k].get<double>(), b = cov[k][i].get<double>();
+      if (std::abs(a - b) > 1e-9 * std::max({std::abs(a), std::abs(b), 1e-300})) {
+        ThrowInvalid("'uncertainty.covariance' must be symmetric: [", i, "][", k, "] = ", a, " but [", k,
+                     "][", i, "] = ", b, fix);
+      }
+    }
+  }
 }
 
 int DeviceModel::DelaySamples() const {
@@ -128,6 +192,7 @@ nlohmann::json DeviceModel::ToJson() const {
   if (elements.has_amp_lag()) j["amp_bw_hz"] = elements.amp_bw_hz;
   if (elements.c_static_N) j["c_static_N"] = *elements.c_static_N;
   if (elements.has_jitter()) j["enc_jitter_counts"] = elements.enc_jitter_counts;
+  if (!uncertainty.is_null()) j["uncertainty"] = uncertainty;  // only when identified
   j["provenance"] = provenance;
   return j;
 }
@@ -158,6 +223,7 @@ DeviceModel DeviceModel::FromJson(const nlohmann::json& j, const std::string& so
   if (j.contains("description") && j.at("description").is_string())
     d.description = j.at("description").get<std::string>();
   if (j.contains("provenance")) d.provenance = j.at("provenance");
+  if (j.contains("uncertainty")) d.uncertainty = j.at("uncertainty");
   try {
     d.Validate();
   } catch (const std::invalid_argument& e) {

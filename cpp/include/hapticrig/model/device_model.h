@@ -63,6 +63,13 @@ struct DeviceModel {
   std::optional<double> b_std_Ns_per_m;  ///< 1σ of b [N s/m]
   std::optional<double> c_std_N;         ///< 1σ of c [N]
 
+  /// Joint uncertainty of the identified parameters (null: none recorded):
+  /// {"parameters": ["m_kg", "b_Ns_per_m", "c_N"(, "td_s")], "mean": [..],
+  ///  "std": [..], "covariance": [[..]] (row per parameter, SI units squared),
+  ///  "method": "..", optional "trial_estimates": [[..], ..] and other members.}
+  /// Validated by ValidateUncertainty; carried through ToJson/FromJson unchanged.
+  nlohmann::json uncertainty;
+
   PlantElements elements;  ///< opt-in plant elements (default: none, the rigid plant)
 
   std::string name;         ///< short name, e.g. "phantom"
@@ -71,6 +78,10 @@ struct DeviceModel {
 
   /// Throws std::invalid_argument naming the first bad field, its value and unit.
   void Validate() const;
+  /// Throws std::invalid_argument if `uncertainty` is present but malformed: the
+  /// parameter names, the lengths of mean/std, a square symmetric covariance with
+  /// finite entries and a non-negative diagonal.
+  void ValidateUncertainty() const;
 
   /// Delay in whole samples, t_d / T. Throws if t_d is not a whole number of
   /// samples (to 1e-9 relative) since the discrete analysis needs k integer.
