@@ -15,6 +15,7 @@ from ._core import DeviceModel
 from .analysis.region_limits import region_k_limit
 from .analysis.regions import parse_region
 from .analysis.search import stiffest
+from .analysis.uncertainty import check_confidence, confident_k_max, parameter_uncertainty
 from .envelope import build_envelope, check_gains
 
 __all__ = ["export_region_envelope"]
@@ -32,16 +33,27 @@ def export_region_envelope(
     provenance: dict[str, Any] | None = None,
     device_serial: str | None = None,
     model_file: str | os.PathLike[str] | None = None,
+    confidence: float | None = None,
+    uncertainty_method: str = "ellipsoid",
+    tolerance_rel: float = 0.02,
 ) -> dict[str, Any]:
     """The safe-gains envelope of ``region`` for ``model`` with its recommended gains.
 
     Cells are every (n, f0 bin, B bin) of the edges, plus a small cell (±2 % in B
     and f0) around the stiffest gains of the region (Table I grid search). The
     recommended point is the optimum's B, f0, n with the largest K the envelope
-    allows there (``margin`` times the minimum limit over that small cell, a little
-    below ``margin`` times the stiffest K). Each cell's limit is the minimum of
-    :func:`~hapticrig.analysis.region_limits.region_k_limit` over a ``grid`` x
-    ``grid`` grid of the cell (:func:`hapticrig.envelope.build_envelope`).
+    allows there (``margin`` times the certified limit over that small cell, a little
+    below ``margin`` times the stiffest K). Each cell's limit is a bound of
+    :func:`~hapticrig.analysis.region_limits.region_k_limit` over the whole cell,
+    certified by :func:`hapticrig.envelope.certify_cell` from a ``grid`` x ``grid``
+    grid (monotone, or refined to ``tolerance_rel``).
+
+    With ``confidence`` P the envelope's basis is the limit that holds with
+    probability P over the model's uncertainty
+    (:func:`hapticrig.analysis.uncertainty.confident_k_max`, ``uncertainty_method``),
+    certified over each cell the same way, and ``margin`` applies to it (1 by
+    default from the command line: the probability is the safety factor); the
+    recommended gains carry ``"probability": P``.
 
     Parameters
     ----------
@@ -58,7 +70,7 @@ def export_region_envelope(
     B_edges_Ns_per_m : sequence of float
         Bin edges of the virtual damping [Ns/m].
     grid : int
-        Points per axis at which each cell's limit is evaluated.
+        Points per axis of the first grid of each cell's certification.
     provenance : dict, optional
         Extra provenance recorded in the file (model file, tool, device).
     device_serial : str, optional
@@ -68,6 +80,12 @@ def export_region_envelope(
         The identified model's file, recorded with the hash of its bytes
         (`hapticrig run --gains`, through :func:`hapticrig.envelope.check_device`, refuses
         another or a re-identified file).
+    confidence : float, optional
+        P in (0, 1): build on the confident limits instead of the nominal ones.
+    uncertainty_method : {"ellipsoid", "sampling"}
+        Method of the confident limits.
+    tolerance_rel : float
+        Target tolerance of refined cell bounds.
 
     Returns
     -------
@@ -78,10 +96,14 @@ def export_region_envelope(
     Raises
     ------
     ValueError
-        A margin outside (0, 1], an unknown or C region, or a region empty for the model.
+        A margin outside (0, 1], a confidence outside (0, 1), an unknown or C region,
+        a region empty for the model, or a confidence for a model without uncertainty.
     """
     if not 0 < margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {margin}; e.g. 0.8")
+    if confidence is not None:
+        check_confidence(confidence)
+        parameter_uncertainty(model)  # fails early, naming the fix, without uncertainty
     if parse_region(region)[0] == "C":
         raise ValueError(f"region {region!r} is uncoupled-unstable; export A1..A4 or B1..B4")
     best = stiffest(model, regions=(region,), orders=orders, grid="paper").regions[region]
@@ -108,6 +130,26 @@ def export_region_envelope(
 
     k_limit.__name__ = f"region_k_limit[{region}]"
     prov = {"region": region, "tool": "hapticrig export-gains", **(provenance or {})}
+    conf_kw: dict[str, Any] = {}
+    if confidence is not None:
+        p = float(confidence)
+
+        def k_confident(m: Any, B: float, f0: float, n: int) -> float:
+            return confident_k_max(
+                k_limit, m, B, f0, n, confidence=p, method=uncertainty_method
+            ).K_confident
+
+        unc = parameter_uncertainty(model)
+        conf_kw = {
+            "confident_k_max": k_confident,
+            "confidence": {
+                "confidence": p,
+                "uncertainty_method": uncertainty_method,
+                "uncertainty_doc": "hapticrig.analysis.uncertainty",
+                "uncertain_parameters": list(unc.parameters),
+                "uncertainty_source": unc.source,
+            },
+        }
     env = build_envelope(
         model,
         cells,
@@ -118,6 +160,8 @@ def export_region_envelope(
         criterion=f"region {region}: uncoupled stability (21) and quantization condition",
         device_serial=device_serial,
         model_file=model_file,
+        tolerance_rel=tolerance_rel,
+        **conf_kw,
     )
     # the largest K the envelope allows at the optimum's B, f0, n (its own small cell)
     allowed = check_gains(
@@ -136,5 +180,7 @@ def export_region_envelope(
         "n": n_best,
         "stiffest_K_N_per_m": float(best.K_max),
         "binding": best.binding,
+        "basis": env["limit_basis"]["method"],
+        **({"probability": float(confidence)} if confidence is not None else {}),
     }
     return env

@@ -73,6 +73,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "c > |Q(-1)| delta, printed = signed Q(-1) as printed",
     )
     p.add_argument("--batch", type=Path, help="CSV or JSON-lines file of configurations")
+    _add_confidence_arguments(
+        p,
+        "also say whether K is inside its region with probability P over the model's "
+        "uncertainty (K <= the region's confident limit at B, f0, n)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_classify)
 
@@ -103,6 +108,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar=("LO", "HI"),
         help="continuous search range of f0 [Hz] (default 1 Hz to Nyquist 1/(2T))",
     )
+    _add_confidence_arguments(
+        p,
+        "also report per region K_max_confident, the limit at the optimum's B, f0, n "
+        "that holds with probability P over the model's uncertainty",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_limits)
 
@@ -124,6 +134,60 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_plot)
 
 
+# -- confidence (issue #13) -------------------------------------------------------------------
+def _add_confidence_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=None,
+        metavar="P",
+        help=f"probability P in (0, 1), e.g. 0.99: {what}",
+    )
+    p.add_argument(
+        "--uncertainty-method",
+        choices=("ellipsoid", "sampling"),
+        default="ellipsoid",
+        help="ellipsoid: worst case over the P-confidence ellipsoid of the parameters "
+        "(default); sampling: Wilks order statistic of draws",
+    )
+    p.add_argument(
+        "--draws",
+        type=int,
+        default=None,
+        help="draws of --uncertainty-method sampling (default: fewest for P, 299 at 0.99)",
+    )
+
+
+def _confident(
+    args: argparse.Namespace, model: DeviceModel, region: str, B: float, f0: float | None, n: int
+) -> Any:
+    from ..analysis.region_limits import region_k_limit
+    from ..analysis.uncertainty import confident_k_max
+
+    def k_limit(m: Any, B_: float, f0_: float, n_: int) -> float:
+        return region_k_limit(m, B_, f0_ if n_ else None, n_, region)
+
+    return confident_k_max(
+        k_limit,
+        model,
+        B,
+        f0 if f0 is not None else 0.0,
+        n,
+        confidence=args.confidence,
+        method=args.uncertainty_method,
+        draws=args.draws,
+    )
+
+
+def _check_confidence_args(args: argparse.Namespace) -> None:
+    from ..analysis.uncertainty import check_confidence
+
+    if args.confidence is not None:
+        check_confidence(args.confidence)
+    if args.draws is not None and args.draws < 1:
+        raise ValueError(f"--draws must be a positive number of draws, got {args.draws}")
+
+
 # -- classify ---------------------------------------------------------------------------------
 def _filter_args(f0: float | None, n: int | None) -> tuple[float | None, int]:
     if n is None:
@@ -134,14 +198,19 @@ def _filter_args(f0: float | None, n: int | None) -> tuple[float | None, int]:
 def _classify(args: argparse.Namespace) -> int:
     from ..analysis import classify
 
+    _check_confidence_args(args)
     model = model_from_args(args)
     if args.batch is not None:
+        if args.confidence is not None:
+            raise ValueError("--confidence works on one configuration; drop --batch or it")
         return _classify_batch(args, model)
     if args.K is None:
         raise ValueError("--K is required (virtual stiffness in N/m), or give --batch FILE")
     f0, n = _filter_args(args.f0, args.n)
     res = classify(model, args.K, args.B, f0, n, baf_convention=args.baf_convention)
     d = {"K": args.K, "B": args.B, "f0": f0, "n": n, **res.to_dict()}
+    if args.confidence is not None:
+        d.update(_classify_confident(args, model, res, f0, n))
     if args.json:
         print(json.dumps(d, indent=2))
     else:
@@ -153,6 +222,28 @@ def _classify(args: argparse.Namespace) -> int:
         for key, val in d.items():
             print(f"  {key:<{width}}  {_fmt(val)}")
     return 0
+
+
+def _classify_confident(
+    args: argparse.Namespace, model: DeviceModel, res: Any, f0: float | None, n: int
+) -> dict[str, Any]:
+    """Whether K is inside its (nominal) region with probability P over the uncertainty."""
+    region = f"{res.stability_region}{res.quantization_region}"
+    out: dict[str, Any] = {"confidence": args.confidence, "confident_region": region}
+    if res.stability_region == "C":
+        out.update(
+            {"inside_with_confidence": False, "K_max_confident": 0.0, "uncertainty_method": None}
+        )
+        return out
+    lim = _confident(args, model, region, args.B, f0, n)
+    out.update(
+        {
+            "inside_with_confidence": bool(args.K <= lim.K_confident),
+            "K_max_confident": lim.K_confident,
+            "uncertainty_method": {"name": lim.method, **lim.detail},
+        }
+    )
+    return out
 
 
 def _fmt(val: Any) -> str:
@@ -263,8 +354,11 @@ def _orders(text: str) -> list[int]:
 
 
 def _limits(args: argparse.Namespace) -> int:
+    import time
+
     from ..analysis import stiffest
 
+    _check_confidence_args(args)
     model = model_from_args(args)
     regions = [r.strip() for r in args.regions.split(",") if r.strip()]
     res = stiffest(
@@ -277,6 +371,23 @@ def _limits(args: argparse.Namespace) -> int:
     )
     d = res.to_dict()
     d["device"] = model.to_dict()
+    if args.confidence is not None:
+        t0 = time.perf_counter()
+        for name, r in res.regions.items():
+            rd = d["regions"][name]
+            if not (math.isfinite(r.K_max) and r.K_max > 0 and math.isfinite(r.B)):
+                rd["K_max_confident"] = 0.0 if r.K_max == 0 else None
+                continue
+            lim = _confident(args, model, name, float(r.B), r.f0, int(r.n or 0))
+            rd["K_max_confident"] = lim.K_confident
+            rd["K_max_confident_detail"] = lim.detail
+        d["confidence"] = args.confidence
+        d["uncertainty_method"] = {
+            "name": args.uncertainty_method,
+            "doc": "hapticrig.analysis.uncertainty",
+            "parameters_source": _uncertainty_source(model),
+        }
+        d["confidence_elapsed_s"] = time.perf_counter() - t0
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
@@ -294,8 +405,23 @@ def _limits(args: argparse.Namespace) -> int:
         n = "-" if r.n is None else str(r.n)
         b = "-" if not math.isfinite(r.B) else f"{r.B:.2f}"
         gap = "-" if r.certified_gap is None else f"{r.certified_gap:.1e}"
-        print(f"  {name:<9}{k:>12}{b:>10}{w0:>10}{n:>4}{gap:>9}  {r.binding}")
+        conf = ""
+        if args.confidence is not None:
+            kc = d["regions"][name].get("K_max_confident")
+            conf = f"  K_max at P = {args.confidence:g}: " + ("-" if kc is None else f"{kc:.1f}")
+        print(f"  {name:<9}{k:>12}{b:>10}{w0:>10}{n:>4}{gap:>9}  {r.binding}{conf}")
+    if args.confidence is not None:
+        print(
+            f"confident limits: {args.uncertainty_method} over the model's uncertainty "
+            f"({_uncertainty_source(model)}), {d['confidence_elapsed_s']:.3f} s"
+        )
     return 0
+
+
+def _uncertainty_source(model: DeviceModel) -> str:
+    from ..analysis.uncertainty import parameter_uncertainty
+
+    return parameter_uncertainty(model).source
 
 
 # -- plot -------------------------------------------------------------------------------------

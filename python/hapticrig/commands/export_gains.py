@@ -16,6 +16,8 @@ EPILOG = """examples:
   hapticrig export-gains --model calibration/phantom/model.json --region B1 --out gains.json
   # the shipped Phantom with the 5 ms delay of Fig. 20 added in software
   hapticrig export-gains --model phantom --td 0.005 --region B1 --margin 0.7 --out gains.json
+  # limits that hold with probability 0.99 over the identified model's uncertainty
+  hapticrig export-gains --model calibration/rig/model.json --confidence 0.99 --out gains.json
   # the model a simulated device reports (so `hapticrig run --gains` accepts that device)
   hapticrig export-gains --model "sim://phantom?td=0.005" --region B2 --out gains.json
   # the same limits for CHAI3D (C++ snippet) and ROS 2 / ros2_control (parameter file)
@@ -52,8 +54,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--margin",
         type=float,
-        default=0.8,
-        help="fraction of the predicted limit allowed, in (0, 1] (default 0.8)",
+        default=None,
+        help="fraction of the predicted limit allowed, in (0, 1] (default 0.8; 1 with "
+        "--confidence)",
+    )
+    p.add_argument(
+        "--confidence",
+        type=float,
+        default=None,
+        metavar="P",
+        help="build on the limits that hold with probability P in (0, 1) over the model's "
+        "uncertainty (e.g. 0.99; the model must record its uncertainty)",
+    )
+    p.add_argument(
+        "--uncertainty-method",
+        choices=("ellipsoid", "sampling"),
+        default="ellipsoid",
+        help="method of the --confidence limits (default ellipsoid; sampling is slow)",
     )
     p.add_argument("--td", type=float, default=None, help="override the model's delay [s]")
     p.add_argument(
@@ -112,6 +129,12 @@ def _run(args: argparse.Namespace) -> int:
             f"--region {args.region!r} is not exportable; choose one of "
             f"{', '.join(r for r in REGION_NAMES if not r.startswith('C'))}"
         )
+    from ..analysis.uncertainty import check_confidence
+
+    if args.confidence is not None:
+        check_confidence(args.confidence)
+    if args.margin is None:
+        args.margin = 0.8 if args.confidence is None else 1.0
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
@@ -125,6 +148,13 @@ def _run(args: argparse.Namespace) -> int:
         orders=args.orders,
         provenance={"model_source": args.model},
         model_file=model_file,
+        confidence=args.confidence,
+        uncertainty_method=args.uncertainty_method,
+    )
+    basis = (
+        f"margin {args.margin:g}"
+        if args.confidence is None
+        else f"confidence {args.confidence:g} ({args.uncertainty_method}), margin {args.margin:g}"
     )
     fmt = args.format or _format_of(args.out)
     write_gains(env, args.out, fmt)
@@ -136,16 +166,17 @@ def _run(args: argparse.Namespace) -> int:
         print(
             f"wrote {args.out} ({fmt}): K <= {lim.K_max_N_per_m:.4g} N/m with "
             f"B <= {lim.B_max_Ns_per_m:.4g} Ns/m, filter n = {lim.n}, f0 = {lim.f0_Hz:.4g} Hz "
-            f"(region {region}, margin {args.margin:g}, model {env['model_hash'][:19]})"
+            f"(region {region}, {basis}, model {env['model_hash'][:19]})"
         )
     else:
         print(
-            f"wrote {args.out}: {len(env['regions'])} regions of {region}, margin {args.margin:g}, "
+            f"wrote {args.out}: {len(env['regions'])} regions of {region}, {basis}, "
             f"model {env['model_hash'][:19]}"
         )
         print(
             f"recommended: K = {rec['K_N_per_m']:.4g} N/m, B = {rec['B_Ns_per_m']:.4g} Ns/m, "
             f"f0 = {rec['f0_Hz']:.4g} Hz, n = {rec['n']} (stiffest {region}: "
             f"{rec['stiffest_K_N_per_m']:.4g} N/m, bound by {rec['binding']})"
+            + (f", stable with probability {rec['probability']:g}" if "probability" in rec else "")
         )
     return 0
