@@ -110,7 +110,9 @@ Construction validates; a bad field raises ValueError naming it.)doc")
           [](DeviceModel& d, py::object o) { d.provenance = PyToJson(o); })
       .def_property(
           "uncertainty",
-          [](const DeviceModel& d) { return d.uncertainty.is_null() ? py::object(py::none()) : JsonToPy(d.uncertainty); },
+          [](const DeviceModel& d) {
+            return d.uncertainty.is_null() ? py::object(py::none()) : JsonToPy(d.uncertainty);
+          },
           [](DeviceModel& d, py::object o) {
             d.uncertainty = o.is_none() ? nlohmann::json() : PyToJson(o);
             d.ValidateUncertainty();

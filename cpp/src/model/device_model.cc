@@ -99,28 +99,35 @@ void DeviceModel::Validate() const {
 void DeviceModel::ValidateUncertainty() const {
   if (uncertainty.is_null()) return;
   const char* fix = "; re-run `hapticrig identify` or remove 'uncertainty'";
-  if (!uncertainty.is_object()) ThrowInvalid("'uncertainty' must be an object, got ", uncertainty.dump(), fix);
-  if (!uncertainty.contains("parameters") || !uncertainty.at("parameters").is_array() ||
-      uncertainty.at("parameters").empty()) {
+  const auto& u = uncertainty;
+  if (!u.is_object()) ThrowInvalid("'uncertainty' must be an object, got ", u.dump(), fix);
+  if (!u.contains("parameters") || !u.at("parameters").is_array() ||
+      u.at("parameters").empty()) {
     ThrowInvalid("'uncertainty.parameters' must be a non-empty list of parameter names", fix);
   }
-  const auto& names = uncertainty.at("parameters");
-  for (const auto& p : names) {
+  const auto& names = u.at("parameters");
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    const auto& p = names[i];
     if (!p.is_string() || (p != "m_kg" && p != "b_Ns_per_m" && p != "c_N" && p != "td_s")) {
       ThrowInvalid("'uncertainty.parameters' entry ", p.dump(),
                    " is not one of \"m_kg\", \"b_Ns_per_m\", \"c_N\", \"td_s\"", fix);
     }
+    for (std::size_t k = 0; k < i; ++k) {
+      if (names[k] == p) ThrowInvalid("'uncertainty.parameters' names ", p.dump(), " twice", fix);
+    }
   }
   const std::size_t d = names.size();
   auto vector_of = [&](const char* key, bool non_negative) {
-    if (!uncertainty.contains(key)) return;
-    const auto& v = uncertainty.at(key);
+    if (!u.contains(key)) return;
+    const auto& v = u.at(key);
     if (!v.is_array() || v.size() != d) {
-      ThrowInvalid("'uncertainty.", key, "' must be a list of ", d, " numbers (one per parameter), got ",
-                   v.dump(), fix);
+      ThrowInvalid("'uncertainty.", key, "' must be a list of ", d,
+                   " numbers (one per parameter), got ", v.dump(), fix);
     }
     for (const auto& x : v) {
-      if (!x.is_number() || !std::isfinite(x.get<double>()) || (non_negative && x.get<double>() < 0)) {
+      const bool ok = x.is_number() && std::isfinite(x.get<double>()) &&
+                      !(non_negative && x.get<double>() < 0);
+      if (!ok) {
         ThrowInvalid("'uncertainty.", key, "' entry ", x.dump(), " must be a finite number",
                      non_negative ? " >= 0" : "", fix);
       }
@@ -128,14 +135,16 @@ void DeviceModel::ValidateUncertainty() const {
   };
   vector_of("mean", false);
   vector_of("std", true);
-  if (!uncertainty.contains("covariance")) ThrowInvalid("'uncertainty.covariance' is missing", fix);
-  const auto& cov = uncertainty.at("covariance");
+  if (!u.contains("covariance")) ThrowInvalid("'uncertainty.covariance' is missing", fix);
+  const auto& cov = u.at("covariance");
   if (!cov.is_array() || cov.size() != d) {
-    ThrowInvalid("'uncertainty.covariance' must be a ", d, " x ", d, " matrix, got ", cov.dump(), fix);
+    ThrowInvalid("'uncertainty.covariance' must be a ", d, " x ", d, " matrix, got ", cov.dump(),
+                 fix);
   }
   for (std::size_t i = 0; i < d; ++i) {
     if (!cov[i].is_array() || cov[i].size() != d) {
-      ThrowInvalid("'uncertainty.covariance' row ", i, " must have ", d, " numbers, got ", cov[i].dump(), fix);
+      ThrowInvalid("'uncertainty.covariance' row ", i, " must have ", d, " numbers, got ",
+                   cov[i].dump(), fix);
     }
     for (std::size_t k = 0; k < d; ++k) {
       if (!cov[i][k].is_number() || !std::isfinite(cov[i][k].get<double>())) {
@@ -146,12 +155,16 @@ void DeviceModel::ValidateUncertainty() const {
   }
   for (std::size_t i = 0; i < d; ++i) {
     const double cii = cov[i][i].get<double>();
-    if (cii < 0) ThrowInvalid("'uncertainty.covariance'[", i, "][", i, "] is a variance, must be >= 0, got ", cii, fix);
+    if (cii < 0) {
+      ThrowInvalid("'uncertainty.covariance'[", i, "][", i, "] is a variance, must be >= 0, got ",
+                   cii, fix);
+    }
     for (std::size_t k = 0; k < i; ++k) {
-      const double a = cov[i][k].get<double>(), b = cov[k][i].get<double>();
+      const double a = cov[i][k].get<double>();
+      const double b = cov[k][i].get<double>();
       if (std::abs(a - b) > 1e-9 * std::max({std::abs(a), std::abs(b), 1e-300})) {
-        ThrowInvalid("'uncertainty.covariance' must be symmetric: [", i, "][", k, "] = ", a, " but [", k,
-                     "][", i, "] = ", b, fix);
+        ThrowInvalid("'uncertainty.covariance' must be symmetric: [", i, "][", k, "] = ", a,
+                     " but [", k, "][", i, "] = ", b, fix);
       }
     }
   }
