@@ -589,7 +589,7 @@ def certify_cell(
     tolerance_rel: float = 0.02,
     monotone_grid: int = 5,
     max_grid: int = 17,
-    slope_safety: float = 2.0,
+    slope_safety: float = 1.25,
 ) -> CellBound:
     """Certify a lower bound of ``k_max(model, B, f0, n)`` [N/m] over a whole cell.
 
@@ -602,12 +602,15 @@ def certify_cell(
       in f0 the same way, the minimum over the cell is at the corner both directions
       point down to, and the bound is that corner's value (``tolerance_rel`` 0). The
       claim is checked densely over the cell by the test suite.
-    * **refined**: otherwise each grid sub-cell is bounded by its smallest corner minus
-      ``slope_safety`` x (half its width times the steepest slope measured on it and
-      its neighbours, per axis) -- a Lipschitz bound with the slope measured on the
-      grid -- and the grid is refined until the bound is within ``tolerance_rel`` of
-      the sampled minimum or ``max_grid`` is reached (the achieved tolerance is
-      recorded; the bound is never negative).
+    * **refined**: otherwise each grid sub-cell is bounded from its four corners with a
+      Lipschitz bound: with slopes at most ``slope_safety`` x the steepest measured on
+      the sub-cell and its neighbours (per axis), each point is at least every
+      corner's value minus the slopes times its distance to that corner; the minimum
+      over the sub-cell of the largest of those four cones is the sub-cell's bound.
+      The grid is refined until the bound is within ``tolerance_rel`` of the sampled
+      minimum or ``max_grid`` is reached (the achieved tolerance is recorded; the
+      bound is never negative). The bound is as good as the measured slope: the
+      factor covers slopes steeper between grid points than on them.
 
     Parameters
     ----------
@@ -752,8 +755,26 @@ def _lipschitz_bound(
 
     lb = neighbourhood_max(cb)
     lf = neighbourhood_max(cf)
-    corner_min = np.minimum.reduce([vals[:-1, :-1], vals[:-1, 1:], vals[1:, :-1], vals[1:, 1:]])
-    cell_bound = corner_min - safety * 0.5 * (lb * hb + lf * hf)
+    # On a sub-cell with slopes at most (Lb, Lf), every point is >= each corner's value
+    # minus Lb |dB| + Lf |df| (a cone per corner); the largest of the four cones is a
+    # lower bound, its minimum is taken on an m x m lattice of the sub-cell, less the
+    # cone function's own variation between lattice points.
+    m = 17
+    u = np.linspace(0.0, 1.0, m)
+    uf, ub = np.meshgrid(u, u, indexing="ij")  # fraction of the sub-cell in f0 and B
+    Lb = (safety * lb * hb)[..., None, None]  # [N/m] across a whole sub-cell, per axis
+    Lf = (safety * lf * hf)[..., None, None]
+    corners = (
+        (vals[:-1, :-1], 0.0, 0.0),
+        (vals[:-1, 1:], 0.0, 1.0),
+        (vals[1:, :-1], 1.0, 0.0),
+        (vals[1:, 1:], 1.0, 1.0),
+    )
+    cones = [
+        v[..., None, None] - Lb * np.abs(ub - cb) - Lf * np.abs(uf - cf) for v, cf, cb in corners
+    ]
+    lattice_min = np.max(cones, axis=0).min(axis=(-2, -1))
+    cell_bound = lattice_min - 0.5 * (Lb[..., 0, 0] + Lf[..., 0, 0]) / (m - 1)
     return max(0.0, float(cell_bound.min())), (float(lb.max()), float(lf.max()))
 
 

@@ -316,7 +316,10 @@ def model_uncertainty(result: ObjectiveResult, estimate_delay: bool) -> dict[str
     segment-bootstrap sigma of each parameter, averaged over fits). Few trials make
     the first unreliable and coloured residuals make the second optimistic, so the
     file records their **sum** (conservative, ``Sigma = (S_trials + mean Sigma_fit) / N``),
-    and the trial estimates that regenerate the spread.
+    and the trial estimates that regenerate the spread. Without the segment bootstrap
+    (``hapticrig identify --bootstrap N``) the per-fit part is Ceres' white-residual
+    covariance only, which short noisy records make optimistic: identify with the
+    bootstrap on when the gains are to be built on this uncertainty.
 
     Parameters
     ----------
@@ -363,6 +366,7 @@ def model_uncertainty(result: ObjectiveResult, estimate_delay: bool) -> dict[str
         "+ mean per-fit covariance (Ceres correlation, max of covariance and bootstrap "
         "sigma)) / trials",
         "trials": int(n_trials),
+        "bootstrap_resamples": int(min((f.bootstrap_resamples for f in result.fits), default=0)),
         "trial_estimates": [[float(x) for x in row] for row in est],
         "covariance_trials": [[float(x) for x in row] for row in s_trials],
         "covariance_fits": [[float(x) for x in row] for row in s_fits],

@@ -198,3 +198,24 @@ def test_cli_reports_bad_input_as_error(capsys) -> None:
     code = main(["identify", "--trials", "0"])
     assert code == 2
     assert "trials must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_model_carries_the_covariance_of_the_mean_of_the_trials(
+    report: IdentificationReport, tmp_path
+) -> None:
+    """The model's uncertainty block is (trial-to-trial sample covariance + mean per-fit
+    covariance) / trials, with the trial estimates it came from, and survives the file."""
+    model = report.model("l2")
+    u = model.uncertainty
+    assert u["parameters"] == ["m_kg", "b_Ns_per_m", "c_N"]
+    est = np.array(u["trial_estimates"])
+    assert est.shape == (3, 3)
+    assert u["mean"] == pytest.approx([model.m, model.b, model.c])
+    s_trials = np.cov(est, rowvar=False, ddof=1)
+    assert np.array(u["covariance_trials"]) == pytest.approx(s_trials)
+    cov = (s_trials + np.array(u["covariance_fits"])) / 3
+    assert np.array(u["covariance"]) == pytest.approx(cov)
+    assert u["std"] == pytest.approx(np.sqrt(np.diag(cov)).tolist())
+    path = tmp_path / "model.json"
+    model.save(str(path))
+    assert DeviceModel.load(str(path)).uncertainty == u
