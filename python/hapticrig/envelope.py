@@ -792,6 +792,7 @@ def build_envelope(
     tolerance_rel: float = 0.02,
     confident_k_max: Callable[[Any, float, float, int], float] | None = None,
     confidence: dict[str, Any] | None = None,
+    confident_max_grid: int = 9,
 ) -> dict[str, Any]:
     """Envelope with one region per cell ``(n, (f0_lo, f0_hi) [Hz], (B_lo, B_hi) [Ns/m])``.
 
@@ -806,7 +807,9 @@ def build_envelope(
     ``confidence`` (the ``limit_basis`` members: ``confidence``, ``uncertainty_method``
     and details), each region also gets ``confident_limit_N_per_m``, certified over
     the cell the same way, and the allowed stiffness is ``margin`` times the smaller of
-    the two limits.
+    the two limits. A confident limit costs many exact evaluations, so its refinement
+    stops at ``confident_max_grid`` points per axis (the tolerance reached is recorded
+    in ``confident_certification``; the bound stays a bound, only looser).
 
     With ``device_serial`` the envelope applies to that one device only; by default it
     is the serial of the device the model was identified on (:func:`model_serial`),
@@ -858,6 +861,7 @@ def build_envelope(
                 (b_lo, b_hi),
                 grid=grid,
                 tolerance_rel=tolerance_rel,
+                max_grid=confident_max_grid,
             )
             region["confident_limit_N_per_m"] = ccert.bound_N_per_m
             region["confident_certification"] = _certification(ccert)
