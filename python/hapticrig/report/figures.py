@@ -15,6 +15,7 @@ from .._core import DeviceModel
 from .results import Fig20, Fig21, ForceHistory, ImpulseRun
 
 __all__ = [
+    "boundary_bands",
     "plot_fig20",
     "plot_fig21",
     "plot_histories",
@@ -62,8 +63,70 @@ def plot_model(model: dict[str, Any], truth: dict[str, Any] | None, path: Path) 
     return _save(fig, path)
 
 
-def plot_regions(model: DeviceModel, env: dict[str, Any], path: Path) -> Path:
-    """K-B boundaries at the envelope's recommended (f0, n), its cells shaded, its gains marked."""
+_BANDED = (
+    ("uncoupled_stability", "k", "uncoupled stability (21)"),
+    ("quantization_passivity", "g", "quantization passivity (44)"),
+    ("malicious_touch", "m", "no malicious LC (52)"),
+)
+
+
+def boundary_bands(
+    model: DeviceModel,
+    f0: float,
+    n: int,
+    Bs: np.ndarray,
+    *,
+    draws: int = 40,
+    quantiles: tuple[float, float] = (0.05, 0.95),
+    seed: int = 0,
+) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """Quantile bands [N/m] of the K-B boundaries over the model's uncertainty.
+
+    ``draws`` devices are drawn from the model's parameter uncertainty
+    (:func:`hapticrig.analysis.uncertainty.parameter_uncertainty`); for each
+    boundary of ``_BANDED`` (uncoupled stability, quantization passivity, malicious
+    touch) the ``quantiles`` over the draws at every B [Ns/m] are returned as
+    ``{name: (low, high)}``. None when the model records no uncertainty.
+    """
+    from ..analysis.boundaries import boundary_curves
+    from ..analysis.uncertainty import parameter_uncertainty, perturbed_model
+
+    try:
+        unc = parameter_uncertainty(model)
+    except ValueError:
+        return None
+    w, v = np.linalg.eigh(unc.covariance)
+    root = v * np.sqrt(np.clip(w, 0.0, None))
+    thetas = unc.mean + np.random.default_rng(seed).standard_normal((draws, w.size)) @ root.T
+    curves = {name: [] for name, _, _ in _BANDED}
+    for theta in thetas:
+        m = perturbed_model(model, dict(zip(unc.parameters, theta, strict=True)))
+        c = boundary_curves(m, f0, n, Bs)
+        for name in curves:
+            curves[name].append(np.asarray(getattr(c, name), dtype=float))
+    out = {}
+    for name, rows in curves.items():
+        arr = np.array(rows)
+        arr = np.where(np.isfinite(arr), arr, np.nan)
+        with np.errstate(all="ignore"):
+            lo, hi = (
+                np.nanquantile(arr, quantiles[0], axis=0),
+                np.nanquantile(arr, quantiles[1], axis=0),
+            )
+        out[name] = (lo, hi)
+    return out
+
+
+def plot_regions(
+    model: DeviceModel, env: dict[str, Any], path: Path, *, band_draws: int = 20
+) -> Path:
+    """K-B boundaries at the envelope's recommended (f0, n), its cells shaded, its gains marked.
+
+    When the model records its uncertainty the boundaries are drawn as 5-95 % bands
+    over ``band_draws`` devices drawn from it (:func:`boundary_bands`), and the
+    recommended gains of a confidence-basis envelope are labelled with their
+    probability.
+    """
     from ..analysis.boundaries import boundary_curves
 
     plt = _pyplot()
@@ -78,12 +141,20 @@ def plot_regions(model: DeviceModel, env: dict[str, Any], path: Path) -> Path:
     ax.plot(c.sampled_data_passivity, Bs, "b--", label="passivity (13)")
     ax.plot(c.quantization_passivity, Bs, "g-", label="quantization passivity (44)")
     ax.plot(c.malicious_touch, Bs, "m-.", label="no malicious LC (52)")
+    bands = boundary_bands(model, f0, n, Bs, draws=band_draws) if band_draws > 0 else None
+    for name, color, _label in _BANDED if bands else ():
+        lo, hi = bands[name]
+        ax.fill_betweenx(Bs, lo, hi, color=color, alpha=0.15, lw=0)
+    if bands:
+        ax.plot([], [], color="0.6", lw=6, alpha=0.4, label="5-95 % over the model's uncertainty")
     for r in env["regions"]:
         if r["n"] == n and r["f0_Hz"][0] <= f0 <= r["f0_Hz"][1]:
             b0, b1 = r["B_Ns_per_m"]
             ax.fill_betweenx([b0, b1], 0, r["K_N_per_m"][1], color="tab:orange", alpha=0.25)
     if rec:
-        ax.plot(rec["K_N_per_m"], rec["B_Ns_per_m"], "r*", ms=14, label="exported gains")
+        prob = rec.get("probability")
+        label = "exported gains" + (f" (stable with P = {prob:g})" if prob is not None else "")
+        ax.plot(rec["K_N_per_m"], rec["B_Ns_per_m"], "r*", ms=14, label=label)
         ax.plot(
             rec["stiffest_K_N_per_m"],
             rec["B_Ns_per_m"],
