@@ -517,6 +517,15 @@ def check_gains(
             if limit is not None
             else ""
         )
+        basis = envelope.get("limit_basis") or {}
+        confident = best.get("confident_limit_N_per_m")
+        if basis.get("method") == "confidence" and confident is not None:
+            why = (
+                f" (margin {_fmt(margin)} x the {envelope.get('criterion', 'stability')} "
+                f"limit that holds with probability {_fmt(basis['confidence'])}, "
+                f"{_fmt(min(confident, limit if limit is not None else confident))} N/m; "
+                f"nominal {_fmt(limit)} N/m)"
+            )
         violations.append(
             f"K = {_fmt(K)} N/m exceeds the envelope's limit {_fmt(k_hi)} N/m for region "
             f"'{name}' (n = {n}, f0 = {_fmt(f0)} Hz, B = {_fmt(B)} Ns/m){why}"

@@ -78,6 +78,9 @@ def test_export_gains_confidence_builds_the_envelope_on_the_confident_limits(
     rec = env["recommended"]
     assert rec["probability"] == 0.99 and rec["basis"] == "confidence"
     assert check_gains(env, rec["K_N_per_m"], rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]).inside
+    over = check_gains(env, 1.01 * rec["K_N_per_m"], rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"])
+    assert not over.inside
+    assert "limit that holds with probability 0.99, " in over.violations[0]
 
 
 @pytest.mark.parametrize("p", ["0", "1", "1.5", "-0.2"])
