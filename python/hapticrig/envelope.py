@@ -64,8 +64,9 @@ Validation rules (:func:`load_envelope`; the C++ reader applies the same ones):
   basis every region also has ``confident_limit_N_per_m`` (finite >= 0). The
   region's **basis limit** is ``stability_limit_N_per_m`` (margin basis) or
   ``min(stability_limit_N_per_m, confident_limit_N_per_m)`` (confidence basis: never
-  above what the nominal model allows), and ``K_N_per_m[1] <= margin * basis limit
-  * (1 + 1e-9)`` (the factor only absorbs decimal round-trip of the product).
+  above what the nominal model allows), and ``K_N_per_m[1] <= min(basis limit,
+  margin * basis limit * (1 + 1e-9))`` (the factor only absorbs the rounding of the
+  product; K never exceeds the basis limit itself).
 
 Certification methods: ``"monotone"`` -- the limit is monotone in B and in f0 over
 the cell (checked along every edge and grid line of the cell, and proven by the test
@@ -347,7 +348,7 @@ def _check_v2_region(
             limit = confident
             what = f"limit at confidence {_fmt(basis['confidence'])}"
     allowed = margin * limit
-    if k_hi > allowed * (1 + K_LIMIT_RTOL):
+    if k_hi > min(limit, allowed * (1 + K_LIMIT_RTOL)):
         raise EnvelopeError(
             f"{where}: 'K_N_per_m' allows up to {_fmt(k_hi)} N/m, above margin "
             f"{_fmt(margin)} x the region's {what} {_fmt(limit)} N/m = {_fmt(allowed)} N/m; "
