@@ -125,8 +125,17 @@ def export_region_envelope(
             (n_best, (0.98 * f_best, 1.02 * f_best), (0.98 * best.B, 1.02 * best.B + 1e-9))
         )
 
+    # neighbouring cells share their edges' grid points: evaluate each point once
+    nominal: dict[tuple[float, float, int], float] = {}
+    shared: dict[tuple[float, float, int], float] = {}
+
     def k_limit(m: Any, B: float, f0: float, n: int) -> float:
-        return region_k_limit(m, B, f0, n, region)
+        if m is not model:  # a device drawn from the uncertainty
+            return region_k_limit(m, B, f0, n, region)
+        key = (float(B), float(f0), int(n))
+        if key not in nominal:
+            nominal[key] = region_k_limit(m, B, f0, n, region)
+        return nominal[key]
 
     k_limit.__name__ = f"region_k_limit[{region}]"
     prov = {"region": region, "tool": "hapticrig export-gains", **(provenance or {})}
@@ -135,9 +144,15 @@ def export_region_envelope(
         p = float(confidence)
 
         def k_confident(m: Any, B: float, f0: float, n: int) -> float:
-            return confident_k_max(
-                k_limit, m, B, f0, n, confidence=p, method=uncertainty_method
-            ).K_confident
+            key = (float(B), float(f0), int(n))
+            if m is not model or key not in shared:
+                value = confident_k_max(
+                    k_limit, m, B, f0, n, confidence=p, method=uncertainty_method
+                ).K_confident
+                if m is not model:
+                    return value
+                shared[key] = value
+            return shared[key]
 
         unc = parameter_uncertainty(model)
         conf_kw = {

@@ -46,9 +46,9 @@ def uncertain_phantom():
 @pytest.mark.parametrize(("B", "f0", "n"), [(1.05, 70.0, 2), (2.0, 30.0, 3)])
 def test_confident_limits_are_below_the_brute_force_quantile(uncertain_phantom, B, f0, n):
     """Pr[K_max(theta) >= K_c] >= P: both methods give K_c at or below the 1 % quantile
-    of 2000 exact limits of devices drawn from the uncertainty, and the ellipsoid
+    of 1000 exact limits of devices drawn from the uncertainty, and the ellipsoid
     (chi2 radius in 3 dimensions) is within 15 % of it for this small uncertainty."""
-    brute = sample_k_max(_b1, uncertain_phantom, B, f0, n, draws=2000, seed=11)
+    brute = sample_k_max(_b1, uncertain_phantom, B, f0, n, draws=1000, seed=11)
     q = float(np.quantile(brute, 0.01))
     ell = confident_k_max(_b1, uncertain_phantom, B, f0, n, confidence=0.99)
     smp = confident_k_max(

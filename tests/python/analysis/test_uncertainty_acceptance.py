@@ -11,6 +11,7 @@ not more conservative than the data requires).
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from hapticrig.analysis import stiffest
@@ -62,6 +63,14 @@ def test_recommended_confident_gains_run_on_the_true_device_without_instability(
     )
     rec = env["recommended"]
     assert rec["probability"] == 0.99 and env["limit_basis"]["method"] == "confidence"
+    # each cell's confident limit bounds the pointwise confident limit inside the cell
+    rng = np.random.default_rng(2)
+    for r in env["regions"]:
+        (f_lo, f_hi), (b_lo, b_hi) = r["f0_Hz"], r["B_Ns_per_m"]
+        for _ in range(15):
+            f, b = rng.uniform(f_lo, f_hi), rng.uniform(b_lo, b_hi)
+            point = confident_k_max(_b1, model, b, f, r["n"], confidence=0.99).K_confident
+            assert point >= r["confident_limit_N_per_m"] * (1 - 1e-12), (r["name"], f, b)
     assert rec["K_N_per_m"] <= _b1(true, rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"])
     run = run_with_impulses(
         "sim://phantom",
