@@ -2,12 +2,15 @@
 
 Prints, for the Phantom identified on the simulator (2 trials, segment bootstrap),
 
-1. ``hapticrig limits`` work: the nominal stiffest-B1 search (Table I grid, n = 1..3)
-   and, at its optimum, the confident limit at P = 0.99 by the ellipsoid and by the
-   sampling method, with wall time, exact-limit evaluations and the ratio to the
-   nominal search, against a brute-force 1 % quantile of 3000 draws;
+1. ``hapticrig limits`` work: the nominal stiffest-B1 search (Table I grid, n = 1..3,
+   and the default global certified search) and, at the grid optimum, the confident
+   limit at P = 0.99 by the ellipsoid and by the sampling method, with time,
+   exact-limit evaluations and the ratios to the nominal searches, against a
+   brute-force 1 % quantile of 3000 draws;
 2. ``hapticrig export-gains`` work: the B1 envelope (n = 2, the default edges) on the
-   margin basis and on the confidence basis (ellipsoid), wall time and ratio.
+   margin basis and on the confidence basis (ellipsoid), time and ratio.
+
+Times are CPU seconds of this process (``time.process_time``): the machine is shared.
 
 Run:  PYTHONPATH=python:build/NAME/python python tests/bench/bench_confidence.py
       [--duration 3] [--draws 3000]
@@ -45,14 +48,18 @@ def main() -> None:
         f"sigma {np.round(model.uncertainty['std'], 6).tolist()}"
     )
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     best = stiffest(model, regions=("B1",), orders=(1, 2, 3), grid="paper").regions["B1"]
-    t_nom = time.perf_counter() - t0
+    t_nom = time.process_time() - t0
     B, f0, n = float(best.B), float(best.f0), int(best.n)
+    t0 = time.process_time()
+    glob = stiffest(model, regions=("B1",), orders=(1, 2, 3)).regions["B1"]
+    t_glob = time.process_time() - t0
     print(
         f"\n1. limits: nominal B1 search {t_nom:.3f} s -> K_max {best.K_max:.1f} N/m at "
         f"B {B:.3g} Ns/m, f0 {f0:g} Hz, n {n}"
     )
+    print(f"   nominal B1 global certified search {t_glob:.3f} s -> K_max {glob.K_max:.1f} N/m")
     brute = sample_k_max(_b1, model, B, f0, n, draws=args.draws, seed=99)
     q = float(np.quantile(brute, 0.01))
     print(f"   brute force ({args.draws} draws): 1 % quantile {q:.1f} N/m")
@@ -61,9 +68,9 @@ def main() -> None:
         f"{'x nominal':>11}"
     )
     for method in ("ellipsoid", "sampling"):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         lim = confident_k_max(_b1, model, B, f0, n, confidence=0.99, method=method)
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         print(
             f"   {method:<10}{lim.K_confident:12.1f}{lim.K_confident / q:11.3f}"
             f"{lim.evaluations:7d}{dt:9.3f}{dt / t_nom:11.2f}"
@@ -75,9 +82,9 @@ def main() -> None:
         ("margin 0.8", {"margin": 0.8}),
         ("confidence 0.99", {"margin": 1.0, "confidence": 0.99}),
     ):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         env = export_region_envelope(model, "B1", orders=(2,), **kw)
-        times[basis] = time.perf_counter() - t0
+        times[basis] = time.process_time() - t0
         rec = env["recommended"]
         worst = max(r["certification"]["tolerance_rel"] for r in env["regions"])
         print(
