@@ -54,6 +54,7 @@ __all__ = [
     "ConfidentLimit",
     "ParameterUncertainty",
     "check_confidence",
+    "uncertainty_warning",
     "confident_k_max",
     "parameter_uncertainty",
     "perturbed_model",
@@ -124,6 +125,23 @@ def check_confidence(confidence: float, option: str = "confidence") -> float:
             f"e.g. --{option} 0.99"
         )
     return p
+
+
+def uncertainty_warning(model: Any) -> str | None:
+    """A sentence when the model's uncertainty is likely optimistic, else None.
+
+    An identified model's per-fit covariance without the segment bootstrap assumes
+    white residuals; short noisy records then understate the error (seen on the
+    simulator: 2 trials of 3 s with 0.02 N force noise, c off by 5 sigma).
+    """
+    d = _as_dict(model)
+    block = d.get("uncertainty")
+    if isinstance(block, dict) and block.get("bootstrap_resamples", 1) == 0:
+        return (
+            "the model's uncertainty was identified without the segment bootstrap, which "
+            "short or noisy records make optimistic; identify with --bootstrap 30"
+        )
+    return None
 
 
 def _as_dict(model: Any) -> dict[str, Any]:

@@ -372,6 +372,11 @@ def _limits(args: argparse.Namespace) -> int:
     d = res.to_dict()
     d["device"] = model.to_dict()
     if args.confidence is not None:
+        from ..analysis.uncertainty import uncertainty_warning
+
+        warning = uncertainty_warning(model)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr)
         t0 = time.perf_counter()
         for name, r in res.regions.items():
             rd = d["regions"][name]

@@ -138,6 +138,14 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
+    if args.confidence is not None:
+        import sys
+
+        from ..analysis.uncertainty import uncertainty_warning
+
+        warning = uncertainty_warning(model)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr)
     # an identified model file is recorded with its hash (run --gains refuses another
     # or a re-identified file); not when --td changed the model
     model_file = args.model if args.td is None and Path(args.model).is_file() else None

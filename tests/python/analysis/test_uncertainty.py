@@ -105,3 +105,18 @@ def test_bad_confidence_and_models_without_uncertainty_are_refused_naming_the_fi
         confident_k_max(_b1, load_model("phantom"), 1.0, 50.0, 2, method="guess")
     with pytest.raises(ValueError, match=r"10 draws are too few .*need at least 299"):
         confident_k_max(_b1, load_model("phantom"), 1.0, 50.0, 2, method="sampling", draws=10)
+
+
+def test_an_uncertainty_without_the_bootstrap_is_flagged_as_likely_optimistic() -> None:
+    from hapticrig.analysis.uncertainty import uncertainty_warning
+
+    d = load_model("phantom").to_dict()
+    d["uncertainty"] = {
+        "parameters": ["m_kg"],
+        "covariance": [[1e-6]],
+        "bootstrap_resamples": 0,
+    }
+    assert "identify with --bootstrap 30" in uncertainty_warning(d)
+    d["uncertainty"]["bootstrap_resamples"] = 30
+    assert uncertainty_warning(d) is None
+    assert uncertainty_warning(load_model("phantom")) is None
