@@ -65,7 +65,7 @@ def main() -> None:
     print(f"   brute force ({args.draws} draws): 1 % quantile {q:.1f} N/m")
     print(
         f"   {'method':<10}{'K_conf N/m':>12}{'/quantile':>11}{'evals':>7}{'time s':>9}"
-        f"{'x nominal':>11}"
+        f"{'x grid':>8}{'x global':>10}"
     )
     for method in ("ellipsoid", "sampling"):
         t0 = time.process_time()
@@ -73,7 +73,7 @@ def main() -> None:
         dt = time.process_time() - t0
         print(
             f"   {method:<10}{lim.K_confident:12.1f}{lim.K_confident / q:11.3f}"
-            f"{lim.evaluations:7d}{dt:9.3f}{dt / t_nom:11.2f}"
+            f"{lim.evaluations:7d}{dt:9.3f}{dt / t_nom:8.2f}{dt / t_glob:10.3f}"
         )
 
     print("\n2. export-gains B1, n = 2, default edges:")
