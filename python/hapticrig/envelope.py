@@ -68,12 +68,15 @@ Validation rules (:func:`load_envelope`; the C++ reader applies the same ones):
   margin * basis limit * (1 + 1e-9))`` (the factor only absorbs the rounding of the
   product; K never exceeds the basis limit itself).
 
-Certification methods: ``"monotone"`` -- the limit is monotone in B and in f0 over
-the cell (checked along every edge and grid line of the cell, and proven by the test
-suite for the criteria that use it), so its minimum over the cell is the minimum at
-the corners, exactly (``tolerance_rel`` 0); ``"refined"`` -- the cell is subdivided
-until the bound (sampled minimum minus a Lipschitz term from the measured slopes,
-see :func:`certify_cell`) is within ``tolerance_rel`` of the sampled minimum.
+Certification methods (:func:`certify_cell`): ``"monotone"`` -- the limit is
+monotone in B and in f0, each the same way, on every line of a 5 x 5 (or finer) grid
+of the cell, so its minimum over the cell is taken at the corner both directions
+point down to (``tolerance_rel`` 0); the test suite checks the claim on a 9 x 9 grid
+and at random points of the cells it builds -- a numerical check over the cell, not
+an analytic proof. ``"refined"`` -- a Lipschitz bound (every point is at least each
+grid corner minus 1.25 x the steepest slope measured around it times the distance),
+on a grid refined until the bound is within ``tolerance_rel`` of the sampled minimum
+or the finest grid is reached; the tolerance reached is what is recorded.
 
 Gains are inside the envelope when some region has the same ``n``, contains ``f0``
 and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. The envelope binds to a
