@@ -54,9 +54,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--margin",
         type=float,
-        default=None,
-        help="fraction of the predicted limit allowed, in (0, 1] (default 0.8; 1 with "
-        "--confidence)",
+        default=0.8,
+        action=_ExplicitMargin,
+        help="fraction of the predicted limit allowed, in (0, 1] (default 0.8; with "
+        "--confidence the fraction of the confident limit, default 1: the probability is "
+        "the safety factor)",
     )
     p.add_argument(
         "--confidence",
@@ -88,6 +90,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the recommended gains as JSON")
     p.set_defaults(func=_run)
+
+
+class _ExplicitMargin(argparse.Action):
+    """Stores --margin and remembers that it was given (its default depends on --confidence)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:  # noqa: ANN001
+        setattr(namespace, self.dest, values)
+        namespace.margin_given = True
 
 
 def _load(spec: str, td: float | None):
@@ -133,8 +143,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.confidence is not None:
         check_confidence(args.confidence)
-    if args.margin is None:
-        args.margin = 0.8 if args.confidence is None else 1.0
+    if args.confidence is not None and not getattr(args, "margin_given", False):
+        args.margin = 1.0
     if not 0 < args.margin <= 1:
         raise ValueError(f"--margin must be in (0, 1], got {args.margin}; e.g. --margin 0.8")
     model = _load(args.model, args.td)
