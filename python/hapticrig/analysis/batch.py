@@ -121,6 +121,62 @@ _FIELDS = (
 )
 
 
+
+# -- the compiled kernel (hapticrig._core, cpp/src/analysis/spring_damper_batch.cc) ----------
+def _kernel():
+    """The _core module when it has the batch kernel, else None (the numpy batch runs)."""
+    global _KERNEL
+    if _KERNEL is None:
+        try:
+            from .. import _core
+        except ImportError:  # pragma: no cover - a build without the extension
+            _KERNEL = False
+        else:
+            _KERNEL = _core if hasattr(_core, "uncoupled_boundaries") else False
+    return _KERNEL or None
+
+
+_KERNEL: Any = None
+#: Set False to run the numpy batch instead of the compiled kernel (benchmarks, tests).
+USE_KERNEL = True
+
+
+def plant_factors(plant) -> tuple[float, list[complex], list[complex]] | None:
+    """(gain [m/N], zero offsets, pole offsets) of G(z) = gain prod(W - z_i)/prod(W - p_j).
+
+    Reads a plant with ``gain``/``zero_offsets``/``pole_offsets`` fields, or the rigid
+    ZOH plant (b1 W + g0)/(W^2 - tr W + det); None when neither form is available or
+    the plant is not strictly proper (the per-configuration path answers those).
+    """
+    gain = getattr(plant, "gain", None)
+    if gain is not None:
+        zeros = [complex(z) for z in np.ravel(plant.zero_offsets)]
+    else:
+        gain = getattr(plant, "b1", None)
+        zo = getattr(plant, "zero_offset", None)
+        if gain is None or zo is None:
+            return None
+        zeros = [complex(zo)]
+    poles = [complex(p) for p in np.ravel(plant.pole_offsets)]
+    vals = [gain, *zeros, *poles]
+    if len(poles) <= len(zeros) or not all(np.isfinite(complex(x)) for x in vals) or gain == 0:
+        return None
+    return float(gain), zeros, poles
+
+
+def _use_kernel(plant):
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None:
+        return None, None
+    fac = plant_factors(plant)
+    return (kern, fac) if fac is not None else (None, None)
+
+
+def _passivity_grid(k: int, n: int) -> np.ndarray:
+    G1 = 96 + 12 * (k + n)
+    return np.unique(np.concatenate([np.linspace(0.0, math.pi, G1), np.geomspace(1e-6, 0.1, 48)]))
+
+
 # -- inputs -----------------------------------------------------------------------------------
 def _inputs(K, B, f0, n, where) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Broadcast and validate; errors name the first offending row and the fix."""
@@ -485,13 +541,26 @@ def uncoupled_k_max_many(
     km = np.empty(Ba.size)
     th = np.empty(Ba.size)
     first = np.full(Ba.size, np.nan)
-    for start in range(0, Ba.size, CHUNK_ROWS):
+    kern, fac = _use_kernel(plant)
+    tol = DEFAULT_TOL._replace(polish_steps=polish_steps)
+    if kern is not None:
+        kk, tt, fk, ft, _st, dec = kern.uncoupled_boundaries(
+            T, *fac, k, int(n), Ba, oma, None, polish_steps=polish_steps, verify=verify,
+            max_degree=MAX_BATCH_DEGREE,
+        )  # fmt: skip
+        km[:], th[:] = kk, tt / T
+        first[:] = np.where(np.isfinite(fk), ft / T, np.nan)
+        for i in np.flatnonzero(~dec):
+            km[i], th[i] = _k_max_of(_loop(model, Ba[i], fa[i], n), tol, verify=verify)
+        chunks = []
+    else:
+        chunks = range(0, Ba.size, CHUNK_ROWS)
+    for start in chunks:
         sl = slice(start, start + CHUNK_ROWS)
         loop = _BatchLoop(plant, Ba[sl], oma[sl], int(n), k, T)
         kk, tt, _st, dec = _k_max(loop, None, verify=verify, polish=polish_steps)
         km[sl], th[sl] = kk, tt / T
         first[sl] = np.where(np.isfinite(loop.first_k), loop.first_theta / T, np.nan)
-        tol = DEFAULT_TOL._replace(polish_steps=polish_steps)
         for i in np.flatnonzero(~dec) + start:
             km[i], th[i] = _k_max_of(_loop(model, Ba[i], fa[i], n), tol, verify=verify)
     if with_first_crossing:
@@ -520,8 +589,7 @@ def _pi(K, B, a_omt, n, k, T, theta):
 def _passivity_sup(K, B, a, oma, n, k, T) -> np.ndarray:
     """sup_theta Pi(theta) per row: the largest grid maxima refined by parabolic steps."""
     M = K.size
-    G1 = 96 + 12 * (k + n)
-    grid = np.unique(np.concatenate([np.linspace(0.0, math.pi, G1), np.geomspace(1e-6, 0.1, 48)]))
+    grid = _passivity_grid(k, n)
     Kc, Bc, ac, omac = K[:, None], B[:, None], a[:, None], oma[:, None]
 
     def f(th):
@@ -655,6 +723,7 @@ def classify_many(
     l1 = np.zeros(M)
     dbaf = np.zeros(M)
     fallback = np.zeros(M, dtype=bool)
+    kern, fac = _use_kernel(plant)
     for nn in np.unique(na):
         nn = int(nn)
         degree = 2 + nn + k + (1 if nn == 0 else 0)
@@ -662,7 +731,15 @@ def classify_many(
         if degree > MAX_BATCH_DEGREE:
             fallback[idx_n] = True
             continue
-        for start in range(0, idx_n.size, CHUNK_ROWS):
+        if kern is not None:
+            Ki, Bi, ai, omai = Ka[idx_n], Ba[idx_n], a[idx_n], oma[idx_n]
+            km, th, _fk, _ft, st, dec = kern.uncoupled_boundaries(
+                T, *fac, k, nn, Bi, omai, Ki, max_degree=MAX_BATCH_DEGREE
+            )
+            k_max[idx_n], theta[idx_n], stable[idx_n] = km, th, st
+            fallback[idx_n[~dec]] = True
+            need[idx_n] = kern.passivity_sups(T, k, nn, Ki, Bi, ai, omai, _passivity_grid(k, nn))
+        for start in range(0, idx_n.size, CHUNK_ROWS) if kern is None else ():
             idx = idx_n[start : start + CHUNK_ROWS]
             loop = _BatchLoop(plant, Ba[idx], oma[idx], nn, k, T)
             km, th, st, dec = _k_max(loop, Ka[idx])

@@ -1,0 +1,134 @@
+// Bindings for cpp/include/hapticrig/analysis/spring_damper_batch.h: the batch
+// kernel behind python/hapticrig/analysis/batch.py (arrays in, arrays out; the
+// GIL is released while rows are computed).
+#include <pybind11/complex.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <complex>
+#include <string>
+#include <vector>
+
+#include "hapticrig/analysis/spring_damper_batch.h"
+#include "registry.h"
+
+namespace py = pybind11;
+
+namespace hapticrig::bindings {
+namespace {
+
+using analysis::BoundaryOptions;
+using analysis::OffsetPlant;
+using analysis::UncoupledBoundary;
+using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+Arr Flat(const Arr& a, const char* name, py::ssize_t rows) {
+  if (a.ndim() != 1) {
+    throw std::invalid_argument(std::string(name) + " must be a 1-D array, got " +
+                                std::to_string(a.ndim()) + " dimensions");
+  }
+  if (rows >= 0 && a.shape(0) != rows) {
+    throw std::invalid_argument(std::string(name) + " has " + std::to_string(a.shape(0)) +
+                                " rows, expected " + std::to_string(rows) +
+                                " (one per configuration)");
+  }
+  return a;
+}
+
+py::tuple UncoupledBoundariesPy(double period, double gain,
+                                std::vector<std::complex<double>> zero_offsets,
+                                std::vector<std::complex<double>> pole_offsets,
+                                int delay_samples, int filter_order, const Arr& B,
+                                const Arr& one_minus_a, const std::optional<Arr>& K,
+                                int polish_steps, bool verify, double verify_rel,
+                                double real_root_rel, double routh_rel, int max_degree,
+                                int threads) {
+  OffsetPlant plant{period, gain, std::move(zero_offsets), std::move(pole_offsets)};
+  BoundaryOptions opt;
+  opt.polish_steps = polish_steps;
+  opt.verify = verify;
+  opt.verify_rel = verify_rel;
+  opt.real_root_rel = real_root_rel;
+  opt.routh_rel = routh_rel;
+  opt.max_degree = max_degree;
+  opt.threads = threads;
+  const Arr Bf = Flat(B, "B", -1);
+  const py::ssize_t M = Bf.shape(0);
+  const Arr of = Flat(one_minus_a, "one_minus_a", M);
+  std::optional<Arr> Kf;
+  if (K) Kf = Flat(*K, "K", M);
+  std::vector<UncoupledBoundary> out(static_cast<std::size_t>(M));
+  {
+    py::gil_scoped_release release;
+    analysis::UncoupledBoundaries(plant, delay_samples, filter_order, Bf.data(), of.data(),
+                                  Kf ? Kf->data() : nullptr, static_cast<std::size_t>(M), opt,
+                                  out.data());
+  }
+  py::array_t<double> km(M), th(M), fk(M), ft(M);
+  py::array_t<bool> st(M), dec(M);
+  auto pkm = km.mutable_data(), pth = th.mutable_data(), pfk = fk.mutable_data(),
+       pft = ft.mutable_data();
+  auto pst = st.mutable_data(), pdec = dec.mutable_data();
+  for (py::ssize_t i = 0; i < M; ++i) {
+    const auto& r = out[static_cast<std::size_t>(i)];
+    pkm[i] = r.k_max_N_per_m;
+    pth[i] = r.theta_star_rad;
+    pfk[i] = r.first_k_N_per_m;
+    pft[i] = r.first_theta_rad;
+    pst[i] = r.stable_at_k;
+    pdec[i] = r.decided;
+  }
+  return py::make_tuple(km, th, fk, ft, st, dec);
+}
+
+py::array_t<double> PassivitySupsPy(double period, int delay_samples, int filter_order,
+                                    const Arr& K, const Arr& B, const Arr& a,
+                                    const Arr& one_minus_a, std::vector<double> theta_grid,
+                                    int threads) {
+  const Arr Kf = Flat(K, "K", -1);
+  const py::ssize_t M = Kf.shape(0);
+  const Arr Bf = Flat(B, "B", M), af = Flat(a, "a", M), of = Flat(one_minus_a, "one_minus_a", M);
+  py::array_t<double> out(M);
+  double* po = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    analysis::PassivitySups(period, delay_samples, filter_order, Kf.data(), Bf.data(), af.data(),
+                            of.data(), static_cast<std::size_t>(M), theta_grid, po, threads);
+  }
+  return out;
+}
+
+void InitAnalysis(py::module_& m) {
+  m.def("uncoupled_boundaries", &UncoupledBoundariesPy, R"doc(
+Uncoupled stability boundary (21) of many spring-damper configurations of one
+plant G = gain prod(W - zero_offsets)/prod(W - pole_offsets), W = z - 1, with
+delay k samples and filter order n (see spring_damper_batch.h).
+
+B [Ns/m] and one_minus_a (1 - exp(-2 pi f0 T)) per row; K [N/m] per row or None.
+Returns (k_max [N/m], theta_star [rad, normalized w* T], first_k [N/m],
+first_theta [rad], stable_at_K, decided): rows with decided False must be
+answered by the per-configuration path. threads: rows are split over this
+many threads (0 = one per core, 1 = the calling thread only).)doc",
+        py::arg("period"), py::arg("gain"), py::arg("zero_offsets"), py::arg("pole_offsets"),
+        py::arg("delay_samples"), py::arg("filter_order"), py::arg("B"), py::arg("one_minus_a"),
+        py::arg("K") = py::none(), py::kw_only(), py::arg("polish_steps") = 3,
+        py::arg("verify") = true, py::arg("verify_rel") = 1e-6, py::arg("real_root_rel") = 1e-6,
+        py::arg("routh_rel") = 1e-9, py::arg("max_degree") = 24, py::arg("threads") = 0);
+  m.def("passivity_sups", &PassivitySupsPy, R"doc(
+sup over theta of the passivity function Pi(theta) [Ns/m] (13) per row: the
+largest value on theta_grid (ascending, [0, pi]) refined at the three largest
+local maxima by parabolic interpolation. K [N/m], B [Ns/m], a = exp(-2 pi f0 T)
+and one_minus_a per row (a ignored for n = 0); threads: 0 = one per core.)doc",
+        py::arg("period"), py::arg("delay_samples"), py::arg("filter_order"), py::arg("K"),
+        py::arg("B"), py::arg("a"), py::arg("one_minus_a"), py::arg("theta_grid"), py::kw_only(),
+        py::arg("threads") = 0);
+  m.def("polynomial_roots", &analysis::PolynomialRoots,
+        "Roots of a real polynomial (ascending coefficients) from its balanced companion matrix.",
+        py::arg("coefficients"));
+}
+
+const Registrar kReg(50, "analysis", &InitAnalysis);
+
+}  // namespace
+}  // namespace hapticrig::bindings
