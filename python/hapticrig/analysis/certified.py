@@ -292,46 +292,52 @@ _CERT_EDGES = np.unique(
 )
 
 
-def _no_crossing_between(dev: _Dev, n, Blo, Bhi, alo, ahi, L: float, U: float) -> np.ndarray:
-    """True per box when no crossing K lies in (L, U] anywhere in the box.
+def _crossing_free_above(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> float:
+    """A level L such that no crossing K lies in (L, U] anywhere in the box (inf if none found).
 
     theta in (0, pi] is cut into arcs; on each, F lies in a disk (centre value plus
-    the Lipschitz radius of :func:`_arc_bounds`), which must miss the real segment
-    (L, U]; an arc that fails is cut in eight, up to four times. Below theta_min,
-    |F| <= |A| + B |C| must stay below L, and the z = -1 crossing K_pi (monotone
-    in B and a) outside (L, U].
+    the Lipschitz radius of :func:`_arc_bounds`). An arc whose disk misses the real
+    axis, or lies right of U, holds no crossing in (L, U]; the others hold crossings
+    of K at most Re F + r, so L is the largest of those (arcs that set L above 0.9 U
+    are cut in eight, up to four times). Below theta_min, |F| <= |A| + B |C| bounds
+    the crossing K; the z = -1 crossing K_pi is monotone in B and a.
     """
-    out = np.zeros(Blo.size, dtype=bool)
+    Bc, hB = 0.5 * (Blo + Bhi), 0.5 * (Bhi - Blo)
+    ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
     Api = float(np.real(dev.A(np.array(math.pi))))
-    for i in range(Blo.size):
-        Bc, hB = 0.5 * (Blo[i] + Bhi[i]), 0.5 * (Bhi[i] - Blo[i])
-        ac, ha = 0.5 * (alo[i] + ahi[i]), 0.5 * (ahi[i] - alo[i])
-        cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi[i], alo[i]))
-        kpi_lo, kpi_hi = -(Api + Bhi[i] * cpi_hi), -(Api + Blo[i] * cpi_lo)
-        if not (kpi_hi <= L or kpi_lo > U):
-            continue
-        t0 = np.array(0.5 * _THETA_MIN)
-        A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo[i], ahi[i])
-        if not float((A0 + Bhi[i] * C0) * (1 + _INFLATE)) <= L:
-            continue
-        lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
-        for level in range(5):
-            tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
-            A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo[i], ahi[i])
-            Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
-            r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
-            r = r + 1e-12 * np.abs(Fc)
-            miss = (np.abs(Fc.imag) > r) | (Fc.real + r <= L) | (Fc.real - r > U)
-            miss &= np.isfinite(r)
-            if np.all(miss):
-                out[i] = True
-                break
-            bad_lo, bad_hi = lo[~miss], hi[~miss]
-            if level == 4 or bad_lo.size > 2000:
-                break
-            cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
-            lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
-    return out
+    cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi, alo))
+    kpi_lo, kpi_hi = -(Api + Bhi * cpi_hi), -(Api + Blo * cpi_lo)
+    level_L = 0.0
+    if kpi_lo <= U:
+        level_L = max(level_L, kpi_hi * (1 + _INFLATE))
+    t0 = np.array(0.5 * _THETA_MIN)
+    A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo, ahi)
+    level_L = max(level_L, float((A0 + Bhi * C0) * (1 + _INFLATE)))
+    if not level_L < U:
+        return math.inf
+    lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
+    for level in range(5):
+        tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo, ahi)
+        Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
+        r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
+        r = r + 1e-12 * np.abs(Fc)
+        if not np.all(np.isfinite(r)):
+            return math.inf
+        hit = (np.abs(Fc.imag) <= r) & (Fc.real - r <= U)
+        top = np.where(hit, Fc.real + r, 0.0)
+        block = top >= 0.9 * U
+        if not np.any(block):
+            return max(level_L, float(np.max(top, initial=0.0)))
+        if level == 4 or np.count_nonzero(block) > 2000:
+            return math.inf if np.max(top) >= U else max(level_L, float(np.max(top)))
+        keep_lo, keep_hi = lo[hit & ~block], hi[hit & ~block]
+        level_L = max(level_L, float(np.max(top[hit & ~block], initial=0.0)))
+        bad_lo, bad_hi = lo[block], hi[block]
+        cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
+        lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
+        del keep_lo, keep_hi
+    return math.inf
 
 
 # -- values at box centres ------------------------------------------------------------------
@@ -429,21 +435,24 @@ def _upper(
         # anywhere in the box and the centre is unstable at (L + U)/2, every point of
         # the box is unstable on (L, U] (stability changes only at crossings), so
         # K_max <= L on the whole box
-        low = np.flatnonzero((ks_c < 0.25 * U) & (ub > U)) if ks_c is not None else []
+        # boxes whose centre's K_max is far below U: if no crossing K lies in (L, U]
+        # anywhere in the box, each point's stability is the same at every K in
+        # (L, U] and the same across the box (a change needs a crossing); so if the
+        # centre is unstable at (L + U)/2, K_max <= L on the whole box. L comes from
+        # the arcs' disks (it sits above low-K crossings such as stable islands of a
+        # heavily filtered damper at a low cut-off)
+        low = np.flatnonzero((ks_c < 0.8 * U) & (ub > U)) if ks_c is not None else []
         for i in low:
-            L = max(2.0 * float(ks_c[i]), 1e-2 * U)
-            if _stable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * (L + U)):
-                continue
-            sl = slice(i, i + 1)
-            if _no_crossing_between(dev, n, Blo[sl], Bhi[sl], alo[sl], ahi[sl], L, U)[0]:
-                ub[i] = min(ub[i], L)
+            L = _crossing_free_above(dev, n, Blo[i], Bhi[i], alo[i], ahi[i], U)
+            if L < U and _unstable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * (L + U)):
+                ub[i] = min(ub[i], max(L, float(ks_c[i])))
     return ub
 
 
-def _stable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
+def _unstable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
     from .stability import _loop
 
-    return _loop(dev.model, B, f0, n).stable(K)
+    return not _loop(dev.model, B, f0, n).stable(K)
 
 
 def _polish(dev: _Dev, region: str, best, B_range, f_range, boxes) -> tuple:
