@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "hapticrig/analysis/crossing_bounds.h"
 #include "hapticrig/analysis/spring_damper_batch.h"
 #include "registry.h"
 
@@ -99,7 +100,33 @@ py::array_t<double> PassivitySupsPy(double period, int delay_samples, int filter
   return out;
 }
 
+py::array_t<double> CrossingFreeLevelsPy(double period, double b1, double g0, double trace_E,
+                                         double det_E, int delay_samples, int filter_order,
+                                         const Arr& B_lo, const Arr& B_hi, const Arr& a_lo,
+                                         const Arr& a_hi, double U, std::vector<double> edges) {
+  const Arr bl = Flat(B_lo, "B_lo", -1);
+  const py::ssize_t M = bl.shape(0);
+  const Arr bh = Flat(B_hi, "B_hi", M), al = Flat(a_lo, "a_lo", M), ah = Flat(a_hi, "a_hi", M);
+  analysis::RigidOffsetPlant plant{period, b1, g0, trace_E, det_E};
+  py::array_t<double> out(M);
+  double* po = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    analysis::CrossingFreeLevels(plant, delay_samples, filter_order, bl.data(), bh.data(),
+                                 al.data(), ah.data(), static_cast<std::size_t>(M), U, edges, po);
+  }
+  return out;
+}
+
 void InitAnalysis(py::module_& m) {
+  m.def("crossing_free_levels", &CrossingFreeLevelsPy, R"doc(
+Per box [B_lo, B_hi] x [a_lo, a_hi]: a level L [N/m] such that no crossing K of
+the uncoupled loop lies in (L, U] anywhere in the box (inf if not shown), for
+the rigid plant (b1 W + g0)/(W^2 - trace_E W + det_E) (see crossing_bounds.h).
+edges: ascending arc edges in (0, pi].)doc",
+        py::arg("period"), py::arg("b1"), py::arg("g0"), py::arg("trace_E"), py::arg("det_E"),
+        py::arg("delay_samples"), py::arg("filter_order"), py::arg("B_lo"), py::arg("B_hi"),
+        py::arg("a_lo"), py::arg("a_hi"), py::arg("U"), py::arg("edges"));
   m.def("uncoupled_boundaries", &UncoupledBoundariesPy, R"doc(
 Uncoupled stability boundary (21) of many spring-damper configurations of one
 plant G = gain prod(W - zero_offsets)/prod(W - pole_offsets), W = z - 1, with

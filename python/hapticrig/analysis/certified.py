@@ -320,7 +320,8 @@ def _crossing_free_above(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> float:
         tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
         A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo, ahi)
         Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
-        r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
+        r_box = (hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
+        r = (dA_s + Bc * dC_th) * dth * (1 + _INFLATE) + r_box
         r = r + 1e-12 * np.abs(Fc)
         if not np.all(np.isfinite(r)):
             return math.inf
@@ -329,7 +330,10 @@ def _crossing_free_above(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> float:
         block = top >= 0.9 * U
         if not np.any(block):
             return max(level_L, float(np.max(top, initial=0.0)))
-        if level == 4 or np.count_nonzero(block) > 2000:
+        # cutting an arc shrinks only the theta part of r: when the box part alone
+        # keeps the disk on the real axis near U, only a smaller box can help
+        stuck = block & (np.abs(Fc.imag) <= 2.0 * r_box) & (Fc.real + r_box >= 0.9 * U)
+        if np.any(stuck) or level == 4 or np.count_nonzero(block) > 2000:
             return math.inf if np.max(top) >= U else max(level_L, float(np.max(top)))
         keep_lo, keep_hi = lo[hit & ~block], hi[hit & ~block]
         level_L = max(level_L, float(np.max(top[hit & ~block], initial=0.0)))
@@ -442,17 +446,57 @@ def _upper(
         # the arcs' disks (it sits above low-K crossings such as stable islands of a
         # heavily filtered damper at a low cut-off)
         low = np.flatnonzero((ks_c < 0.8 * U) & (ub > U)) if ks_c is not None else []
-        for i in low:
-            L = _crossing_free_above(dev, n, Blo[i], Bhi[i], alo[i], ahi[i], U)
-            if L < U and _unstable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * (L + U)):
-                ub[i] = min(ub[i], max(L, float(ks_c[i])))
+        levels = _crossing_levels(dev, n, Blo[low], Bhi[low], alo[low], ahi[low], U)
+        cut = levels < U
+        low, levels = low[cut], levels[cut]
+        unstable = _unstable_many(dev, n, Bc_c[low], fc_c[low], 0.5 * (levels + U))
+        ub[low] = np.where(unstable, np.minimum(ub[low], np.maximum(levels, ks_c[low])), ub[low])
     return ub
+
+
+#: Set False to run the Python reference of the crossing levels instead of _core's.
+USE_KERNEL = True
+
+
+def _crossing_levels(dev: _Dev, n: int, Blo, Bhi, alo, ahi, U: float) -> np.ndarray:
+    """:func:`_crossing_free_above` per box, by the compiled kernel when _core has it."""
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "crossing_free_levels"):
+        return np.array(
+            [_crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi, strict=True)]
+        )
+    p = dev.plant
+    return kern.crossing_free_levels(
+        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, Blo, Bhi, alo, ahi, U, _CERT_EDGES
+    )
 
 
 def _unstable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
     from .stability import _loop
 
     return not _loop(dev.model, B, f0, n).stable(K)
+
+
+def _unstable_many(dev: _Dev, n: int, B, f0, K) -> np.ndarray:
+    """Loop unstable at K [N/m] at each (B, f0): the compiled Routh/eigenvalue check,
+    the per-point poles where it cannot decide (or without the kernel)."""
+    from .batch import _kernel, plant_factors
+
+    B, f0, K = (np.asarray(x, dtype=float) for x in (B, f0, K))
+    kern = _kernel() if USE_KERNEL else None
+    fac = plant_factors(dev.plant)
+    if kern is None or fac is None or B.size == 0:
+        return np.array([_unstable_at(dev, n, *x) for x in zip(B, f0, K, strict=True)], bool)
+    oma = -np.expm1(-2.0 * math.pi * f0 * dev.T)
+    *_r, st, dec = kern.uncoupled_boundaries(
+        dev.T, *fac, dev.k, n, B, oma, K, polish_steps=0, verify=False
+    )
+    out = ~st
+    for i in np.flatnonzero(~dec):
+        out[i] = _unstable_at(dev, n, B[i], f0[i], K[i])
+    return out
 
 
 def _polish(dev: _Dev, region: str, best, B_range, f_range, boxes) -> tuple:

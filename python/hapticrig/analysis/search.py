@@ -76,7 +76,7 @@ class SearchOptions(NamedTuple):
     certify_rel : float
         Relative gap at which the certified continuous search stops (1e-2).
     certify_max_boxes : int
-        Boxes the certified search may evaluate per region (1500); the gap
+        Boxes the certified search may evaluate per region (5000); the gap
         proven when the cap is hit is returned.
     safety_rel : float
         Returned K_max = supremum (1 - safety_rel), inside the open region (1e-9).
@@ -94,7 +94,7 @@ class SearchOptions(NamedTuple):
     search_n_theta: int = 512
     stability: StabilityTolerances = DEFAULT_TOLERANCES
     certify_rel: float = 1e-2
-    certify_max_boxes: int = 1500
+    certify_max_boxes: int = 5000
 
 
 DEFAULT_OPTIONS = SearchOptions()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hapticrig.analysis import certified as C
-from hapticrig.analysis import parse_region, region_sets, uncoupled_k_max
+from hapticrig.analysis import parse_region, region_sets, stable_k_intervals, uncoupled_k_max
 from hapticrig.analysis.passivity import passivity_k_interval
 from hapticrig.analysis.regions import sup
 from hapticrig.analysis.transfer_function import _negbin_max
@@ -95,24 +95,55 @@ def test_stability_bound_holds_inside_boxes_and_is_tight_when_small(example, pha
 
 
 def test_unstable_box_certificate(example):
-    # Large damping behind a 1 Hz filter is unstable from K = 0+; the arcs prove that
-    # no crossing K lies in (L, U] anywhere in the box, so with the centre unstable
-    # at (L + U)/2 every point is unstable there: indeed K_max <= L at random points.
+    # Large damping behind a 1 Hz filter is unstable from K = 0+; the arcs give a
+    # level L with no crossing K in (L, U] anywhere in the box, so with the centre
+    # unstable at (L + U)/2 every point is unstable there: indeed K_max <= L at
+    # random points of the box.
     dev = C._Dev(example)
     box = (np.array([10.0]), np.array([10.01]), np.array([1.0]), np.array([1.01]))
-    L, U = 11.0, 1100.0
-    ok = C._no_crossing_between(
-        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), L, U
-    )  # noqa: E501
-    assert ok[0] and not C._stable_at(dev, 3, 10.005, 1.005, 0.5 * (L + U))
+    U = 1100.0
+    L = C._crossing_free_above(dev, 3, 10.0, 10.01, *C._a([1.01, 1.0], dev.T), U)
+    assert L < U and C._unstable_at(dev, 3, 10.005, 1.005, 0.5 * (L + U))
     rng = np.random.default_rng(4)
     for B, f0 in zip(*_inside(rng, box, 0), strict=True):
         assert uncoupled_k_max(example, B, f0, 3) <= L
-    # a box around the B1 optimum has crossings in (L, U]: not certified
-    box = (np.array([5.2]), np.array([5.3]), np.array([49.0]), np.array([51.0]))
-    assert not C._no_crossing_between(
-        dev, 3, box[0], box[1], C._a(box[3], dev.T), C._a(box[2], dev.T), L, U
-    )[0]  # noqa: E501
+    # a box around the B1 optimum has crossings near K_max ~ 1062 < U: not certified
+    assert C._crossing_free_above(dev, 3, 5.2, 5.3, *C._a([51.0, 49.0], dev.T), U) == math.inf
+
+
+def test_box_certificate_sits_above_stable_islands(example):
+    # n = 3 behind a ~1.2 Hz filter with B ~ 3 Ns/m: unstable at 0+ but stable again
+    # on islands of K ~ 30-130 N/m (low-frequency crossings at theta ~ 0.01). The
+    # level L must lie above every island of the box (not at 2 K_max of the centre);
+    # then K_max <= L holds at every point, islands included.
+    dev = C._Dev(example)
+    box = (np.array([3.0]), np.array([3.05]), np.array([1.30]), np.array([1.32]))
+    U = 1104.0
+    L = C._crossing_free_above(dev, 3, 3.0, 3.05, *C._a([1.32, 1.30], dev.T), U)
+    assert L < U and C._unstable_at(dev, 3, 3.025, 1.31, 0.5 * (L + U))
+    rng = np.random.default_rng(6)
+    for B, f0 in zip(*_inside(rng, box, 0), strict=True):
+        iv = stable_k_intervals(example, B, f0, 3)
+        assert all(hi <= L for _lo, hi in iv)
+
+
+def test_compiled_crossing_levels_equal_the_python_reference(example):
+    # _core.crossing_free_levels is the compiled twin of _crossing_free_above: the
+    # same level (to rounding) or the same refusal (inf) on random boxes and orders.
+    dev = C._Dev(example)
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 4):
+        Blo = rng.uniform(0.0, 19.0, 12)
+        Bhi = Blo + rng.uniform(0.01, 1.0, 12)
+        flo = np.exp(rng.uniform(0.0, 6.0, 12))
+        fhi = flo * np.exp(rng.uniform(0.01, 0.3, 12))
+        alo, ahi = C._a(fhi, dev.T), C._a(flo, dev.T)
+        for U in (300.0, 1100.0):
+            ref = np.array([C._crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi)])
+            got = C._crossing_levels(dev, n, Blo, Bhi, alo, ahi, U)
+            assert np.array_equal(np.isinf(got), np.isinf(ref)), (n, U)
+            fin = np.isfinite(ref)
+            assert got[fin] == pytest.approx(ref[fin], rel=1e-12), (n, U)
 
 
 def test_certified_search_bounds_every_sampled_configuration(example):

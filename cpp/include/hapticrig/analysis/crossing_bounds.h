@@ -1,0 +1,44 @@
+#pragma once
+/// @file
+/// Certified crossing levels over boxes of (B, a) for the branch-and-bound of
+/// python/hapticrig/analysis/certified.py (its `_crossing_free_above`, here
+/// compiled; the Python function stays the reference and the tests compare them).
+///
+/// Loop of the rigid ZOH plant G(z) = (b1 W + g0)/(W^2 - tr W + det), W = z - 1,
+/// with the spring-damper law Q = z^-k (K + B D H^n): z = e^{j theta} is a
+/// closed-loop pole at K = F(theta) = -(A(theta) + B C(theta, a)) when Im F = 0,
+/// with A = e^{jk theta}/G, C = D H^n, D = (1 - z^-1)/T, H = (1 - a) z/(z - a).
+///
+/// Over an arc |theta - tc| <= dth and a box B in [B_lo, B_hi], a in [a_lo, a_hi],
+/// F lies in the disk of centre F(tc; B_c, a_c) and radius
+///   r = (|dA/dtheta| + B_c |dC/dtheta|) dth + (B_hi - B_lo)/2 |C| + B_c |dC/da| (a_hi - a_lo)/2
+/// with the sup bounds of the derivatives on the arc in closed form (distances from
+/// the plant zero, the filter pole and z = 1 to the arc). An arc whose disk misses
+/// the real axis, or lies right of U, holds no crossing K in (L, U]; the others
+/// hold crossings of K at most Re F + r, so L is the largest of those (arcs that
+/// set L at or above 0.9 U are cut in eight, up to four times). Below theta_min,
+/// |F| <= |A| + B |C| bounds the crossing K; the crossing at z = -1 is monotone in
+/// B and a. Every bound is inflated by 1e-9 relative against rounding.
+#include <cstddef>
+#include <vector>
+
+namespace hapticrig::analysis {
+
+/// The rigid ZOH plant in offset form (the fields of analysis.plant.DiscretePlant).
+struct RigidOffsetPlant {
+  double period_s = 1e-3;  ///< T [s]
+  double b1 = 0.0;         ///< numerator b1 W + g0 [m/N]
+  double g0 = 0.0;
+  double trace_E = 0.0;    ///< denominator W^2 - trace_E W + det_E
+  double det_E = 0.0;
+};
+
+/// For each box i: a level L [N/m] such that no crossing K lies in (L, U] for
+/// any (B, a) in the box, or +inf when the arcs cannot show one below U.
+/// edges: ascending arc edges in (0, pi] (theta_min = edges[0]).
+void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int filter_order,
+                        const double* B_lo, const double* B_hi, const double* a_lo,
+                        const double* a_hi, std::size_t boxes, double U_N_per_m,
+                        const std::vector<double>& edges, double* level_N_per_m);
+
+}  // namespace hapticrig::analysis

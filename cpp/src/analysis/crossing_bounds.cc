@@ -1,0 +1,169 @@
+#include "hapticrig/analysis/crossing_bounds.h"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace hapticrig::analysis {
+namespace {
+
+using cd = std::complex<double>;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInflate = 1e-9;
+
+inline cd Div(cd a, cd b) {
+  const double d = b.real() * b.real() + b.imag() * b.imag();
+  return {(a.real() * b.real() + a.imag() * b.imag()) / d,
+          (a.imag() * b.real() - a.real() * b.imag()) / d};
+}
+inline cd Pow(cd x, int n) {
+  cd out = 1.0;
+  for (int i = 0; i < n; ++i) out *= x;
+  return out;
+}
+
+struct ArcBounds {
+  double A_s, dA_s, C_s, dC_th, dC_a;
+};
+
+class Box {
+ public:
+  Box(const RigidOffsetPlant& p, int k, int n, double alo, double ahi)
+      : p_(p), k_(k), n_(n), T_(p.period_s), alo_(alo), ahi_(ahi) {}
+
+  // sup bounds on |theta - tc| <= dth, a in [alo, ahi] (nan when a distance bound fails)
+  ArcBounds Bounds(double tc, double dth) const {
+    const cd zc = std::polar(1.0, tc);
+    const cd Wc = zc - 1.0;
+    const double w_s = std::abs(Wc) + dth;
+    const double tr = p_.trace_E, det = p_.det_E;
+    const double dd = 2.0 * w_s + std::abs(tr);
+    const double den_s = std::abs(Wc * Wc - tr * Wc + det) + dd * dth;
+    double nm = std::abs(p_.b1 * Wc + p_.g0) - std::abs(p_.b1) * dth;
+    if (!(nm > 0)) nm = kNaN;
+    ArcBounds b{};
+    b.A_s = den_s / nm;
+    b.dA_s = k_ * b.A_s + dd / nm + den_s * std::abs(p_.b1) / (nm * nm);
+    const double ac = 0.5 * (alo_ + ahi_), ha = 0.5 * (ahi_ - alo_);
+    double dm = std::abs(zc - ac) - dth - ha;
+    if (!(dm > 0)) dm = kNaN;
+    const double Hs = (1.0 - alo_) / dm;
+    const double dHdth = (1.0 - alo_) * ahi_ / (dm * dm);
+    const double dHda = w_s / (dm * dm);
+    const double D_s = w_s / T_;
+    const double Hn = std::pow(Hs, n_), Hn1 = std::pow(Hs, n_ - 1);
+    b.C_s = D_s * Hn;
+    b.dC_th = Hn / T_ + D_s * n_ * Hn1 * dHdth;
+    b.dC_a = D_s * n_ * Hn1 * dHda;
+    return b;
+  }
+
+  cd A(double theta) const {
+    const double sh = std::sin(0.5 * theta);
+    const cd W(-2.0 * sh * sh, std::sin(theta));
+    const cd inv = Div(W * W - p_.trace_E * W + p_.det_E, p_.b1 * W + p_.g0);
+    return std::polar(1.0, k_ * theta) * inv;
+  }
+
+  cd C(double theta, double a) const {
+    const cd z = std::polar(1.0, theta);
+    const cd D = (1.0 - Div(1.0, z)) / T_;
+    return D * Pow(Div((1.0 - a) * z, z - a), n_);
+  }
+
+ private:
+  const RigidOffsetPlant& p_;
+  int k_, n_;
+  double T_, alo_, ahi_;
+};
+
+double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, double alo,
+             double ahi, double U, const std::vector<double>& edges) {
+  const double Bc = 0.5 * (Blo + Bhi), hB = 0.5 * (Bhi - Blo);
+  const double ac = 0.5 * (alo + ahi), ha = 0.5 * (ahi - alo);
+  const double T = p.period_s;
+  const Box box(p, k, n, alo, ahi);
+  const double Api = box.A(3.14159265358979323846).real();
+  const double cpi_lo = 2.0 / T * std::pow((1.0 - ahi) / (1.0 + ahi), n);
+  const double cpi_hi = 2.0 / T * std::pow((1.0 - alo) / (1.0 + alo), n);
+  const double kpi_lo = -(Api + Bhi * cpi_hi), kpi_hi = -(Api + Blo * cpi_lo);
+  double level = 0.0;
+  if (kpi_lo <= U) level = std::max(level, kpi_hi * (1 + kInflate));
+  const double t0 = 0.5 * edges.front();
+  const ArcBounds b0 = box.Bounds(t0, t0);
+  const double small = (b0.A_s + Bhi * b0.C_s) * (1 + kInflate);
+  if (!(small == small)) return kInf;
+  level = std::max(level, small);
+  if (!(level < U)) return kInf;
+  std::vector<double> lo(edges.begin(), edges.end() - 1), hi(edges.begin() + 1, edges.end());
+  std::vector<double> nlo, nhi;
+  for (int depth = 0; depth < 5; ++depth) {
+    nlo.clear();
+    nhi.clear();
+    double top_all = 0.0;
+    std::size_t blocked = 0;
+    bool stuck = false;
+    for (std::size_t i = 0; i < lo.size(); ++i) {
+      const double tc = 0.5 * (lo[i] + hi[i]), dth = 0.5 * (hi[i] - lo[i]);
+      const ArcBounds b = box.Bounds(tc, dth);
+      const cd Fc = -(box.A(tc) + Bc * box.C(tc, ac));
+      const double r_box = (hB * b.C_s + Bc * b.dC_a * ha) * (1 + kInflate);
+      double r = (b.dA_s + Bc * b.dC_th) * dth * (1 + kInflate) + r_box;
+      r += 1e-12 * std::abs(Fc);
+      if (!std::isfinite(r)) return kInf;
+      const bool hit = std::abs(Fc.imag()) <= r && Fc.real() - r <= U;
+      if (!hit) continue;
+      const double top = Fc.real() + r;
+      top_all = std::max(top_all, top);
+      if (top >= 0.9 * U) {
+        ++blocked;
+        // cutting the arc shrinks only the theta part of r: when the box part alone
+        // keeps the disk on the real axis near U, only a smaller box can help
+        if (std::abs(Fc.imag()) <= 2.0 * r_box && Fc.real() + r_box >= 0.9 * U) {
+          stuck = true;
+          continue;
+        }
+        for (int c = 0; c < 8; ++c) {
+          nlo.push_back(lo[i] + (hi[i] - lo[i]) * c / 8.0);
+          nhi.push_back(lo[i] + (hi[i] - lo[i]) * (c + 1) / 8.0);
+        }
+      } else {
+        level = std::max(level, top);
+      }
+    }
+    if (blocked == 0) return std::max(level, top_all);
+    if (stuck || depth == 4 || blocked > 2000) return top_all >= U ? kInf : std::max(level, top_all);
+    lo.swap(nlo);
+    hi.swap(nhi);
+  }
+  return kInf;
+}
+
+}  // namespace
+
+void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int filter_order,
+                        const double* B_lo, const double* B_hi, const double* a_lo,
+                        const double* a_hi, std::size_t boxes, double U_N_per_m,
+                        const std::vector<double>& edges, double* level_N_per_m) {
+  if (!(plant.period_s > 0.0)) {
+    throw std::invalid_argument("sample period T must be positive, got " +
+                                std::to_string(plant.period_s) + " s");
+  }
+  if (delay_samples < 0 || filter_order < 1) {
+    throw std::invalid_argument("CrossingFreeLevels needs delay k >= 0 and filter order n >= 1, got k = " +
+                                std::to_string(delay_samples) + ", n = " + std::to_string(filter_order));
+  }
+  if (edges.size() < 2 || !(edges.front() > 0.0)) {
+    throw std::invalid_argument("the arc edges need at least 2 ascending values in (0, pi]");
+  }
+  for (std::size_t i = 0; i < boxes; ++i) {
+    level_N_per_m[i] = Level(plant, delay_samples, filter_order, B_lo[i], B_hi[i], a_lo[i],
+                             a_hi[i], U_N_per_m, edges);
+  }
+}
+
+}  // namespace hapticrig::analysis
