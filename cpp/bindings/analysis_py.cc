@@ -118,7 +118,36 @@ py::array_t<double> CrossingFreeLevelsPy(double period, double b1, double g0, do
   return out;
 }
 
+py::array_t<double> StabilityUpperBoundsPy(double period, double b1, double g0, double trace_E,
+                                           double det_E, int delay_samples, int filter_order,
+                                           const Arr& B_lo, const Arr& B_hi, const Arr& a_lo,
+                                           const Arr& a_hi, const Arr& theta_c,
+                                           std::vector<double> edges) {
+  const Arr bl = Flat(B_lo, "B_lo", -1);
+  const py::ssize_t M = bl.shape(0);
+  const Arr bh = Flat(B_hi, "B_hi", M), al = Flat(a_lo, "a_lo", M), ah = Flat(a_hi, "a_hi", M);
+  const Arr tc = Flat(theta_c, "theta_c", M);
+  analysis::RigidOffsetPlant plant{period, b1, g0, trace_E, det_E};
+  py::array_t<double> out(M);
+  double* po = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    analysis::StabilityUpperBounds(plant, delay_samples, filter_order, bl.data(), bh.data(),
+                                   al.data(), ah.data(), tc.data(), static_cast<std::size_t>(M),
+                                   edges, po);
+  }
+  return out;
+}
+
 void InitAnalysis(py::module_& m) {
+  m.def("stability_upper_bounds", &StabilityUpperBoundsPy, R"doc(
+Per box [B_lo, B_hi] x [a_lo, a_hi]: an upper bound [N/m] of the uncoupled K_max
+over the box (inf if none is shown), from the z = -1 crossing, certified
+crossings on the fixed arcs `edges` and brackets around theta_c (the centre's
+crossing, nan if none), for the rigid plant (see crossing_bounds.h).)doc",
+        py::arg("period"), py::arg("b1"), py::arg("g0"), py::arg("trace_E"), py::arg("det_E"),
+        py::arg("delay_samples"), py::arg("filter_order"), py::arg("B_lo"), py::arg("B_hi"),
+        py::arg("a_lo"), py::arg("a_hi"), py::arg("theta_c"), py::arg("edges"));
   m.def("crossing_free_levels", &CrossingFreeLevelsPy, R"doc(
 Per box [B_lo, B_hi] x [a_lo, a_hi]: a level L [N/m] such that no crossing K of
 the uncoupled loop lies in (L, U] anywhere in the box (inf if not shown), for

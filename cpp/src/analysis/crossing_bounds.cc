@@ -143,6 +143,87 @@ double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, do
   return kInf;
 }
 
+
+double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, double alo,
+                      double ahi, double theta_c, const std::vector<double>& edges) {
+  constexpr double kPi = 3.14159265358979323846;
+  const double T = p.period_s;
+  const double Bc = 0.5 * (Blo + Bhi), hB = 0.5 * (Bhi - Blo);
+  const double ac = 0.5 * (alo + ahi), ha = 0.5 * (ahi - alo);
+  const Box box(p, k, n, alo, ahi);
+  double out = kInf;
+  // the crossing at z = -1 (monotone in B and in a)
+  const double Api = box.A(kPi).real();
+  auto Cpi = [&](double a) { return 2.0 / T * std::pow((1.0 - a) / (1.0 + a), n); };
+  const double kpi_hi = -(Api + Blo * Cpi(ahi)), kpi_lo = -(Api + Bhi * Cpi(alo));
+  if (kpi_lo > 0) out = kpi_hi * (1 + kInflate);
+  // fixed arcs
+  const std::size_t G = edges.size();
+  std::vector<double> imF(G);
+  std::vector<char> sure(G);
+  for (std::size_t g = 0; g < G; ++g) {
+    const double e = edges[g];
+    const ArcBounds b = box.Bounds(e, 0.0);
+    const cd Ce = box.C(e, ac);
+    imF[g] = -(box.A(e) + Bc * Ce).imag();
+    const double rad = (hB * std::abs(Ce.imag()) + Bhi * b.dC_a * ha) * (1 + kInflate);
+    sure[g] = std::abs(imF[g]) > rad && std::isfinite(rad);
+  }
+  for (std::size_t g = 0; g + 1 < G; ++g) {
+    if (!(sure[g] && sure[g + 1]) || (imF[g] > 0) == (imF[g + 1] > 0)) continue;
+    const double tc = 0.5 * (edges[g] + edges[g + 1]), dth = 0.5 * (edges[g + 1] - edges[g]);
+    const ArcBounds b = box.Bounds(tc, dth);
+    const cd Cc = box.C(tc, ac);
+    const cd Fc = -(box.A(tc) + Bc * Cc);
+    double r = b.dA_s * dth + hB * std::abs(Cc.real()) + Bhi * (b.dC_th * dth + b.dC_a * ha);
+    r = r * (1 + kInflate) + 1e-12 * std::abs(Fc);
+    if (std::isfinite(r) && Fc.real() - r > 0) out = std::min(out, Fc.real() + r);
+  }
+  if (!(std::isfinite(theta_c) && theta_c > 0 && theta_c < kPi)) return out;
+  // brackets around the centre's crossing: symmetric ones that shrink with the box,
+  // and wide asymmetric ones for crossings where Im F is flat (near-tangent loci)
+  double w1[26], w2[26];
+  for (int i = 0; i < 14; ++i) w1[i] = w2[i] = std::ldexp(1.0, -(2 + 2 * i));
+  const double a1[3] = {0.75, 0.5, 0.25}, a2[4] = {2.0, 1.0, 0.5, 0.25};
+  for (int i = 0; i < 12; ++i) {
+    w1[14 + i] = a1[i / 4];
+    w2[14 + i] = a2[i % 4];
+  }
+  const double b_top = Bc + hB;
+  auto im_at = [&](double t) { return -(box.A(t) + Bc * box.C(t, ac)).imag(); };
+  for (int w = 0; w < 26; ++w) {
+    const double t1 = std::max(theta_c * (1 - w1[w]), 1e-12);
+    const double t2 = std::min(theta_c * (1 + w2[w]), kPi - 1e-12);
+    const double dCa1 = box.Bounds(t1, 0.0).dC_a, dCa2 = box.Bounds(t2, 0.0).dC_a;
+    const double fixed1 = (hB * std::abs(box.C(t1, ac).imag()) + b_top * dCa1 * ha) * (1 + kInflate);
+    const double fixed2 = (hB * std::abs(box.C(t2, ac).imag()) + b_top * dCa2 * ha) * (1 + kInflate);
+    const double i1 = im_at(t1), i2 = im_at(t2);
+    const int s1 = (i1 > 0) - (i1 < 0), s2 = (i2 > 0) - (i2 < 0);
+    if (!(std::abs(i1) > fixed1 && std::abs(i2) > fixed2 && s1 != s2)) continue;
+    constexpr int S = 8;
+    const double ds = (t2 - t1) / (2 * S);
+    double lo = kInf, hi = -kInf;
+    bool finite = true;
+    for (int j = 0; j < S; ++j) {
+      const double ts = t1 + (t2 - t1) * ((j + 0.5) / S);
+      const ArcBounds b = box.Bounds(ts, ds);
+      const cd Cs = box.C(ts, ac);
+      const cd Fs = -(box.A(ts) + Bc * Cs);
+      double rs = (b.dA_s * ds + hB * std::abs(Cs.real()) + b_top * (b.dC_th * ds + b.dC_a * ha)) *
+                  (1 + kInflate);
+      rs += 1e-12 * std::abs(Fs);
+      if (!std::isfinite(rs)) {
+        finite = false;
+        break;
+      }
+      lo = std::min(lo, Fs.real() - rs);
+      hi = std::max(hi, Fs.real() + rs);
+    }
+    if (finite && lo > 0) out = std::min(out, hi);
+  }
+  return out;
+}
+
 }  // namespace
 
 void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int filter_order,
@@ -163,6 +244,30 @@ void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int fi
   for (std::size_t i = 0; i < boxes; ++i) {
     level_N_per_m[i] = Level(plant, delay_samples, filter_order, B_lo[i], B_hi[i], a_lo[i],
                              a_hi[i], U_N_per_m, edges);
+  }
+}
+
+}  // namespace hapticrig::analysis
+
+namespace hapticrig::analysis {
+
+void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int filter_order,
+                          const double* B_lo, const double* B_hi, const double* a_lo,
+                          const double* a_hi, const double* theta_c, std::size_t boxes,
+                          const std::vector<double>& edges, double* upper_N_per_m) {
+  if (!(plant.period_s > 0.0)) {
+    throw std::invalid_argument("sample period T must be positive, got " +
+                                std::to_string(plant.period_s) + " s");
+  }
+  if (delay_samples < 0 || filter_order < 1) {
+    throw std::invalid_argument(
+        "StabilityUpperBounds needs delay k >= 0 and filter order n >= 1, got k = " +
+        std::to_string(delay_samples) + ", n = " + std::to_string(filter_order));
+  }
+  if (edges.size() < 2) throw std::invalid_argument("the arc edges need at least 2 values");
+  for (std::size_t i = 0; i < boxes; ++i) {
+    upper_N_per_m[i] = StabilityUpper(plant, delay_samples, filter_order, B_lo[i], B_hi[i],
+                                      a_lo[i], a_hi[i], theta_c[i], edges);
   }
 }
 

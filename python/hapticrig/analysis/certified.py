@@ -225,7 +225,21 @@ def _grid_crossing_upper(dev: _Dev, n, Blo, Bhi, alo, ahi) -> np.ndarray:
 
 
 def _stab_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
-    """Upper bound of the uncoupled K_max over each box (fact 3)."""
+    """Upper bound of the uncoupled K_max over each box (fact 3); compiled when available."""
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "stability_upper_bounds"):
+        return _stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta_c)
+    p = dev.plant
+    args = (np.asarray(x, dtype=float) for x in (Blo, Bhi, alo, ahi, theta_c))
+    return kern.stability_upper_bounds(
+        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, *args, _CERT_EDGES
+    )
+
+
+def _stab_upper_py(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
+    """Upper bound of the uncoupled K_max over each box (fact 3): the Python reference."""
     M = Blo.size
     Bc, hB = 0.5 * (Blo + Bhi), 0.5 * (Bhi - Blo)
     ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)

@@ -41,4 +41,16 @@ void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int fi
                         const double* a_hi, std::size_t boxes, double U_N_per_m,
                         const std::vector<double>& edges, double* level_N_per_m);
 
+/// For each box i: an upper bound [N/m] of the uncoupled K_max over the box
+/// (fact 3 of certified.py, its `_stab_upper`): the z = -1 crossing when it is
+/// positive on the whole box; the smallest certified positive crossing on the
+/// fixed arcs `edges` (Im F of one strict sign at both ends of an arc for every
+/// point of the box, so a crossing lies inside, with K in the arc's disk); and
+/// brackets around the centre's own crossing theta_c[i] (nan: none), each cut
+/// into eight sub-arcs whose disks hold the crossing K. +inf when nothing is shown.
+void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int filter_order,
+                          const double* B_lo, const double* B_hi, const double* a_lo,
+                          const double* a_hi, const double* theta_c, std::size_t boxes,
+                          const std::vector<double>& edges, double* upper_N_per_m);
+
 }  // namespace hapticrig::analysis
