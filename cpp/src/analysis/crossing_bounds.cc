@@ -55,7 +55,9 @@ class Box {
     const double dHdth = (1.0 - alo_) * ahi_ / (dm * dm);
     const double dHda = w_s / (dm * dm);
     const double D_s = w_s / T_;
-    const double Hn = std::pow(Hs, n_), Hn1 = std::pow(Hs, n_ - 1);
+    double Hn1 = 1.0;
+    for (int i = 1; i < n_; ++i) Hn1 *= Hs;
+    const double Hn = Hn1 * Hs;
     b.C_s = D_s * Hn;
     b.dC_th = Hn / T_ + D_s * n_ * Hn1 * dHdth;
     b.dC_a = D_s * n_ * Hn1 * dHda;
@@ -144,8 +146,25 @@ double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, do
 }
 
 
+// Box-independent values at the fixed arc edges.
+struct EdgeTable {
+  std::vector<cd> z, A, D;     // e^{j theta}, e^{jk theta}/G, (1 - 1/z)/T
+  std::vector<double> absW;    // |z - 1|
+  EdgeTable(const RigidOffsetPlant& p, int k, const std::vector<double>& edges) {
+    const Box box(p, k, 1, 0.0, 0.0);
+    for (double e : edges) {
+      const cd zc = std::polar(1.0, e);
+      z.push_back(zc);
+      A.push_back(box.A(e));
+      D.push_back((1.0 - Div(1.0, zc)) / p.period_s);
+      absW.push_back(std::abs(zc - 1.0));
+    }
+  }
+};
+
 double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, double alo,
-                      double ahi, double theta_c, const std::vector<double>& edges) {
+                      double ahi, double theta_c, const std::vector<double>& edges,
+                      const EdgeTable& tab) {
   constexpr double kPi = 3.14159265358979323846;
   const double T = p.period_s;
   const double Bc = 0.5 * (Blo + Bhi), hB = 0.5 * (Bhi - Blo);
@@ -162,11 +181,19 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
   std::vector<double> imF(G);
   std::vector<char> sure(G);
   for (std::size_t g = 0; g < G; ++g) {
-    const double e = edges[g];
-    const ArcBounds b = box.Bounds(e, 0.0);
-    const cd Ce = box.C(e, ac);
-    imF[g] = -(box.A(e) + Bc * Ce).imag();
-    const double rad = (hB * std::abs(Ce.imag()) + Bhi * b.dC_a * ha) * (1 + kInflate);
+    // C = D H^n at the centre and the sup of |dC/da| over the box (Box::Bounds at dth = 0)
+    const cd zc = tab.z[g];
+    cd Hc = Div((1.0 - ac) * zc, zc - ac), Ce = tab.D[g];
+    for (int i = 0; i < n; ++i) Ce *= Hc;
+    double dm = std::abs(zc - ac) - ha;
+    if (!(dm > 0)) dm = kNaN;
+    const double Hs = (1.0 - alo) / dm;
+    double Hn1 = 1.0;
+    for (int i = 1; i < n; ++i) Hn1 *= Hs;
+    const double w_s = tab.absW[g];
+    const double dC_a = (w_s / T) * n * Hn1 * (w_s / (dm * dm));
+    imF[g] = -(tab.A[g] + Bc * Ce).imag();
+    const double rad = (hB * std::abs(Ce.imag()) + Bhi * dC_a * ha) * (1 + kInflate);
     sure[g] = std::abs(imF[g]) > rad && std::isfinite(rad);
   }
   for (std::size_t g = 0; g + 1 < G; ++g) {
@@ -265,9 +292,10 @@ void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int 
         std::to_string(delay_samples) + ", n = " + std::to_string(filter_order));
   }
   if (edges.size() < 2) throw std::invalid_argument("the arc edges need at least 2 values");
+  const EdgeTable tab(plant, delay_samples, edges);
   for (std::size_t i = 0; i < boxes; ++i) {
     upper_N_per_m[i] = StabilityUpper(plant, delay_samples, filter_order, B_lo[i], B_hi[i],
-                                      a_lo[i], a_hi[i], theta_c[i], edges);
+                                      a_lo[i], a_hi[i], theta_c[i], edges, tab);
   }
 }
 
