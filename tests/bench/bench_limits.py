@@ -3,8 +3,14 @@ would do it today with python-control, and the speed/accuracy trade of the
 search's tolerances.
 
 Run:  PYTHONPATH=python:BUILD/python python tests/bench/bench_limits.py [--quick]
+          [--before TREE/python]
 
 Prints, in one run on the same machine:
+  0. before/after: the paper-grid search, the global continuous search and the
+     array classifier of this tree against an older tree's Python code (--before,
+     default /work/wt/h16-base/python, a worktree of main at 1e58ede: ``git -C
+     MAIN worktree add --detach /work/wt/h16-base 1e58ede``; its _core is the
+     installed one), run in a subprocess on the same inputs;
   1. hapticrig.analysis.stiffest on the paper grid (CPU and wall time, result);
   2. the same grid with python-control: for each node L(z) with K = 1 is built as a
      transfer function and control.margin gives the stiffness limit (GM); the
@@ -22,7 +28,11 @@ Prints, in one run on the same machine:
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
+import subprocess
+import sys
 import time
 import warnings
 
@@ -96,16 +106,103 @@ def control_pole_grid(control, model, nodes, dK=1.0, K_top=4000.0):
     return out
 
 
+_SIDE_BY_SIDE = r"""
+import json, sys, time
+import numpy as np
+import hapticrig as hr
+from hapticrig.analysis import classify, stiffest
+
+model = hr.load_model("example")
+out = {"tree": hr.__path__[0]}
+stiffest(model, grid="paper")
+best = None
+for _ in range(5):
+    c0, w0 = time.process_time(), time.perf_counter()
+    r = stiffest(model, grid="paper")
+    t = (time.process_time() - c0, time.perf_counter() - w0)
+    best = t if best is None or t[0] < best[0] else best
+out["grid"] = best
+out["grid_K"] = {k: v.K_max for k, v in r.regions.items()}
+c0, w0 = time.process_time(), time.perf_counter()
+r = stiffest(model, regions=("A1", "B1", "B2"))
+out["continuous"] = (time.process_time() - c0, time.perf_counter() - w0)
+out["continuous_K"] = {k: v.K_max for k, v in r.regions.items()}
+out["continuous_gap"] = {k: v.certified_gap for k, v in r.regions.items()}
+rng = np.random.default_rng(16)
+M = int(sys.argv[1])
+n = rng.integers(1, 5, M)
+K, B, f0 = rng.uniform(1, 3000, M), rng.uniform(0, 20, M), rng.uniform(5, 500, M)
+classify(model, K[:100], B[:100], f0[:100], n[:100])
+c0, w0 = time.process_time(), time.perf_counter()
+classify(model, K, B, f0, n)
+out["classify"] = (M, time.process_time() - c0, time.perf_counter() - w0)
+print("JSON" + json.dumps(out))
+"""
+
+
+def side_by_side(before: str | None, M: int) -> None:
+    """Section 0: the same script on the older tree (subprocess) and on this one."""
+    runs = {}
+    trees = [("after", os.environ.get("PYTHONPATH", ""))]
+    if before:
+        if os.path.isdir(before):
+            trees.insert(0, ("before", before))
+        else:
+            print(f"   (no older tree at {before}: the before column is skipped)")
+    for label, path in trees:
+        env = dict(os.environ, PYTHONPATH=path)
+        proc = subprocess.run(
+            [sys.executable, "-c", _SIDE_BY_SIDE, str(M)],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        line = next((x for x in proc.stdout.splitlines() if x.startswith("JSON")), None)
+        if line is None:
+            print(f"   {label}: failed\n{proc.stderr[-2000:]}")
+            continue
+        runs[label] = json.loads(line[4:])
+    for label, r in runs.items():
+        g, c, (m, cc, cw) = r["grid"], r["continuous"], r["classify"]
+        gaps = ", ".join(f"{k} {v:.1e}" for k, v in r["continuous_gap"].items() if v is not None)
+        print(f"   {label} ({r['tree']}):")
+        print(f"     grid paper, 3 regions: {g[0]:.3f} s CPU {g[1]:.3f} s wall (best of 5)")
+        print(f"     continuous global A1, B1, B2: {c[0]:.2f} s CPU {c[1]:.2f} s wall; gaps {gaps}")
+        ks = ", ".join(f"{k} {v:.2f}" for k, v in r["continuous_K"].items())
+        print(f"       K_max {ks}")
+        print(
+            f"     classify on arrays: {m} in {cw:.2f} s wall = {m / cw:,.0f}/s "
+            f"({m / cc:,.0f}/s CPU)"
+        )
+    if len(runs) == 2:
+        b, a = runs["before"], runs["after"]
+        same = all(abs(a["grid_K"][k] / b["grid_K"][k] - 1) < 1e-9 for k in a["grid_K"])
+        print(
+            f"   after/before speed-up (CPU): grid {b['grid'][0] / a['grid'][0]:.1f}x "
+            f"(same grid K_max: {same}), continuous "
+            f"{b['continuous'][0] / a['continuous'][0]:.1f}x, classify "
+            f"{b['classify'][1] / a['classify'][1]:.1f}x"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--quick", action="store_true", help="fewer python-control nodes")
+    ap.add_argument(
+        "--before",
+        default="/work/wt/h16-base/python",
+        help="python/ directory of an older tree to compare against ('' to skip)",
+    )
     args = ap.parse_args()
     import control
 
     model = hr.load_model("example")
     print(f"device: {model}")
+    print("\n0. before/after, same machine, same run")
+    side_by_side(args.before or None, 20000 if args.quick else 100000)
     print("\n1. hapticrig stiffest, paper grid (B = linspace(0,20,20), f0 = 10..500 Hz, n = 1..4)")
     stiffest(model, grid="paper")  # warm caches and imports
     res, cpu, wall = timed(stiffest, model, grid="paper")

@@ -121,7 +121,6 @@ _FIELDS = (
 )
 
 
-
 # -- the compiled kernel (hapticrig._core, cpp/src/analysis/spring_damper_batch.cc) ----------
 def _kernel():
     """The _core module when it has the batch kernel, else None (the numpy batch runs)."""

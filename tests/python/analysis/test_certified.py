@@ -139,7 +139,8 @@ def test_compiled_crossing_levels_equal_the_python_reference(example):
         fhi = flo * np.exp(rng.uniform(0.01, 0.3, 12))
         alo, ahi = C._a(fhi, dev.T), C._a(flo, dev.T)
         for U in (300.0, 1100.0):
-            ref = np.array([C._crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi)])
+            boxes = zip(Blo, Bhi, alo, ahi, strict=True)
+            ref = np.array([C._crossing_free_above(dev, n, *x, U) for x in boxes])
             got = C._crossing_levels(dev, n, Blo, Bhi, alo, ahi, U)
             assert np.array_equal(np.isinf(got), np.isinf(ref)), (n, U)
             fin = np.isfinite(ref)
