@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 import hapticrig as hr
-from hapticrig.analysis import BoundaryPrecisionError, classify
-from hapticrig.analysis.batch import ClassificationArrays, classify_many
+from hapticrig.analysis import BoundaryPrecisionError, batch, classify
+from hapticrig.analysis.batch import ClassificationArrays, classify_many, plant_factors
+from hapticrig.analysis.plant import zoh_plant
 
 BOOLS = (
     "sampled_data_passive",
@@ -58,15 +60,26 @@ def _assert_row_equal(arr: ClassificationArrays, i: int, ref, where: str) -> Non
             assert math.isnan(r) == math.isnan(a) and (math.isnan(r) or a == r), f"{where}: {key}"
 
 
+@pytest.fixture(params=["kernel", "numpy"])
+def batch_path(request, monkeypatch):
+    """Run a test on the compiled kernel (_core) and on the numpy batch."""
+    if request.param == "kernel" and batch._kernel() is None:
+        pytest.skip("this _core has no batch kernel")
+    monkeypatch.setattr(batch, "USE_KERNEL", request.param == "kernel")
+    return request.param
+
+
 @pytest.mark.parametrize("name", list(DEVICES))
-def test_batch_equals_the_per_configuration_path_on_random_sets(name):
+def test_batch_equals_the_per_configuration_path_on_random_sets(name, batch_path):
     # Booleans and regions bit-identical, every value to 1e-9 relative, on random
-    # (K, B, f0, n) with f0 from 1 Hz to Nyquist, B slightly negative to large.
+    # (K, B, f0, n) with f0 from 1 Hz to Nyquist, B slightly negative to large; the
+    # batch answers almost every row itself (few hand-offs to the reference path).
     dev = hr.DeviceModel(name="t", **DEVICES[name])
     rng = np.random.default_rng(16)
     K, B, f0, n = _random_set(dev, rng, 50)
     arr = classify_many(dev, K, B, f0, n)
     assert len(arr) == 50
+    assert np.count_nonzero(arr.fallback) <= 5
     for i in range(K.size):
         fi = None if n[i] == 0 else float(f0[i])
         ref = classify(dev, float(K[i]), float(B[i]), fi, int(n[i]))
@@ -84,7 +97,7 @@ def test_classify_on_arrays_dispatches_to_the_batch(example):
     assert res.row(0)["gain_margin"] is None or res.row(0)["gain_margin"] > 1
 
 
-def test_batch_rows_at_the_mpmath_extremes_match_or_are_refused(make_device):
+def test_batch_rows_at_the_mpmath_extremes_match_or_are_refused(make_device, batch_path):
     # The double-precision extremes of test_extremes.py: each row equals the
     # per-configuration answer (computed by the batch or handed to that path).
     from test_extremes import CASES
@@ -115,3 +128,43 @@ def test_bad_rows_are_named(example):
         classify_many(example, [1.0], 1.0, [-5.0], [1], labels=["sweep.csv: row 7"])
     with pytest.raises(ValueError, match=r"must have one shape or broadcast"):
         classify_many(example, [1.0, 2.0], [1.0, 2.0, 3.0], None, 0)
+
+
+class _FactoredPlant(NamedTuple):
+    """A plant given as gain, zero and pole offsets (the generalized DiscretePlant form)."""
+
+    gain: float
+    zero_offsets: np.ndarray
+    pole_offsets: np.ndarray
+
+
+def test_kernel_takes_a_plant_as_gain_zeros_and_poles(example):
+    # The rigid ZOH plant read as (b1, [zero], [poles]) and the same plant given in the
+    # generalized form with a cancelling pole-zero pair at z = 0.5 (one more fixed,
+    # stable pole) give the same uncoupled boundary, row by row.
+    kern = batch._kernel()
+    if kern is None:
+        pytest.skip("this _core has no batch kernel")
+    T, k = example.T, example.delay_samples()
+    p = zoh_plant(example.m, example.b, T)
+    gain, zeros, poles = plant_factors(p)
+    assert gain == p.b1 and zeros == [complex(p.zero_offset)] and len(poles) == 2
+    q = _FactoredPlant(gain, np.array([*zeros, -0.5]), np.array([*poles, -0.5]))
+    B = np.array([0.5, 5.26, 14.7])
+    oma = -np.expm1(-2 * math.pi * np.array([200.0, 50.0, 80.0]) * T)
+    a = kern.uncoupled_boundaries(T, *plant_factors(p), k, 3, B, oma)
+    b = kern.uncoupled_boundaries(T, *plant_factors(q), k, 3, B, oma)
+    assert a[5].all() and b[5].all()
+    assert b[0] == pytest.approx(a[0], rel=1e-9) and b[1] == pytest.approx(a[1], rel=1e-9)
+    # not strictly proper: the kernel cannot take it, the batch uses the reference path
+    assert plant_factors(_FactoredPlant(1.0, np.array([0.1]), np.array([0.2]))) is None
+
+
+def test_kernel_refuses_bad_arrays_naming_them():
+    kern = batch._kernel()
+    if kern is None:
+        pytest.skip("this _core has no batch kernel")
+    with pytest.raises(ValueError, match=r"one_minus_a has 1 rows, expected 2"):
+        kern.uncoupled_boundaries(1e-3, 1e-6, [-2.0], [0.0, -0.002], 3, 1, [1.0, 2.0], [0.5])
+    with pytest.raises(ValueError, match=r"delay k must be >= 0 samples, got -2"):
+        kern.uncoupled_boundaries(1e-3, 1e-6, [-2.0], [0.0, -0.002], -2, 1, [1.0], [0.5])
