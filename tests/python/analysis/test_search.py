@@ -84,7 +84,9 @@ def test_continuous_search_beats_the_grid_and_stays_inside(example, table1, cont
         assert (r.stability_region, r.quantization_region) == (stab, quant)
         assert 0.0 <= c.B <= 20.0
         assert c.f0 is None or 1.0 <= c.f0 <= 500.0
-        assert c.certified_gap is not None and 0.0 <= c.certified_gap < 1.0
+        # every region closes to the default 1 % tolerance (B1 stayed at 0.82 while
+        # its stable-island boxes at 1-3 Hz cut-offs could not be certified)
+        assert c.certified_gap is not None and 0.0 <= c.certified_gap <= 1.05e-2, name
     # A1: the grid's 142.86 N/m (B = 0) is far from the global optimum, which a light
     # damper behind a fast filter reaches (~197 N/m); the gap closes to 1 %.
     a1 = continuous.regions["A1"]
