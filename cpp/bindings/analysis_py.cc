@@ -139,7 +139,29 @@ py::array_t<double> StabilityUpperBoundsPy(double period, double b1, double g0, 
   return out;
 }
 
+py::tuple PassiveKHighsPy(double period, int delay_samples, int filter_order, double b,
+                          std::vector<double> theta_grid, std::vector<double> pk_grid,
+                          const Arr& B, const Arr& a) {
+  const Arr Bf = Flat(B, "B", -1);
+  const py::ssize_t M = Bf.shape(0);
+  const Arr af = Flat(a, "a", M);
+  py::array_t<double> val(M), arg(M);
+  double *pv = val.mutable_data(), *pa = arg.mutable_data();
+  {
+    py::gil_scoped_release release;
+    analysis::PassiveKHighs(period, delay_samples, filter_order, b, theta_grid, pk_grid,
+                            Bf.data(), af.data(), static_cast<std::size_t>(M), pv, pa);
+  }
+  return py::make_tuple(val, arg);
+}
+
 void InitAnalysis(py::module_& m) {
+  m.def("passive_k_highs", &PassiveKHighsPy, R"doc(
+Per point (B [Ns/m], a = exp(-2 pi f0 T)): min over theta of (b - B pi_B)/pi_K
+[N/m], the top of the passive K range on theta_grid (pi_K > 0 there, given in
+pk_grid), refined by parabolic steps; returns (value, theta) (see crossing_bounds.h).)doc",
+        py::arg("period"), py::arg("delay_samples"), py::arg("filter_order"), py::arg("b"),
+        py::arg("theta_grid"), py::arg("pk_grid"), py::arg("B"), py::arg("a"));
   m.def("stability_upper_bounds", &StabilityUpperBoundsPy, R"doc(
 Per box [B_lo, B_hi] x [a_lo, a_hi]: an upper bound [N/m] of the uncoupled K_max
 over the box (inf if none is shown), from the z = -1 crossing, certified

@@ -300,3 +300,74 @@ void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int 
 }
 
 }  // namespace hapticrig::analysis
+
+namespace hapticrig::analysis {
+
+void PassiveKHighs(double period_s, int delay_samples, int filter_order, double b_Ns_per_m,
+                   const std::vector<double>& theta_grid, const std::vector<double>& pk_grid,
+                   const double* B_Ns_per_m, const double* a, std::size_t rows,
+                   double* value_N_per_m, double* theta_rad) {
+  const int G = static_cast<int>(theta_grid.size());
+  if (G < 3 || pk_grid.size() != theta_grid.size()) {
+    throw std::invalid_argument("PassiveKHighs needs a theta grid of >= 3 points and one pi_K each");
+  }
+  if (!(period_s > 0.0) || delay_samples < 0 || filter_order < 0) {
+    throw std::invalid_argument("PassiveKHighs needs T > 0, delay k >= 0 and filter order n >= 0");
+  }
+  const int k = delay_samples, n = filter_order;
+  const double T = period_s, b = b_Ns_per_m;
+  std::vector<cd> emj(G), emjk1(G);
+  for (int g = 0; g < G; ++g) {
+    emj[g] = std::polar(1.0, -theta_grid[g]);
+    emjk1[g] = std::polar(1.0, -(k + 1) * theta_grid[g]);
+  }
+  auto piB = [n](cd ek1, cd ej, double av) {
+    cd h = Div(cd(1.0 - av, 0.0), 1.0 - av * ej), hn = 1.0;
+    for (int i = 0; i < n; ++i) hn *= h;
+    return -(ek1 * hn).real();
+  };
+  std::vector<double> vals(G);
+  for (std::size_t r = 0; r < rows; ++r) {
+    const double B = B_Ns_per_m[r], av = a[r];
+    int imin = 0;
+    for (int g = 0; g < G; ++g) {
+      vals[g] = (b - B * piB(emjk1[g], emj[g], av)) / pk_grid[g];
+      if (vals[g] < vals[imin]) imin = g;
+    }
+    auto f = [&](double t) {
+      const double s = std::sin(0.5 * t);
+      const double d = t == 0.0 ? 2.0 * k + 1.0 : std::sin((k + 0.5) * t) / s;
+      const double pk = 0.5 * T * d;
+      return (b - B * piB(std::polar(1.0, -(k + 1) * t), std::polar(1.0, -t), av)) / pk;
+    };
+    const int j = std::clamp(imin, 1, G - 2);
+    double x0 = theta_grid[j - 1], x1 = theta_grid[j], x2 = theta_grid[j + 1];
+    double f0 = vals[j - 1], f1 = vals[j], f2 = vals[j + 1];
+    for (int it = 0; it < 10; ++it) {
+      const double d0 = x1 - x0, d2 = x1 - x2;
+      const double num = d0 * d0 * (f1 - f2) - d2 * d2 * (f1 - f0);
+      const double den = d0 * (f1 - f2) - d2 * (f1 - f0);
+      double u = x1 - 0.5 * num / den;
+      if (!std::isfinite(u) || u <= x0 || u >= x2 || u == x1)
+        u = (x2 - x1 > x1 - x0) ? 0.5 * (x1 + x2) : 0.5 * (x0 + x1);
+      const double fu = f(u);
+      const bool left = u < x1, down = fu <= f1;
+      const double nx0 = left ? (down ? x0 : u) : (down ? x1 : x0);
+      const double nx2 = left ? (down ? x1 : x2) : (down ? x2 : u);
+      const double nf0 = left ? (down ? f0 : fu) : (down ? f1 : f0);
+      const double nf2 = left ? (down ? f1 : f2) : (down ? f2 : fu);
+      if (down) {
+        x1 = u;
+        f1 = fu;
+      }
+      x0 = nx0;
+      x2 = nx2;
+      f0 = nf0;
+      f2 = nf2;
+    }
+    value_N_per_m[r] = std::min(vals[imin], f1);
+    theta_rad[r] = f1 <= vals[imin] ? x1 : theta_grid[imin];
+  }
+}
+
+}  // namespace hapticrig::analysis

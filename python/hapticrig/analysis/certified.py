@@ -109,18 +109,18 @@ def _hmax_lower(n: int, a_lo: np.ndarray, a_hi: np.ndarray) -> np.ndarray:
     """Lower bound of max_j h_j(a) on [a_lo, a_hi] (log-concavity of each h_j in a)."""
     if n == 1:
         return 1.0 - a_hi  # h_0 = 1 - a, the largest term for n = 1
-    out = np.zeros(a_lo.size)
-    modes = np.concatenate([(n - 1) * a_lo / (1 - a_lo), (n - 1) * a_hi / (1 - a_hi)])
-    jmax = int(min(np.max(np.floor(modes)) + 3, 1e6))
-    js = np.unique(np.clip(np.floor(modes)[:, None] + np.arange(-1, 3)[None, :], 0, jmax))
-    lg = math.lgamma(n)
-    for j in js:
-        lc = math.lgamma(j + n) - math.lgamma(j + 1) - lg
-        with np.errstate(divide="ignore"):
-            h_lo = np.exp(lc + n * np.log1p(-a_lo) + j * np.log(a_lo))
-            h_hi = np.exp(lc + n * np.log1p(-a_hi) + j * np.log(a_hi))
-        out = np.maximum(out, np.minimum(h_lo, h_hi))
-    return out
+    # the j near each box's own modes (n - 1) a/(1 - a) at both ends: any set of j gives
+    # a lower bound, the terms near the mode give the largest
+    modes = np.stack([(n - 1) * a_lo / (1 - a_lo), (n - 1) * a_hi / (1 - a_hi)], axis=1)
+    j = np.floor(np.minimum(modes, 1e6))[:, :, None] + np.arange(-1, 3)[None, None, :]
+    j = np.maximum(j.reshape(a_lo.size, -1), 0.0)
+    # log C(j + n - 1, n - 1) = sum_{i=1}^{n-1} log(j + i) - log (n - 1)!
+    lc = -math.lgamma(n) + sum(np.log(j + i) for i in range(1, n))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h_lo = np.exp(lc + n * np.log1p(-a_lo)[:, None] + j * np.log(a_lo)[:, None])
+        h_hi = np.exp(lc + n * np.log1p(-a_hi)[:, None] + j * np.log(a_hi)[:, None])
+    h = np.where(np.isfinite(h_lo) & np.isfinite(h_hi), np.minimum(h_lo, h_hi), 0.0)
+    return np.max(h, axis=1)
 
 
 def _quant_upper(dev: _Dev, quant: int, conv: str, n, Blo, alo, ahi) -> np.ndarray:
@@ -360,6 +360,21 @@ def _crossing_free_above(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> float:
 
 # -- values at box centres ------------------------------------------------------------------
 def _passive_hi_many(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
+    """min_theta (b - B pi_B)/pi_K per point, refined by parabolic steps; (value, theta*).
+
+    Compiled (``_core.passive_k_highs``) when available; :func:`_passive_hi_many_py`
+    is the reference.
+    """
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "passive_k_highs"):
+        return _passive_hi_many_py(dev, B, a, n)
+    B, a = np.asarray(B, dtype=float), np.asarray(a, dtype=float)
+    return kern.passive_k_highs(dev.T, dev.k, n, dev.b, dev.theta, dev.pk, B, a)
+
+
+def _passive_hi_many_py(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
     """min_theta (b - B pi_B)/pi_K per point, refined by parabolic steps; (value, theta*)."""
     th = dev.theta[None, :]
     vals = (dev.b - B[:, None] * _pi_B(dev, th, a[:, None], n)) / dev.pk[None, :]

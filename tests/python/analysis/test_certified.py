@@ -167,3 +167,25 @@ def test_certified_search_refuses_what_it_cannot_bound(example):
         C.certified_optimum(example, "C4", (1,), (0.0, 1.0), (1.0, 10.0))
     with pytest.raises(ValueError, match=r"needs 0 <= B_lo < B_hi.*B_range=\(-1.0, 1.0\)"):
         C.certified_optimum(example, "A1", (1,), (-1.0, 1.0), (1.0, 10.0))
+
+
+def test_compiled_box_bounds_equal_the_python_references(example):
+    # _core.stability_upper_bounds and _core.passive_k_highs are the compiled twins of
+    # _stab_upper_py and _passive_hi_many_py: the same uncoupled K_max bound over random
+    # boxes (never below the centre's exact K_max) and the same passive top to rounding.
+    dev = C._Dev(example)
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 4):
+        Blo, Bhi, flo, fhi = _boxes(rng, 40)
+        Bc, fc = 0.5 * (Blo + Bhi), np.sqrt(flo * fhi)
+        _lb, ks, theta, _p = C._centre_values(dev, "B1", n, Bc, fc)
+        alo, ahi = C._a(fhi, dev.T), C._a(flo, dev.T)
+        got = C._stab_upper(dev, n, Blo, Bhi, alo, ahi, theta)
+        ref = C._stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta)
+        assert np.array_equal(np.isinf(got), np.isinf(ref))
+        fin = np.isfinite(ref)
+        assert got[fin] == pytest.approx(ref[fin], rel=1e-12)
+        assert np.all(got >= ks * (1 - 1e-9))
+        val, _arg = C._passive_hi_many(dev, Bc, C._a(fc, dev.T), n)
+        rval, _rarg = C._passive_hi_many_py(dev, Bc, C._a(fc, dev.T), n)
+        assert val == pytest.approx(rval, rel=1e-10)

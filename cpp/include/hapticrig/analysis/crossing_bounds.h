@@ -53,4 +53,15 @@ void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int 
                           const double* a_hi, const double* theta_c, std::size_t boxes,
                           const std::vector<double>& edges, double* upper_N_per_m);
 
+/// For each point i: min over theta of (b - B pi_B(theta, a))/pi_K(theta) [N/m], the
+/// upper end of the passive K range on the frequency grid (certified.py's
+/// `_passive_hi_many`), with pi_K = (T/2) sin((k + 1/2) theta)/sin(theta/2) and
+/// pi_B = -Re{e^{-j(k+1) theta} ((1 - a)/(1 - a e^{-j theta}))^n}; the grid
+/// minimum is refined by ten safeguarded parabolic steps. theta_grid holds only
+/// frequencies with pi_K > 0 (pi_K given in pk_grid). Returns value and argmin.
+void PassiveKHighs(double period_s, int delay_samples, int filter_order, double b_Ns_per_m,
+                   const std::vector<double>& theta_grid, const std::vector<double>& pk_grid,
+                   const double* B_Ns_per_m, const double* a, std::size_t rows,
+                   double* value_N_per_m, double* theta_rad);
+
 }  // namespace hapticrig::analysis
