@@ -1,5 +1,7 @@
 #include "hapticrig/analysis/crossing_bounds.h"
 
+#include "parallel_for.h"
+
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -245,6 +247,7 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
       }
       lo = std::min(lo, Fs.real() - rs);
       hi = std::max(hi, Fs.real() + rs);
+      if (hi >= out) break;  // this bracket's bound cannot beat the one held
     }
     if (finite && lo > 0) out = std::min(out, hi);
   }
@@ -268,10 +271,12 @@ void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int fi
   if (edges.size() < 2 || !(edges.front() > 0.0)) {
     throw std::invalid_argument("the arc edges need at least 2 ascending values in (0, pi]");
   }
-  for (std::size_t i = 0; i < boxes; ++i) {
-    level_N_per_m[i] = Level(plant, delay_samples, filter_order, B_lo[i], B_hi[i], a_lo[i],
-                             a_hi[i], U_N_per_m, edges);
-  }
+  detail::ParallelFor(boxes, 0, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      level_N_per_m[i] = Level(plant, delay_samples, filter_order, B_lo[i], B_hi[i], a_lo[i],
+                               a_hi[i], U_N_per_m, edges);
+    }
+  }, /*min_rows_per_thread=*/8);
 }
 
 }  // namespace hapticrig::analysis
@@ -293,10 +298,12 @@ void StabilityUpperBounds(const RigidOffsetPlant& plant, int delay_samples, int 
   }
   if (edges.size() < 2) throw std::invalid_argument("the arc edges need at least 2 values");
   const EdgeTable tab(plant, delay_samples, edges);
-  for (std::size_t i = 0; i < boxes; ++i) {
-    upper_N_per_m[i] = StabilityUpper(plant, delay_samples, filter_order, B_lo[i], B_hi[i],
-                                      a_lo[i], a_hi[i], theta_c[i], edges, tab);
-  }
+  detail::ParallelFor(boxes, 0, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      upper_N_per_m[i] = StabilityUpper(plant, delay_samples, filter_order, B_lo[i], B_hi[i],
+                                        a_lo[i], a_hi[i], theta_c[i], edges, tab);
+    }
+  }, /*min_rows_per_thread=*/8);
 }
 
 }  // namespace hapticrig::analysis

@@ -1,5 +1,7 @@
 #include "hapticrig/analysis/spring_damper_batch.h"
 
+#include "parallel_for.h"
+
 #include <algorithm>
 #include <exception>
 #include <cmath>
@@ -427,35 +429,6 @@ double Pi(double theta, double K, double B, double a, double oma, int k, int n, 
   return spring - damper;
 }
 
-// Rows [0, rows) in contiguous chunks on up to `threads` threads (0: one per core);
-// each chunk gets its own scratch, so rows are independent and results identical.
-template <class Fn>
-void ParallelFor(std::size_t rows, int threads, Fn fn) {
-  std::size_t nt = threads > 0 ? static_cast<std::size_t>(threads)
-                               : std::max(1u, std::thread::hardware_concurrency());
-  nt = std::min(nt, std::max<std::size_t>(1, rows / 512));
-  if (nt <= 1) {
-    fn(std::size_t{0}, rows);
-    return;
-  }
-  std::vector<std::thread> pool;
-  std::vector<std::exception_ptr> errors(nt);
-  const std::size_t chunk = (rows + nt - 1) / nt;
-  for (std::size_t t = 0; t < nt; ++t) {
-    const std::size_t b = t * chunk, e = std::min(rows, b + chunk);
-    pool.emplace_back([&, t, b, e] {
-      try {
-        fn(b, e);
-      } catch (...) {
-        errors[t] = std::current_exception();
-      }
-    });
-  }
-  for (auto& th : pool) th.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
-}
-
 }  // namespace
 
 void OffsetPlant::Validate() const {
@@ -536,7 +509,7 @@ void UncoupledBoundaries(const OffsetPlant& plant, int delay_samples, int filter
     throw std::invalid_argument("filter order n must be >= 0 (0 = no filter), got " +
                                 std::to_string(filter_order));
   }
-  ParallelFor(rows, options.threads, [&](std::size_t begin, std::size_t end) {
+  detail::ParallelFor(rows, options.threads, [&](std::size_t begin, std::size_t end) {
     std::vector<std::pair<double, double>> cand;
     std::vector<cd> lam;
     std::vector<double> S, desc;
@@ -580,7 +553,7 @@ void PassivitySups(double period_s, int delay_samples, int filter_order,
     emjk1[g] = std::polar(1.0, -(k + 1) * th);
   }
   constexpr int kCandidates = 3, kParabolaSteps = 12;
-  ParallelFor(rows, threads, [&](std::size_t begin, std::size_t end) {
+  detail::ParallelFor(rows, threads, [&](std::size_t begin, std::size_t end) {
   std::vector<double> vals(G), score(G);
   for (std::size_t r = begin; r < end; ++r) {
     const double K = K_N_per_m[r], B = B_Ns_per_m[r];
