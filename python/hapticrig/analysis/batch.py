@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
+from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -123,15 +124,27 @@ _FIELDS = (
 
 # -- the compiled kernel (hapticrig._core, cpp/src/analysis/spring_damper_batch.cc) ----------
 def _kernel():
-    """The _core module when it has the batch kernel, else None (the numpy batch runs)."""
+    """The compiled kernels of _core (a namespace), or None when this _core lacks them."""
     global _KERNEL
     if _KERNEL is None:
         try:
-            from .. import _core
-        except ImportError:  # pragma: no cover - a build without the extension
+            from .._core import (
+                crossing_free_levels,
+                passive_k_highs,
+                passivity_sups,
+                stability_upper_bounds,
+                uncoupled_boundaries,
+            )
+        except ImportError:  # an older or absent extension: the numpy paths run
             _KERNEL = False
         else:
-            _KERNEL = _core if hasattr(_core, "uncoupled_boundaries") else False
+            _KERNEL = SimpleNamespace(
+                crossing_free_levels=crossing_free_levels,
+                passive_k_highs=passive_k_highs,
+                passivity_sups=passivity_sups,
+                stability_upper_bounds=stability_upper_bounds,
+                uncoupled_boundaries=uncoupled_boundaries,
+            )
     return _KERNEL or None
 
 
