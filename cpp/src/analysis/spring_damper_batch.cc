@@ -197,10 +197,11 @@ class Loop {
 
   // K at which z = e^{j theta} is a closed-loop pole: -(z^k / G + B D H^n).
   cd F(double theta) const {
-    const double sh = std::sin(0.5 * theta);
-    const cd W(-2.0 * sh * sh, std::sin(theta));
-    const cd zk(std::cos(k_ * theta), std::sin(k_ * theta));
+    // one sine/cosine pair: W = e^{j theta} - 1 = (-2 s^2, 2 s c), s, c of theta/2
+    const double sh = std::sin(0.5 * theta), ch = std::cos(0.5 * theta);
+    const cd W(-2.0 * sh * sh, 2.0 * sh * ch);
     const cd z = 1.0 + W;
+    const cd zk = IntPow(z, k_);
     cd num = 1.0, den = plant_.gain;
     for (const cd& p : plant_.pole_offsets) num = Mul(num, W - p);
     for (const cd& q : plant_.zero_offsets) den = Mul(den, W - q);
@@ -419,13 +420,22 @@ UncoupledBoundary BoundaryOf(Loop& loop, const double* K, const BoundaryOptions&
 }
 
 double Pi(double theta, double K, double B, double a, double oma, int k, int n, double T) {
-  const double s = std::sin(0.5 * theta);
-  const double dk = theta == 0.0 ? 2.0 * k + 1.0 : std::sin((k + 0.5) * theta) / (s == 0.0 ? 1.0 : s);
+  // one sine/cosine pair of theta/2; the other angles by complex products
+  const double s = std::sin(0.5 * theta), c2 = std::cos(0.5 * theta);
+  const double c = 1.0 - 2.0 * s * s, sn = 2.0 * s * c2;
+  const cd ek = Loop::IntPow(cd(c, sn), k);  // e^{jk theta}
+  double dk;
+  if (theta == 0.0) {
+    dk = 2.0 * k + 1.0;
+  } else if (theta < 0.1) {
+    dk = std::sin((k + 0.5) * theta) / s;  // the product below loses relative accuracy here
+  } else {
+    dk = Mul(ek, cd(c2, s)).imag() / s;
+  }
   const double spring = 0.5 * T * K * dk;
-  const double c = std::cos(theta), sn = std::sin(theta);
   cd hn = 1.0;
   if (n > 0) hn = Loop::IntPow(Div(cd(oma, 0.0), cd(1.0 - a * c, a * sn)), n);
-  const double damper = B * Mul(std::polar(1.0, -(k + 1) * theta), hn).real();
+  const double damper = B * Mul(std::conj(Mul(ek, cd(c, sn))), hn).real();
   return spring - damper;
 }
 
