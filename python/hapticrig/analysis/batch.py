@@ -20,6 +20,13 @@ configurations:
   theta = 0) whose largest local maxima are refined by parabolic interpolation;
 * ||Q||_l1 and Q(-1) (44, 52, 53) are closed forms evaluated on arrays.
 
+The per-row work (the uncoupled boundary and the passivity supremum) runs in the
+compiled kernel ``cpp/src/analysis/spring_damper_batch.cc`` (``_core.uncoupled_boundaries``,
+``_core.passivity_sups``), which follows the same steps one row at a time in a tight
+loop, on one thread per core; it takes the plant as (T, gain, zero offsets, pole
+offsets in W = z - 1), see :func:`plant_factors`. Without it (an older ``_core``, or
+``USE_KERNEL = False``) the numpy batch below runs.
+
 A row the batch cannot decide with confidence (a degenerate polynomial, a
 boundary that fails its root check, a degree above ``MAX_BATCH_DEGREE``) is
 handed to the per-configuration path, which answers it or raises

@@ -41,6 +41,13 @@ values at box centres (uncoupled K_max from :mod:`hapticrig.analysis.batch`,
 passive range from a refined frequency grid); the returned point is recomputed
 and re-classified by the exact per-point path (:func:`hapticrig.analysis.search`).
 The facts are checked numerically in ``tests/python/analysis/test_certified.py``.
+
+The box bounds of fact 3, the crossing levels of the low-K_max certificate and the
+passive top at box centres are compiled (``cpp/src/analysis/crossing_bounds.cc``:
+``_core.stability_upper_bounds``, ``_core.crossing_free_levels``,
+``_core.passive_k_highs``); the Python functions here (``_stab_upper_py``,
+``_crossing_free_above``, ``_passive_hi_many_py``) are their references, compared in
+the tests (``USE_KERNEL = False`` runs them).
 """
 
 from __future__ import annotations
