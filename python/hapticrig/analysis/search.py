@@ -99,7 +99,7 @@ class SearchOptions(NamedTuple):
 
 DEFAULT_OPTIONS = SearchOptions()
 #: Grid nodes whose uncoupled K_max is computed together when the lazy search needs one.
-_KST_BATCH = 256
+_KST_BATCH = 64
 
 
 class RegionOptimum(NamedTuple):
@@ -478,7 +478,9 @@ def stiffest(
             )[0]
 
     need_a = any(parse_region(r)[0] == "A" for r in regions)
-    kpas = {n: _grid_passive_hi(model, grid, n, 512) for n in orders} if need_a else {}
+    # a pruning bound only (any set of theta bounds the passive K from above, and
+    # every node that survives it is evaluated exactly): 128 frequencies suffice
+    kpas = {n: _grid_passive_hi(model, grid, n, 128) for n in orders} if need_a else {}
     convs = {parse_region(r)[2] for r in regions}
     kq = {(n, c): _grid_quant_hi(model, grid, n, c) for n in orders for c in convs}
 
