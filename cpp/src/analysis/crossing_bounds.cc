@@ -38,8 +38,27 @@ class Box {
       : p_(p), k_(k), n_(n), T_(p.period_s), alo_(alo), ahi_(ahi) {}
 
   // sup bounds on |theta - tc| <= dth, a in [alo, ahi] (nan when a distance bound fails)
-  ArcBounds Bounds(double tc, double dth) const {
-    const cd zc = std::polar(1.0, tc);
+  ArcBounds Bounds(double tc, double dth) const { return BoundsAt(std::polar(1.0, tc), dth); }
+
+  // Bounds, A and C at one frequency from one sine/cosine pair (and sin(theta/2))
+  struct Point {
+    ArcBounds b;
+    cd A, C;
+  };
+  Point At(double t, double dth, double a) const {
+    const double sh = std::sin(0.5 * t);
+    const cd zc(std::cos(t), std::sin(t));
+    Point out;
+    out.b = BoundsAt(zc, dth);
+    const cd W(-2.0 * sh * sh, zc.imag());
+    const cd inv = Div(W * W - p_.trace_E * W + p_.det_E, p_.b1 * W + p_.g0);
+    out.A = Pow(zc, k_) * inv;
+    const cd D = (1.0 - Div(1.0, zc)) / T_;
+    out.C = D * Pow(Div((1.0 - a) * zc, zc - a), n_);
+    return out;
+  }
+
+  ArcBounds BoundsAt(cd zc, double dth) const {
     const cd Wc = zc - 1.0;
     const double w_s = std::abs(Wc) + dth;
     const double tr = p_.trace_E, det = p_.det_E;
@@ -113,8 +132,9 @@ double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, do
     bool stuck = false;
     for (std::size_t i = 0; i < lo.size(); ++i) {
       const double tc = 0.5 * (lo[i] + hi[i]), dth = 0.5 * (hi[i] - lo[i]);
-      const ArcBounds b = box.Bounds(tc, dth);
-      const cd Fc = -(box.A(tc) + Bc * box.C(tc, ac));
+      const Box::Point q = box.At(tc, dth, ac);
+      const ArcBounds& b = q.b;
+      const cd Fc = -(q.A + Bc * q.C);
       const double r_box = (hB * b.C_s + Bc * b.dC_a * ha) * (1 + kInflate);
       double r = (b.dA_s + Bc * b.dC_th) * dth * (1 + kInflate) + r_box;
       r += 1e-12 * std::abs(Fc);
@@ -201,9 +221,10 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
   for (std::size_t g = 0; g + 1 < G; ++g) {
     if (!(sure[g] && sure[g + 1]) || (imF[g] > 0) == (imF[g + 1] > 0)) continue;
     const double tc = 0.5 * (edges[g] + edges[g + 1]), dth = 0.5 * (edges[g + 1] - edges[g]);
-    const ArcBounds b = box.Bounds(tc, dth);
-    const cd Cc = box.C(tc, ac);
-    const cd Fc = -(box.A(tc) + Bc * Cc);
+    const Box::Point q = box.At(tc, dth, ac);
+    const ArcBounds& b = q.b;
+    const cd Cc = q.C;
+    const cd Fc = -(q.A + Bc * Cc);
     double r = b.dA_s * dth + hB * std::abs(Cc.real()) + Bhi * (b.dC_th * dth + b.dC_a * ha);
     r = r * (1 + kInflate) + 1e-12 * std::abs(Fc);
     if (std::isfinite(r) && Fc.real() - r > 0) out = std::min(out, Fc.real() + r);
@@ -219,14 +240,13 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
     w2[14 + i] = a2[i % 4];
   }
   const double b_top = Bc + hB;
-  auto im_at = [&](double t) { return -(box.A(t) + Bc * box.C(t, ac)).imag(); };
   for (int w = 0; w < 26; ++w) {
     const double t1 = std::max(theta_c * (1 - w1[w]), 1e-12);
     const double t2 = std::min(theta_c * (1 + w2[w]), kPi - 1e-12);
-    const double dCa1 = box.Bounds(t1, 0.0).dC_a, dCa2 = box.Bounds(t2, 0.0).dC_a;
-    const double fixed1 = (hB * std::abs(box.C(t1, ac).imag()) + b_top * dCa1 * ha) * (1 + kInflate);
-    const double fixed2 = (hB * std::abs(box.C(t2, ac).imag()) + b_top * dCa2 * ha) * (1 + kInflate);
-    const double i1 = im_at(t1), i2 = im_at(t2);
+    const Box::Point e1 = box.At(t1, 0.0, ac), e2 = box.At(t2, 0.0, ac);
+    const double fixed1 = (hB * std::abs(e1.C.imag()) + b_top * e1.b.dC_a * ha) * (1 + kInflate);
+    const double fixed2 = (hB * std::abs(e2.C.imag()) + b_top * e2.b.dC_a * ha) * (1 + kInflate);
+    const double i1 = -(e1.A + Bc * e1.C).imag(), i2 = -(e2.A + Bc * e2.C).imag();
     const int s1 = (i1 > 0) - (i1 < 0), s2 = (i2 > 0) - (i2 < 0);
     if (!(std::abs(i1) > fixed1 && std::abs(i2) > fixed2 && s1 != s2)) continue;
     constexpr int S = 8;
@@ -235,9 +255,10 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
     bool finite = true;
     for (int j = 0; j < S; ++j) {
       const double ts = t1 + (t2 - t1) * ((j + 0.5) / S);
-      const ArcBounds b = box.Bounds(ts, ds);
-      const cd Cs = box.C(ts, ac);
-      const cd Fs = -(box.A(ts) + Bc * Cs);
+      const Box::Point q = box.At(ts, ds, ac);
+      const ArcBounds& b = q.b;
+      const cd Cs = q.C;
+      const cd Fs = -(q.A + Bc * Cs);
       double rs = (b.dA_s * ds + hB * std::abs(Cs.real()) + b_top * (b.dC_th * ds + b.dC_a * ha)) *
                   (1 + kInflate);
       rs += 1e-12 * std::abs(Fs);
