@@ -41,6 +41,13 @@ values at box centres (uncoupled K_max from :mod:`hapticrig.analysis.batch`,
 passive range from a refined frequency grid); the returned point is recomputed
 and re-classified by the exact per-point path (:func:`hapticrig.analysis.search`).
 The facts are checked numerically in ``tests/python/analysis/test_certified.py``.
+
+The box bounds of fact 3, the crossing levels of the low-K_max certificate and the
+passive top at box centres are compiled (``cpp/src/analysis/crossing_bounds.cc``:
+``_core.stability_upper_bounds``, ``_core.crossing_free_levels``,
+``_core.passive_k_highs``); the Python functions here (``_stab_upper_py``,
+``_crossing_free_above``, ``_passive_hi_many_py``) are their references, compared in
+the tests (``USE_KERNEL = False`` runs them).
 """
 
 from __future__ import annotations
@@ -109,18 +116,18 @@ def _hmax_lower(n: int, a_lo: np.ndarray, a_hi: np.ndarray) -> np.ndarray:
     """Lower bound of max_j h_j(a) on [a_lo, a_hi] (log-concavity of each h_j in a)."""
     if n == 1:
         return 1.0 - a_hi  # h_0 = 1 - a, the largest term for n = 1
-    out = np.zeros(a_lo.size)
-    modes = np.concatenate([(n - 1) * a_lo / (1 - a_lo), (n - 1) * a_hi / (1 - a_hi)])
-    jmax = int(min(np.max(np.floor(modes)) + 3, 1e6))
-    js = np.unique(np.clip(np.floor(modes)[:, None] + np.arange(-1, 3)[None, :], 0, jmax))
-    lg = math.lgamma(n)
-    for j in js:
-        lc = math.lgamma(j + n) - math.lgamma(j + 1) - lg
-        with np.errstate(divide="ignore"):
-            h_lo = np.exp(lc + n * np.log1p(-a_lo) + j * np.log(a_lo))
-            h_hi = np.exp(lc + n * np.log1p(-a_hi) + j * np.log(a_hi))
-        out = np.maximum(out, np.minimum(h_lo, h_hi))
-    return out
+    # the j near each box's own modes (n - 1) a/(1 - a) at both ends: any set of j gives
+    # a lower bound, the terms near the mode give the largest
+    modes = np.stack([(n - 1) * a_lo / (1 - a_lo), (n - 1) * a_hi / (1 - a_hi)], axis=1)
+    j = np.floor(np.minimum(modes, 1e6))[:, :, None] + np.arange(-1, 3)[None, None, :]
+    j = np.maximum(j.reshape(a_lo.size, -1), 0.0)
+    # log C(j + n - 1, n - 1) = sum_{i=1}^{n-1} log(j + i) - log (n - 1)!
+    lc = -math.lgamma(n) + sum(np.log(j + i) for i in range(1, n))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h_lo = np.exp(lc + n * np.log1p(-a_lo)[:, None] + j * np.log(a_lo)[:, None])
+        h_hi = np.exp(lc + n * np.log1p(-a_hi)[:, None] + j * np.log(a_hi)[:, None])
+    h = np.where(np.isfinite(h_lo) & np.isfinite(h_hi), np.minimum(h_lo, h_hi), 0.0)
+    return np.max(h, axis=1)
 
 
 def _quant_upper(dev: _Dev, quant: int, conv: str, n, Blo, alo, ahi) -> np.ndarray:
@@ -225,7 +232,21 @@ def _grid_crossing_upper(dev: _Dev, n, Blo, Bhi, alo, ahi) -> np.ndarray:
 
 
 def _stab_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
-    """Upper bound of the uncoupled K_max over each box (fact 3)."""
+    """Upper bound of the uncoupled K_max over each box (fact 3); compiled when available."""
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "stability_upper_bounds"):
+        return _stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta_c)
+    p = dev.plant
+    args = (np.asarray(x, dtype=float) for x in (Blo, Bhi, alo, ahi, theta_c))
+    return kern.stability_upper_bounds(
+        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, *args, _CERT_EDGES
+    )
+
+
+def _stab_upper_py(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
+    """Upper bound of the uncoupled K_max over each box (fact 3): the Python reference."""
     M = Blo.size
     Bc, hB = 0.5 * (Blo + Bhi), 0.5 * (Bhi - Blo)
     ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
@@ -292,50 +313,75 @@ _CERT_EDGES = np.unique(
 )
 
 
-def _no_crossing_between(dev: _Dev, n, Blo, Bhi, alo, ahi, L: float, U: float) -> np.ndarray:
-    """True per box when no crossing K lies in (L, U] anywhere in the box.
+def _crossing_free_above(dev: _Dev, n, Blo, Bhi, alo, ahi, U: float) -> float:
+    """A level L such that no crossing K lies in (L, U] anywhere in the box (inf if none found).
 
     theta in (0, pi] is cut into arcs; on each, F lies in a disk (centre value plus
-    the Lipschitz radius of :func:`_arc_bounds`), which must miss the real segment
-    (L, U]; an arc that fails is cut in eight, up to four times. Below theta_min,
-    |F| <= |A| + B |C| must stay below L, and the z = -1 crossing K_pi (monotone
-    in B and a) outside (L, U].
+    the Lipschitz radius of :func:`_arc_bounds`). An arc whose disk misses the real
+    axis, or lies right of U, holds no crossing in (L, U]; the others hold crossings
+    of K at most Re F + r, so L is the largest of those (arcs that set L above 0.9 U
+    are cut in eight, up to four times). Below theta_min, |F| <= |A| + B |C| bounds
+    the crossing K; the z = -1 crossing K_pi is monotone in B and a.
     """
-    out = np.zeros(Blo.size, dtype=bool)
+    Bc, hB = 0.5 * (Blo + Bhi), 0.5 * (Bhi - Blo)
+    ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
     Api = float(np.real(dev.A(np.array(math.pi))))
-    for i in range(Blo.size):
-        Bc, hB = 0.5 * (Blo[i] + Bhi[i]), 0.5 * (Bhi[i] - Blo[i])
-        ac, ha = 0.5 * (alo[i] + ahi[i]), 0.5 * (ahi[i] - alo[i])
-        cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi[i], alo[i]))
-        kpi_lo, kpi_hi = -(Api + Bhi[i] * cpi_hi), -(Api + Blo[i] * cpi_lo)
-        if not (kpi_hi <= L or kpi_lo > U):
-            continue
-        t0 = np.array(0.5 * _THETA_MIN)
-        A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo[i], ahi[i])
-        if not float((A0 + Bhi[i] * C0) * (1 + _INFLATE)) <= L:
-            continue
-        lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
-        for level in range(5):
-            tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
-            A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo[i], ahi[i])
-            Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
-            r = ((dA_s + Bc * dC_th) * dth + hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
-            r = r + 1e-12 * np.abs(Fc)
-            miss = (np.abs(Fc.imag) > r) | (Fc.real + r <= L) | (Fc.real - r > U)
-            miss &= np.isfinite(r)
-            if np.all(miss):
-                out[i] = True
-                break
-            bad_lo, bad_hi = lo[~miss], hi[~miss]
-            if level == 4 or bad_lo.size > 2000:
-                break
-            cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
-            lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
-    return out
+    cpi_lo, cpi_hi = (2.0 / dev.T * ((1.0 - x) / (1.0 + x)) ** n for x in (ahi, alo))
+    kpi_lo, kpi_hi = -(Api + Bhi * cpi_hi), -(Api + Blo * cpi_lo)
+    level_L = 0.0
+    if kpi_lo <= U:
+        level_L = max(level_L, kpi_hi * (1 + _INFLATE))
+    t0 = np.array(0.5 * _THETA_MIN)
+    A0, _dA, C0, _dc, _da = _arc_bounds(dev, n, t0, t0, alo, ahi)
+    level_L = max(level_L, float((A0 + Bhi * C0) * (1 + _INFLATE)))
+    if not level_L < U:
+        return math.inf
+    lo, hi = _CERT_EDGES[:-1], _CERT_EDGES[1:]
+    for level in range(5):
+        tc, dth = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        A_s, dA_s, C_s, dC_th, dC_a = _arc_bounds(dev, n, tc, dth, alo, ahi)
+        Fc = -(dev.A(tc) + Bc * dev.C(tc, ac, n))
+        r_box = (hB * C_s + Bc * dC_a * ha) * (1 + _INFLATE)
+        r = (dA_s + Bc * dC_th) * dth * (1 + _INFLATE) + r_box
+        r = r + 1e-12 * np.abs(Fc)
+        if not np.all(np.isfinite(r)):
+            return math.inf
+        hit = (np.abs(Fc.imag) <= r) & (Fc.real - r <= U)
+        top = np.where(hit, Fc.real + r, 0.0)
+        block = top >= 0.9 * U
+        if not np.any(block):
+            return max(level_L, float(np.max(top, initial=0.0)))
+        # cutting an arc shrinks only the theta part of r: when the box part alone
+        # keeps the disk on the real axis near U, only a smaller box can help
+        stuck = block & (np.abs(Fc.imag) <= 2.0 * r_box) & (Fc.real + r_box >= 0.9 * U)
+        if np.any(stuck) or level == 4 or np.count_nonzero(block) > 2000:
+            return math.inf if np.max(top) >= U else max(level_L, float(np.max(top)))
+        keep_lo, keep_hi = lo[hit & ~block], hi[hit & ~block]
+        level_L = max(level_L, float(np.max(top[hit & ~block], initial=0.0)))
+        bad_lo, bad_hi = lo[block], hi[block]
+        cuts = bad_lo[:, None] + (bad_hi - bad_lo)[:, None] * np.linspace(0, 1, 9)[None, :]
+        lo, hi = cuts[:, :-1].ravel(), cuts[:, 1:].ravel()
+        del keep_lo, keep_hi
+    return math.inf
 
 
 # -- values at box centres ------------------------------------------------------------------
 def _passive_hi_many(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
+    """min_theta (b - B pi_B)/pi_K per point, refined by parabolic steps; (value, theta*).
+
+    Compiled (``_core.passive_k_highs``) when available; :func:`_passive_hi_many_py`
+    is the reference.
+    """
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "passive_k_highs"):
+        return _passive_hi_many_py(dev, B, a, n)
+    B, a = np.asarray(B, dtype=float), np.asarray(a, dtype=float)
+    return kern.passive_k_highs(dev.T, dev.k, n, dev.b, dev.theta, dev.pk, B, a)
+
+
+def _passive_hi_many_py(dev: _Dev, B, a, n) -> tuple[np.ndarray, np.ndarray]:
     """min_theta (b - B pi_B)/pi_K per point, refined by parabolic steps; (value, theta*)."""
     th = dev.theta[None, :]
     vals = (dev.b - B[:, None] * _pi_B(dev, th, a[:, None], n)) / dev.pk[None, :]
@@ -429,21 +475,64 @@ def _upper(
         # anywhere in the box and the centre is unstable at (L + U)/2, every point of
         # the box is unstable on (L, U] (stability changes only at crossings), so
         # K_max <= L on the whole box
-        low = np.flatnonzero((ks_c < 0.25 * U) & (ub > U)) if ks_c is not None else []
-        for i in low:
-            L = max(2.0 * float(ks_c[i]), 1e-2 * U)
-            if _stable_at(dev, n, Bc_c[i], fc_c[i], 0.5 * (L + U)):
-                continue
-            sl = slice(i, i + 1)
-            if _no_crossing_between(dev, n, Blo[sl], Bhi[sl], alo[sl], ahi[sl], L, U)[0]:
-                ub[i] = min(ub[i], L)
+        # boxes whose centre's K_max is far below U: if no crossing K lies in (L, U]
+        # anywhere in the box, each point's stability is the same at every K in
+        # (L, U] and the same across the box (a change needs a crossing); so if the
+        # centre is unstable at (L + U)/2, K_max <= L on the whole box. L comes from
+        # the arcs' disks (it sits above low-K crossings such as stable islands of a
+        # heavily filtered damper at a low cut-off)
+        low = np.flatnonzero((ks_c < 0.8 * U) & (ub > U)) if ks_c is not None else []
+        levels = _crossing_levels(dev, n, Blo[low], Bhi[low], alo[low], ahi[low], U)
+        cut = levels < U
+        low, levels = low[cut], levels[cut]
+        unstable = _unstable_many(dev, n, Bc_c[low], fc_c[low], 0.5 * (levels + U))
+        ub[low] = np.where(unstable, np.minimum(ub[low], np.maximum(levels, ks_c[low])), ub[low])
     return ub
 
 
-def _stable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
+#: Set False to run the Python reference of the crossing levels instead of _core's.
+USE_KERNEL = True
+
+
+def _crossing_levels(dev: _Dev, n: int, Blo, Bhi, alo, ahi, U: float) -> np.ndarray:
+    """:func:`_crossing_free_above` per box, by the compiled kernel when _core has it."""
+    from .batch import _kernel
+
+    kern = _kernel() if USE_KERNEL else None
+    if kern is None or not hasattr(kern, "crossing_free_levels"):
+        return np.array(
+            [_crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi, strict=True)]
+        )
+    p = dev.plant
+    return kern.crossing_free_levels(
+        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, Blo, Bhi, alo, ahi, U, _CERT_EDGES
+    )
+
+
+def _unstable_at(dev: _Dev, n: int, B: float, f0: float, K: float) -> bool:
     from .stability import _loop
 
-    return _loop(dev.model, B, f0, n).stable(K)
+    return not _loop(dev.model, B, f0, n).stable(K)
+
+
+def _unstable_many(dev: _Dev, n: int, B, f0, K) -> np.ndarray:
+    """Loop unstable at K [N/m] at each (B, f0): the compiled Routh/eigenvalue check,
+    the per-point poles where it cannot decide (or without the kernel)."""
+    from .batch import _kernel, plant_factors
+
+    B, f0, K = (np.asarray(x, dtype=float) for x in (B, f0, K))
+    kern = _kernel() if USE_KERNEL else None
+    fac = plant_factors(dev.plant)
+    if kern is None or fac is None or B.size == 0:
+        return np.array([_unstable_at(dev, n, *x) for x in zip(B, f0, K, strict=True)], bool)
+    oma = -np.expm1(-2.0 * math.pi * f0 * dev.T)
+    *_r, st, dec = kern.uncoupled_boundaries(
+        dev.T, *fac, dev.k, n, B, oma, K, polish_steps=0, verify=False
+    )
+    out = ~st
+    for i in np.flatnonzero(~dec):
+        out[i] = _unstable_at(dev, n, B[i], f0[i], K[i])
+    return out
 
 
 def _polish(dev: _Dev, region: str, best, B_range, f_range, boxes) -> tuple:

@@ -76,7 +76,7 @@ class SearchOptions(NamedTuple):
     certify_rel : float
         Relative gap at which the certified continuous search stops (1e-2).
     certify_max_boxes : int
-        Boxes the certified search may evaluate per region (1500); the gap
+        Boxes the certified search may evaluate per region (5000); the gap
         proven when the cap is hit is returned.
     safety_rel : float
         Returned K_max = supremum (1 - safety_rel), inside the open region (1e-9).
@@ -94,12 +94,12 @@ class SearchOptions(NamedTuple):
     search_n_theta: int = 512
     stability: StabilityTolerances = DEFAULT_TOLERANCES
     certify_rel: float = 1e-2
-    certify_max_boxes: int = 1500
+    certify_max_boxes: int = 5000
 
 
 DEFAULT_OPTIONS = SearchOptions()
 #: Grid nodes whose uncoupled K_max is computed together when the lazy search needs one.
-_KST_BATCH = 256
+_KST_BATCH = 64
 
 
 class RegionOptimum(NamedTuple):
@@ -478,7 +478,9 @@ def stiffest(
             )[0]
 
     need_a = any(parse_region(r)[0] == "A" for r in regions)
-    kpas = {n: _grid_passive_hi(model, grid, n, 512) for n in orders} if need_a else {}
+    # a pruning bound only (any set of theta bounds the passive K from above, and
+    # every node that survives it is evaluated exactly): 128 frequencies suffice
+    kpas = {n: _grid_passive_hi(model, grid, n, 128) for n in orders} if need_a else {}
     convs = {parse_region(r)[2] for r in regions}
     kq = {(n, c): _grid_quant_hi(model, grid, n, c) for n in orders for c in convs}
 
