@@ -4,7 +4,11 @@
 //    its parts (the law alone; the loop's own work on a device that does nothing);
 //  - the period / jitter / wake-up statistics of a 10 s, 1 kHz host-clocked
 //    run on this machine, at normal priority and with SCHED_FIFO 80 + mlockall
-//    (falls back, with a warning, where not permitted).
+//    (falls back, with a warning, where not permitted);
+//  - one validation trial on the simulator (3000 ticks, lockstep clock, safety
+//    monitor on, every record kept in memory, no log file), per tick, against
+//    the bare read -> law -> write of LoopCore on the same device: the
+//    overhead the loop's bookkeeping adds to a simulated experiment.
 // Run: build/NAME/cpp/loop_bench  (or --benchmark_filter=Tick for the fast part)
 #include <benchmark/benchmark.h>
 #include <unistd.h>
@@ -125,6 +129,52 @@ void BM_Law_SpringDamperN4(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_Law_SpringDamperN4);
+
+// A validation trial: the lockstep RealtimeLoop over 3000 ticks with the
+// safety monitor, records kept (what run_law does for an experiment on sim://).
+void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
+  std::vector<LogRecord> records;
+  for (auto _ : state) {
+    SimDeviceOptions so;
+    so.x0_m = 0.002;
+    SimDevice dev(Phantom(), so);
+    SpringDamperLaw law(LawN4());
+    LoopOptions o;
+    o.rate_hz = 1000.0;
+    o.duration_s = 3.0;
+    o.clock = ClockSource::kLockstep;
+    records.clear();
+    records.reserve(3000 + 16);
+    RealtimeLoop loop(dev, law, o, nullptr);
+    loop.set_record_buffer(&records);
+    benchmark::DoNotOptimize(loop.Run());
+    benchmark::DoNotOptimize(records.data());
+  }
+  state.counters["ns_per_tick"] =
+      benchmark::Counter(3000.0 * state.iterations(),
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_Trial3000_Lockstep_RealtimeLoop)->Unit(benchmark::kMicrosecond);
+
+// The same 3000 ticks as bare LoopCore ticks (no safety, no records): the floor.
+void BM_Trial3000_LoopCoreOnly(benchmark::State& state) {
+  for (auto _ : state) {
+    SimDeviceOptions so;
+    so.x0_m = 0.002;
+    SimDevice dev(Phantom(), so);
+    SpringDamperLaw law(LawN4());
+    dev.Configure();
+    dev.Activate();
+    LoopCore core(dev, law);
+    TickRecord tr;
+    for (int i = 0; i < 3000; ++i) core.Tick(&tr);
+    benchmark::DoNotOptimize(tr);
+  }
+  state.counters["ns_per_tick"] =
+      benchmark::Counter(3000.0 * state.iterations(),
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_Trial3000_LoopCoreOnly)->Unit(benchmark::kMicrosecond);
 
 // 10 s at 1 kHz on absolute deadlines, the simulated Phantom, n = 4, logging on.
 void Jitter10s(benchmark::State& state, int fifo_priority) {

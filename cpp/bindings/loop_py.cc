@@ -224,14 +224,15 @@ const py::object& RecordDtype() {
   return *g_record_dtype;
 }
 
-py::object RecordsToNumpy(const std::vector<LogRecord>& records) {
+// The records as a numpy array that owns the loop's buffer (no copy: the
+// vector moves into the array's base capsule).
+py::object RecordsToNumpy(std::vector<LogRecord>&& records) {
   const py::object& dtype = RecordDtype();
-  const std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(records.size())};
-  py::array a(py::dtype::from_args(dtype), shape);
-  if (!records.empty()) {
-    std::memcpy(a.mutable_data(), records.data(), records.size() * sizeof(LogRecord));
-  }
-  return std::move(a);
+  auto* owned = new std::vector<LogRecord>(std::move(records));
+  py::capsule base(owned, [](void* p) { delete static_cast<std::vector<LogRecord>*>(p); });
+  const std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(owned->size())};
+  const std::vector<py::ssize_t> strides{static_cast<py::ssize_t>(sizeof(LogRecord))};
+  return py::array(py::dtype::from_args(dtype), shape, strides, owned->data(), base);
 }
 
 py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& po,
@@ -361,7 +362,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   }
   py::dict result;
   result["summary"] = py::cast(std::move(summary));
-  result["records"] = keep_records ? RecordsToNumpy(records) : py::none();
+  result["records"] = keep_records ? RecordsToNumpy(std::move(records)) : py::none();
   result["device"] = JsonToPy(description);
   result["header"] = JsonToPy(header);
   result["log"] = JsonToPy(writer);

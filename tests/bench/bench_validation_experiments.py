@@ -6,11 +6,21 @@ error of the measured K_max and the wall time. Malicious-touch onset in the
 Fig. 21 setting (exact answer: (52)): the primed user's initial offset and
 the analysis window against the onset error and the wall time.
 
-    PYTHONPATH=python:build/NAME/python python tests/bench/bench_validation_experiments.py
+    PYTHONPATH=python:build/NAME/python \
+        python tests/bench/bench_validation_experiments.py [--repeat N]
+
+Each experiment runs once untimed first (the first call imports scipy's
+linear algebra and fills caches: seconds on a loaded machine, which would
+otherwise land on the first row only), and each row's time is the best of
+``--repeat`` runs (default 1; use 3 or more to compare two trees on a shared
+machine, where other work makes single runs noisy). Beside the wall time the
+table gives the process CPU time, the steadier figure when other jobs share
+the cores.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from hapticrig.analysis.quantization import malicious_k_max
@@ -29,46 +39,68 @@ CONFIGS = ((0.0, 30.0, 1), (0.5, 30.0, 2), (1.0, 20.0, 3))
 FIG21 = "sim://phantom?delta=1.5e-3"
 
 
-def bench_stability() -> None:
+def _best(repeat: int, run):  # type: ignore[no-untyped-def]
+    """(result of the last run, best wall time [s], best CPU time [s]) of ``repeat`` runs."""
+    wall = cpu = float("inf")
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = run()
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return out, wall, cpu
+
+
+def bench_stability(repeat: int = 1) -> None:
     model = device_model(STAB)
+    measure_uncoupled_k_max(STAB, *CONFIGS[0], StabilityRampOptions(rel_tol=1e-2))  # warm-up
     exact = {cfg: uncoupled_k_max(model, *cfg) for cfg in CONFIGS}
     print("stability ramp, c = 0 (3 configurations): worst |K_max/(21) - 1| and time")
-    print(f"{'rel_tol':>8s} {'periods':>8s} {'worst err':>10s} {'trials':>7s} {'time [s]':>9s}")
+    print(
+        f"{'rel_tol':>8s} {'periods':>8s} {'worst err':>10s} {'trials':>7s} {'time [s]':>9s} "
+        f"{'cpu [s]':>8s}"
+    )
     for periods in (10.0, 30.0):
         for tol in (1e-2, 3e-3, 1e-3, 3e-4):
             opts = StabilityRampOptions(rel_tol=tol, duration_periods=periods)
-            t0 = time.perf_counter()
-            worst, trials = 0.0, 0
-            for cfg in CONFIGS:
-                r = measure_uncoupled_k_max(STAB, *cfg, opts)
-                worst = max(worst, abs(r.measured_K_max / exact[cfg] - 1.0))
-                trials += len(r.trials)
-            dt = time.perf_counter() - t0
-            print(f"{tol:8.0e} {periods:8.0f} {worst:10.2e} {trials:7d} {dt:9.3f}")
+            results, dt, cpu = _best(
+                repeat, lambda o=opts: [measure_uncoupled_k_max(STAB, *c, o) for c in CONFIGS]
+            )
+            worst = max(
+                abs(r.measured_K_max / exact[c] - 1.0)
+                for r, c in zip(results, CONFIGS, strict=True)
+            )
+            trials = sum(len(r.trials) for r in results)
+            print(f"{tol:8.0e} {periods:8.0f} {worst:10.2e} {trials:7d} {dt:9.3f} {cpu:8.3f}")
 
 
-def bench_malicious() -> None:
+def bench_malicious(repeat: int = 1) -> None:
     model = device_model(FIG21)
     B, f0, n = 0.2, 30.0, 1
     exact = malicious_k_max(model, B, f0, n)
+    find_malicious_onset(FIG21, B, f0, n, PrimedUser(offset_m=4e-6))  # warm-up
     print("\nprimed malicious onset, B = 0.2: |onset/(52) - 1| and time")
-    print(f"{'offset um':>9s} {'analyse s':>9s} {'error':>9s} {'trials':>7s} {'time [s]':>9s}")
+    print(
+        f"{'offset um':>9s} {'analyse s':>9s} {'error':>9s} {'trials':>7s} {'time [s]':>9s} "
+        f"{'cpu [s]':>8s}"
+    )
     for offset in (0.5e-6, 1e-6, 4e-6):
         for analyse in (1.0, 2.0, 4.0):
-            t0 = time.perf_counter()
-            r = find_malicious_onset(
-                FIG21,
-                B,
-                f0,
-                n,
-                PrimedUser(offset_m=offset),
-                MaliciousTouchOptions(analyse_s=analyse),
+            user, opts = PrimedUser(offset_m=offset), MaliciousTouchOptions(analyse_s=analyse)
+            r, dt, cpu = _best(
+                repeat, lambda u=user, o=opts: find_malicious_onset(FIG21, B, f0, n, u, o)
             )
-            dt = time.perf_counter() - t0
             err = abs(r.onset_K / exact - 1.0)
-            print(f"{offset * 1e6:9.1f} {analyse:9.1f} {err:9.2e} {len(r.trials):7d} {dt:9.3f}")
+            print(
+                f"{offset * 1e6:9.1f} {analyse:9.1f} {err:9.2e} {len(r.trials):7d} {dt:9.3f} "
+                f"{cpu:8.3f}"
+            )
 
 
 if __name__ == "__main__":
-    bench_stability()
-    bench_malicious()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=1, help="runs per row; the best is shown")
+    args = parser.parse_args()
+    if args.repeat < 1:
+        parser.error(f"--repeat must be >= 1, got {args.repeat}")
+    bench_stability(args.repeat)
+    bench_malicious(args.repeat)

@@ -42,6 +42,7 @@ SignalScope::~SignalScope() {
 }
 
 std::int64_t TickPacer::Wait(LoopStatistics* stats) noexcept {
+  if (clock_ == ClockSource::kLockstep) return next_;
   if (clock_ != ClockSource::kHost) return MonotonicNs();
   next_ += period_ns_;
   SleepUntil(next_);
@@ -75,6 +76,7 @@ void TickPacer::Advance(std::int64_t now_ns, bool fresh, std::uint64_t tick_inde
       break;
     case ClockSource::kLockstep:
       ++k_;
+      next_ = now_ns;
       break;
   }
 }

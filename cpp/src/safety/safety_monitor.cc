@@ -155,7 +155,6 @@ double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
       dt_s = std::max(T, std::min(dt_s, device_dt_s));
     }
   }
-  const auto periods = static_cast<unsigned>(std::lround(dt_s / T));
   if (!sample_fault_) {
     const double max_step_m = options_.max_plausible_speed_m_s * dt_s;
     if (!std::isfinite(x)) {
@@ -165,6 +164,7 @@ double SafetyMonitor::Filter(const DeviceSample& sample, double law_force_N,
                     "force set to zero", x, static_cast<long long>(sample.encoder_counts));
     } else if (have_x_ && max_step_m > 0.0 && std::fabs(x - x_prev_) > max_step_m) {
       sample_fault_ = true;
+      const auto periods = static_cast<unsigned>(std::lround(dt_s / T));
       std::snprintf(sample_message_, sizeof(sample_message_),
                     "safety: the position jumped %.6g m in %.3g ms (%u period%s of %.3g ms; "
                     "%.4g m/s, above the plausible %.4g m/s): encoder fault or counter "

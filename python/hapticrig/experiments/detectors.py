@@ -147,9 +147,11 @@ def half_cycle_peaks(
     starts = np.concatenate(([0], np.flatnonzero(np.diff(filled)) + 1))
     mag = np.abs(s)
     peaks = np.maximum.reduceat(mag, starts)
-    # time of the peak inside each run
-    ends = np.concatenate((starts[1:], [s.size]))
-    times = np.array([t[a + int(np.argmax(mag[a:b]))] for a, b in zip(starts, ends, strict=True)])
+    # time of the (first) peak inside each run: the first sample at or after each
+    # run's start that equals its run's maximum lies inside that run
+    lengths = np.diff(np.concatenate((starts, [s.size])))
+    at_peak = np.flatnonzero(mag == np.repeat(peaks, lengths))
+    times = t[at_peak[np.searchsorted(at_peak, starts)]]
     return times, peaks
 
 

@@ -34,7 +34,6 @@ corrected boundary to 0.1 % on the whole Fig. 20 grid.
 from __future__ import annotations
 
 import math
-import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -68,8 +67,35 @@ class BoundaryMode(NamedTuple):
     spectral_radius: float
 
 
+def _controllable_form(
+    num: np.ndarray, den: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Controllable canonical state space of num(z) / den(z), equal lengths, den[0] != 0.
+
+    The same realization as ``scipy.signal.tf2ss`` (first row of A is
+    ``-den[1:] / den[0]``, B the first unit vector, C = num[1:] - num[0] den[1:],
+    D = num[0], after dividing both by den[0]), written out so that the ramp does
+    not import scipy.signal (seconds on a loaded machine) for four lines.
+    """
+    if den[0] == 0.0:
+        raise ValueError("the law's denominator has a zero leading coefficient; Q(z) is improper")
+    num = num / den[0]
+    den = den / den[0]
+    order = den.size - 1
+    A = np.zeros((order, order))
+    if order:
+        A[0, :] = -den[1:]
+        A[1:, :-1] = np.eye(order - 1)
+    Bq = np.zeros((order, 1))
+    if order:
+        Bq[0, 0] = 1.0
+    Cq = (num[1:] - num[0] * den[1:]).reshape(1, order)
+    Dq = np.array([[num[0]]])
+    return A, Bq, Cq, Dq
+
+
 def _closed_loop(model, K, B, f0, n, damping):
-    from scipy import linalg, signal  # imported here: scipy.signal is slow to import
+    from scipy import linalg
 
     m, T = float(model.m), float(model.T)
     k = int(model.delay_samples())  # raises for a fractional delay
@@ -80,14 +106,11 @@ def _closed_loop(model, K, B, f0, n, damping):
     big = linalg.expm(aug)
     Ad, Bd = big[:2, :2], big[:2, 2]
     q = spring_damper_q(K, B, f0, n, k, T)
-    num, den = q.num, q.den
+    num, den = np.asarray(q.num, dtype=float), np.asarray(q.den, dtype=float)
     size = max(num.size, den.size)
     num = np.pad(num, (0, size - num.size))
     den = np.pad(den, (0, size - den.size))
-    with warnings.catch_warnings():
-        # leading zero coefficients of a delayed law are exact, not ill-conditioned
-        warnings.simplefilter("ignore", signal.BadCoefficients)
-        Aq, Bq, Cq, Dq = signal.tf2ss(num, den)
+    Aq, Bq, Cq, Dq = _controllable_form(num, den)
     nq = Aq.shape[0]
     # F = -(Cq w + Dq x); plant [x, v]; law state w driven by x.
     top = np.hstack([Ad - np.outer(Bd, [Dq[0, 0], 0.0]), -np.outer(Bd, Cq[0])])

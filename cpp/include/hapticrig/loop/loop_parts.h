@@ -74,6 +74,9 @@ class TickPacer {
   bool More() const noexcept { return k_ < n_; }
   /// Host clock: sleeps to the next deadline (returns early on a stop
   /// signal) and records how late it woke. Returns the tick's start [ns].
+  /// Lockstep: no wait, and no clock read either: a tick starts when the
+  /// previous one ended (the `now_ns` given to Advance; t0 for the first),
+  /// so a simulated tick reads the clock once, at its end.
   std::int64_t Wait(LoopStatistics* stats) noexcept;
   /// After a tick that goes on: the next deadline (report). `fresh` is true
   /// when the tick read a sample, `tick_index` the index it was logged under.
@@ -91,7 +94,7 @@ class TickPacer {
   ClockSource clock_;
   std::int64_t period_ns_;
   std::uint64_t n_;
-  std::int64_t next_ = 0;
+  std::int64_t next_ = 0;  // host: the coming deadline; lockstep: the previous tick's end
   std::uint64_t k_ = 0;
 };
 
