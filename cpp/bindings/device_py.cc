@@ -48,6 +48,8 @@ void InitDevice(py::module_& m) {
       .def_readonly("serial", &DeviceInfo::serial)
       .def_readonly("firmware_version", &DeviceInfo::firmware_version)
       .def_readonly("counts_per_m", &DeviceInfo::counts_per_m, "1/delta [counts/m], 0: unquantized")
+      .def_readonly("force_resolution_N", &DeviceInfo::force_resolution_N,
+                    "force per command unit [N] (the device applies whole units), 0: as given")
       .def_readonly("max_force_N", &DeviceInfo::max_force_N, "actuator limit [N], 0: unlimited")
       .def_readonly("period_s", &DeviceInfo::period_s, "nominal report period [s]")
       .def("__repr__", [](const DeviceInfo& i) {

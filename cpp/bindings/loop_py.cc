@@ -55,6 +55,7 @@ nlohmann::json DescribeDevice(const DeviceInfo& i) {
           {"firmware_version", i.firmware_version},
           {"counts_per_m", i.counts_per_m},
           {"max_force_N", i.max_force_N},
+          {"force_resolution_N", i.force_resolution_N},
           {"period_s", i.period_s}};
 }
 

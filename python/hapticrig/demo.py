@@ -28,24 +28,27 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
 from . import report as rp
 from ._core import DeviceModel
-from .analysis.quantization import uncoupled_lc_k_max
 from .analysis.search import stiffest
 from .analysis.stability import uncoupled_k_max
-from .control import SpringDamperLaw
-from .device import DeviceSpec, open_device
-from .envelope import GainsOutsideEnvelope, check_gains, load_envelope, save_envelope
+from .device import DeviceSpec
+from .envelope import load_envelope, save_envelope
 from .envelope_export import export_region_envelope
+from .experiments.paper_checks import (
+    device_serial,
+    fig20_ramps,
+    fig20_settings,
+    fig21_checks,
+    run_in_envelope,
+)
 from .experiments.registry import Setting, experiment
 from .identify import identify, make_excitation_options
 from .jsonsafe import dumps
-from .loop import ForcePulse, LoopOptions, run_law
 from .progress import Progress
 from .version import __version__
 
@@ -83,27 +86,6 @@ class DemoResult:
 
 def _with(model: DeviceModel, **fields: float) -> DeviceModel:
     return DeviceModel.from_dict(model.to_dict() | fields, source="demo")
-
-
-def _serial(spec: DeviceSpec) -> str:
-    """The serial ``spec``'s device reports (its description, as the loop reads it)."""
-    device = open_device(spec.uri)
-    try:
-        return str(device.info().serial)
-    finally:
-        device.shutdown()
-
-
-def _guard(env: dict, K: float, B: float, f0: float, n: int) -> Callable[[dict], dict]:
-    """The envelope check before the first tick, as ``hapticrig run --gains`` makes it."""
-
-    def before_run(description: dict) -> dict:
-        check = check_gains(env, K, B, f0, n, device_serial=description.get("serial"))
-        if not check.inside:
-            raise GainsOutsideEnvelope("; ".join(check.violations))
-        return {"envelope": {"file": "gains.json", "model_hash": env["model_hash"]}}
-
-    return before_run
 
 
 def run_demo(
@@ -171,83 +153,51 @@ def run_demo(
 
         step("validate fig20")
         dev20 = DEMO_DEVICE.with_keys({"td": FIG20_TD_S})
-        ramp = experiment("stability")
-        opts = ramp.options(impulse_velocity_m_s=FIG20_IMPULSE_M_S, rel_tol=2e-3)
-        pairs = [(f, n) for f in grid["f0"] for n in grid["n"]]
-        # B = 0: no velocity estimate, so no filter: one measurement for every (f0, n)
-        configs = [(B, f, n, [(f, n)]) for B in grid["B"] if B != 0.0 for f, n in pairs]
-        if 0.0 in grid["B"]:
-            configs.insert(0, (0.0, None, 0, pairs))
         res.fig20 = rp.Fig20(dev20.text, FIG20_IMPULSE_M_S, FIG20_NOTE)
-        with Progress("validate: Fig. 20 stability ramps", len(configs), enabled=progress) as bar:
-            for B, f0, n, reps in configs:
-                at = Setting(B, f0, n)
-                r = ramp.run(dev20, at, opts, None, False)
-                pf = ramp.predict(pred_model, at, opts)
-                pl = uncoupled_k_max(pred_model, B, f0, n)
-                res.fig20.rows.extend(rp.Fig20Row.from_ramp(r, *rep, pf, pl) for rep in reps)
+        ramps = fig20_ramps(
+            dev20, pred_model, grid, impulse_velocity_m_s=FIG20_IMPULSE_M_S, rel_tol=2e-3
+        )
+        with Progress(
+            "validate: Fig. 20 stability ramps", len(fig20_settings(grid)), enabled=progress
+        ) as bar:
+            for m in ramps:
+                res.fig20.add(m)
                 res.save(path)
-                bar.advance(note=at.describe())
+                bar.advance(note=m.setting.describe())
 
         step("validate fig21")
         dev21 = DEMO_DEVICE.with_keys({"delta": FIG21_DELTA_M, "td": 0.0})
         model21 = _with(ident, delta_m=FIG21_DELTA_M, td_s=0.0)
-        f21, n21, b_t = FIG21["f0"], FIG21["n"], FIG21_TRIAL_B
-        res.fig21 = fig21 = rp.Fig21(dev21.text, f21, n21, FIG21_DELTA_M, 0.0)
-        touch, cycle = experiment("malicious-touch"), experiment("uncoupled-limit-cycle")
-        touch_opts, cycle_opts = touch.options(rel_tol=1e-2), cycle.options()
+        res.fig21 = fig21 = rp.Fig21(dev21.text, FIG21["f0"], FIG21["n"], FIG21_DELTA_M, 0.0)
         Bs21 = FIG21["B_quick"] if quick else FIG21["B"]
         total = len(Bs21) + len(FIG21_UNCOUPLED_K) + len(FIG21_MALICIOUS_K)
+        checks = fig21_checks(
+            dev21, model21, f0=FIG21["f0"], n=FIG21["n"], onset_B=Bs21, trial_B=FIG21_TRIAL_B,
+            uncoupled_K=FIG21_UNCOUPLED_K, malicious_K=FIG21_MALICIOUS_K,
+        )  # fmt: skip
         with Progress("validate: Fig. 21 limit cycles", total, enabled=progress) as bar:
-            for B in Bs21:
-                at = Setting(B, f21, n21)
-                o = touch.run(dev21, at, touch_opts, None, False)
-                p = touch.predict(model21, at, touch_opts)
-                fig21.malicious.append(rp.MaliciousOnset.from_onset(B, o.onset_K, p))
+            for c in checks:
+                fig21.add(c, keep_s=HISTORY_S)
                 res.save(path)
-                bar.advance(note=f"malicious {at.describe()}")
-            lc_onset = uncoupled_lc_k_max(model21, b_t, f21, n21)
-            for K in FIG21_UNCOUPLED_K:
-                lc = cycle.run(dev21, Setting(b_t, f21, n21, K), cycle_opts, None, True)
-                fig21.uncoupled.append(rp.ForceHistory.from_trial(lc, lc_onset, HISTORY_S))
-                res.save(path)
-                bar.advance(note=f"uncoupled K={K:g}")
-            mal_onset = touch.predict(model21, Setting(b_t, f21, n21), touch_opts)
-            for K in FIG21_MALICIOUS_K:
-                mt = touch.run(dev21, Setting(b_t, f21, n21, K), touch_opts, None, True)
-                fig21.malicious_histories.append(rp.ForceHistory.from_trial(mt, mal_onset))
-                res.save(path)
-                bar.advance(note=f"malicious K={K:g}")
+                bar.advance(note=f"{c.kind} {c.setting.describe()}")
 
         step("export gains")
         # the envelope is for the device the gains run on: the Phantom with the 5 ms
         # software delay, a simulated device of its own serial
-        serial = _serial(dev20)
+        serial = device_serial(dev20)
         with Progress("export: B1 envelope", total=1, enabled=progress) as bar:
             prov = {"identified_on": DEMO_DEVICE.text, "validated_on": dev20.text}
             env = export_region_envelope(
-                pred_model,
-                "B1",
-                margin=margin,
-                provenance=prov,
-                device_serial=serial,
+                pred_model, "B1", margin=margin, provenance=prov, device_serial=serial,
                 model_file=out / "model.json",
-            )
+            )  # fmt: skip
             save_envelope(env, out / "gains.json")
             bar.advance()
         env = load_envelope(out / "gains.json")
         rec = env["recommended"]
         K1, B1, f1, n1 = rec["K_N_per_m"], rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]
         k_stab = uncoupled_k_max(pred_model, B1, f1, n1)
-        inside = check_gains(env, K1, B1, f1, n1, device_serial=serial)
-        over = check_gains(env, 1.3 * k_stab, B1, f1, n1, device_serial=serial)
-        res.gains = rp.GainsCheck(
-            "gains.json",
-            rp.Recommended.from_dict(rec, "recommended"),
-            rp.EnvelopeVerdict.from_check(inside),
-            k_stab,
-            rp.EnvelopeVerdict.from_check(over),
-        )
+        res.gains = rp.GainsCheck.from_envelope(env, "gains.json", k_stab, serial)
 
         step("impulse run")
         impulses = experiment("impulse-run")
@@ -259,17 +209,11 @@ def run_demo(
         )
         with Progress("validate: B1 gains, 10 s on the real-time loop", 1, enabled=progress) as b:
             # the Section VI impulse as the force pulse every device gets (J = m v0)
-            pulse = ForcePulse.from_impulse(impulse_Ns=float(ident.m) * LOOP_IMPULSE_M_S)
-            run = run_law(
-                dev20,
-                lambda period_s: SpringDamperLaw(K=K1, B=B1, f0=f1, n=n1, k=0, T=period_s),
-                LoopOptions(duration_s=LOOP_RUN_S),
-                excitation=pulse,
-                log_path=out / LOOP_LOG,
+            run = run_in_envelope(
+                dev20, env, K=K1, B=B1, f0=f1, n=n1, impulse_Ns=float(ident.m) * LOOP_IMPULSE_M_S,
+                duration_s=LOOP_RUN_S, log_path=out / LOOP_LOG,
                 log_header={"demo": "exported B1 gains after an impulse"},
-                before_run=_guard(env, K1, B1, f1, n1),
-                keep_records=False,
-            )
+            )  # fmt: skip
             b.advance()
         sm = run.summary
         res.loop_run = rp.LoopRun(

@@ -67,7 +67,9 @@ def open_device(uri: str, *, calibration_dir: str | os.PathLike[str] | None = No
         ``m`` [kg], ``b`` [Ns/m], ``c`` [N], ``delta`` [m], ``T`` [s], ``td``
         [s], ``max_force`` [N], ``kappa``, ``m_h`` [kg], ``b_h`` [Ns/m],
         ``k_h`` [N/m], ``x_hand`` [m], ``F_ext`` [N], ``x0`` [m], ``v0``
-        [m/s], ``event_substeps``, ``event_tolerance`` [s].
+        [m/s], ``event_substeps``, ``event_tolerance`` [s], ``force_resolution``
+        [N] (force per command unit: the plant receives whole units of it, as
+        from a rig's link; 0, the default, applies the force as given).
     calibration_dir : path, optional
         Where shipped model names are looked up; default
         :func:`hapticrig.calibration_dir`.

@@ -6,6 +6,18 @@ error of the measured K_max and the wall time. Malicious-touch onset in the
 Fig. 21 setting (exact answer: (52)): the primed user's initial offset and
 the analysis window against the onset error and the wall time.
 
+What limits the error at 10 analysed periods: the detector sees the envelope
+of a ~32 mm ring through a 52.5 um encoder, delta / A = 1.6e-3 over the record,
+i.e. about 4e-4 growth per 2-period window over the 4 windows analysed, which
+is the growth of a trial 3e-4 above K_max. Within that distance of the boundary
+the verdict depends on where the ring's peaks fall on the count grid, which the
+excitation shifts: at B = 0.5, f0 = 30 Hz, n = 2 the trial at
+(1 + 3.1e-4) K_max reads four equal window peaks (growth 1.0, "not growing")
+after the force pulse and 1 + 3.3e-4 after an initial velocity, so the ramp's
+bracket ends one bisection step apart (errors 6.9e-4 and 6.6e-5). It is the
+record's resolution, not a bias: at 30 periods (~1e-4 resolution) both
+excitations give 6.6e-5 on all three configurations.
+
     PYTHONPATH=python:build/NAME/python \
         python tests/bench/bench_validation_experiments.py [--repeat N]
 

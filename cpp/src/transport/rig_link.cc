@@ -66,6 +66,7 @@ void FillInfoFromDescription(const hr_description_report& d, DeviceInfo* info) {
                            std::to_string(d.firmware_patch);
   info->counts_per_m = d.counts_per_m;
   info->max_force_N = static_cast<double>(d.max_force_units) * d.newtons_per_unit;
+  info->force_resolution_N = static_cast<double>(d.newtons_per_unit);
   info->period_s = d.report_period_us * 1e-6;
 }
 

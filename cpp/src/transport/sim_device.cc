@@ -23,6 +23,11 @@ PlantParameters SimDevice::MakeParameters(const DeviceModel& model,
 
 SimDevice::SimDevice(const DeviceModel& model, const SimDeviceOptions& options)
     : model_(model), options_(options), plant_(MakeParameters(model, options), options.plant) {
+  if (!(std::isfinite(options.force_resolution_N) && options.force_resolution_N >= 0.0)) {
+    ThrowInvalid("sim device: force_resolution must be finite and >= 0 N (0: the force as "
+                 "given, e.g. 0.001 for a rig's 1 mN command unit), got ",
+                 options.force_resolution_N);
+  }
   // FNV-1a (64 bit) of the simulated plant's parameters (not names, uncertainties, provenance).
   const nlohmann::json plant = {{"m_kg", model_.m_kg},       {"b_Ns_per_m", model_.b_Ns_per_m},
                                 {"c_N", model_.c_N},         {"delta_m", model_.delta_m},
@@ -48,6 +53,7 @@ DeviceInfo SimDevice::Info() const {
   info.firmware_version = "hapticrig-sim 1";
   info.counts_per_m = model_.delta_m > 0.0 ? 1.0 / model_.delta_m : 0.0;
   info.max_force_N = model_.max_force_N;
+  info.force_resolution_N = options_.force_resolution_N;
   info.period_s = model_.T_s;
   return info;
 }
@@ -102,7 +108,8 @@ IoStatus SimDevice::DoRead(DeviceSample* out) noexcept {
 }
 
 IoStatus SimDevice::DoWrite(double force_N) noexcept {
-  plant_.SetCommand(force_N);
+  const double r = options_.force_resolution_N;
+  plant_.SetCommand(r > 0.0 ? std::round(force_N / r) * r : force_N);
   ++writes_;
   return IoStatus::kOk;
 }
@@ -113,7 +120,7 @@ const std::vector<std::string>& SimUriKeys() {
       "x_hand", "F_ext", "x0", "v0", "event_substeps", "event_tolerance",
       // Plant elements (issue 14).
       "mode_f_hz", "mode_zeta", "mode_mass_ratio", "amp_bw_hz", "c_static", "enc_jitter_counts",
-      "seed"};
+      "seed", "force_resolution"};
   return keys;
 }
 
@@ -176,6 +183,7 @@ std::unique_ptr<SimDevice> OpenSimDevice(const DeviceUri& uri, const std::string
     else if (key == "k_h") options.human.k_h_N_per_m = v;
     else if (key == "x_hand") options.human.hand_position_m = v;
     else if (key == "F_ext") options.human.force_N = v;
+    else if (key == "force_resolution") options.force_resolution_N = v;
     else if (key == "x0") options.x0_m = v;
     else if (key == "v0") options.v0_m_s = v;
     else if (key == "event_substeps") {

@@ -203,6 +203,14 @@ class Fig20(_Part):
         """Largest |relative error| over the rows (0 with no rows)."""
         return max((abs(r.relative_error) for r in self.rows), default=0.0)
 
+    def add(self, measurement: Any) -> None:
+        """Record one :class:`~hapticrig.experiments.paper_checks.Fig20Measurement`: a row
+        for every (f0, n) it stands for."""
+        m = measurement
+        for f0, n in m.stands_for:
+            row = Fig20Row.from_ramp(m.result, f0, n, m.predicted_friction_K, m.predicted_linear_K)
+            self.rows.append(row)
+
 
 @dataclass(frozen=True)
 class MaliciousOnset(_Part):
@@ -272,6 +280,19 @@ class Fig21(_Part):
     uncoupled: list[ForceHistory] = field(default_factory=list)
     malicious_histories: list[ForceHistory] = field(default_factory=list)
 
+    def add(self, item: Any, keep_s: float = 0.2) -> None:
+        """Record one :class:`~hapticrig.experiments.paper_checks.Fig21Item` (the uncoupled
+        trials keep the last ``keep_s`` [s] of their force record)."""
+        if item.kind == "malicious-onset":
+            onset = MaliciousOnset.from_onset(item.setting.B, item.result.onset_K, item.predicted_K)
+            self.malicious.append(onset)
+        elif item.kind == "uncoupled-trial":
+            self.uncoupled.append(ForceHistory.from_trial(item.result, item.predicted_K, keep_s))
+        elif item.kind == "malicious-trial":
+            self.malicious_histories.append(ForceHistory.from_trial(item.result, item.predicted_K))
+        else:
+            raise ValueError(f"unknown Fig. 21 item kind {item.kind!r}")
+
 
 @dataclass(frozen=True)
 class Recommended(_Part):
@@ -318,6 +339,26 @@ class GainsCheck(_Part):
     inside: EnvelopeVerdict
     stability_limit_at_recommended: float
     over_1p3: EnvelopeVerdict
+
+    @classmethod
+    def from_envelope(
+        cls, envelope: dict[str, Any], file: str, stability_limit_K: float, device_serial: str
+    ) -> GainsCheck:
+        """Check ``envelope``'s recommended gains, and 1.3 x ``stability_limit_K`` [N/m] (the
+        predicted (21) at the recommended B, f0, n), for the device of ``device_serial``."""
+        from ..envelope import check_gains
+
+        rec = envelope["recommended"]
+        B, f0, n = rec["B_Ns_per_m"], rec["f0_Hz"], rec["n"]
+        inside = check_gains(envelope, rec["K_N_per_m"], B, f0, n, device_serial=device_serial)
+        over = check_gains(envelope, 1.3 * stability_limit_K, B, f0, n, device_serial=device_serial)
+        return cls(
+            file,
+            Recommended.from_dict(rec, "recommended"),
+            EnvelopeVerdict.from_check(inside),
+            float(stability_limit_K),
+            EnvelopeVerdict.from_check(over),
+        )
 
 
 @dataclass(frozen=True)

@@ -19,11 +19,14 @@ device clock ticks the loop on each report.
 Physics checked: on a frictionless plant, the measured K_max lies within 1 %
 of the exact linear boundary (21) (the bisection's bracket is 1 % wide), the
 trial at 0.95 of it decays and the one at 1.026 of it grows; the same
-experiment on ``sim://`` of the same model takes the same decisions and
-measures the same boundary, and one trial logs the same record on both,
-tick for tick, except the link's own fields (host and device time, report
-and echoed sequence, compute time, checksum); with no person touching, the
-recorded malicious-touch run finds no vibration.
+experiment on ``sim://`` of the same model, described as the rig describes
+itself (its command resolution: the rig's protocol carries the force in
+units of 0.001 N, and the simulated device applies whole units of the
+resolution it is given, ``force_resolution``), takes the same decisions,
+measures the same boundary and logs every trial the same, tick for tick,
+except the link's own fields (host time, report sequence, device status,
+compute time, checksum); with no person touching, the recorded
+malicious-touch run finds no vibration.
 """
 
 from __future__ import annotations
@@ -139,8 +142,10 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     )
     hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
     hid_logs = sorted(logs.glob("*.hrlog"))
-    with trial_settings(TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0))):
-        sim = measure_uncoupled_k_max(f"sim://{model_path}", B, F0, N, options)
+    sim_dir = logs.parent / "sim-logs"
+    sim_settings = TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0), log_dir=str(sim_dir))
+    with trial_settings(sim_settings):
+        sim = measure_uncoupled_k_max(sim_like_the_rig(model_path, r), B, F0, N, options)
     print(
         f"\nhid:// K_max {hid.measured_K_max:.3f} N/m (bracket {hid.bracket[0]:.3f}.."
         f"{hid.bracket[1]:.3f}, {len(hid.trials)} trials, {sum(r.ticks)} rig ticks); "
@@ -170,73 +175,89 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     assert [t.K_N_per_m for t in hid.trials] == [t.K_N_per_m for t in sim.trials]
     assert [t.growing for t in hid.trials] == [t.growing for t in sim.trials]
     assert hid.measured_K_max == sim.measured_K_max
+    # ... and logs every trial the same, tick for tick (the link's fields aside)
+    sim_logs = sorted(sim_dir.glob("*.hrlog"))
+    assert len(sim_logs) == len(hid_logs) == len(hid.trials)
+    gaps = [assert_same_log(a, b) for a, b in zip(hid_logs, sim_logs, strict=True)]
+    print(
+        f"  {len(hid_logs)} trial logs equal tick for tick; hid:// ticks without a report: {gaps}"
+    )
 
 
 # The link's own fields: when the host and the device saw the tick, the report
 # sequence number and the rig's status bits, the tick's compute time and the
 # record's checksum (which covers them). Everything else is the loop's physics.
 LINK_FIELDS = {"host_time_ns", "sequence", "device_status", "compute_ns", "checksum"}
-# The rig's force command travels as int16 units of newtons_per_unit (the emulated
-# rig: float32 0.001 N, clamp 8000 units; rig/protocol/include/hapticrig_protocol.h).
-NEWTONS_PER_UNIT = float(np.float32(0.001))
-MAX_UNITS = 8000
 
 
-def _wire(force_N):
-    """The force the rig's plant receives for a commanded force [N] (rig_link.cc)."""
-    units = np.clip(np.round(np.asarray(force_N) / NEWTONS_PER_UNIT), -MAX_UNITS, MAX_UNITS)
-    return units * NEWTONS_PER_UNIT
+def sim_like_the_rig(model_path: str, rig: RigPerTrial) -> str:
+    """sim:// of the rig's model, with the command resolution the rig described.
+
+    The rig's description carries its force unit (float32 0.001 N on the wire,
+    widened to double); the simulated device applies whole units of it, so the
+    plant behind both sees the same force. ``repr`` keeps the double exact.
+    """
+    resolution = rig.descriptions[0]["force_resolution_N"]
+    assert resolution == float(np.float32(0.001))
+    return f"sim://{model_path}?force_resolution={resolution!r}"
 
 
-class WireResolution(hr.ControlLaw):
-    """A law whose force is quantized as the rig's command link quantizes it."""
+def assert_same_log(hid_path, sim_path) -> int:
+    """Every fresh hid:// record equals the sim:// one, field by field, but LINK_FIELDS.
 
-    def __init__(self, inner) -> None:
-        super().__init__()
-        self._inner = inner
-
-    def update(self, x_hat: float) -> float:
-        return float(_wire(self._inner.update(x_hat)))
-
-    def reset(self) -> None:
-        self._inner.reset()
+    Returns the hid:// ticks without a fresh report (device-clock read timeouts:
+    the link's timing, not the loop's physics). Floats compare exactly (NaN = NaN).
+    """
+    hid, sim = logfile.load(hid_path), logfile.load(sim_path)
+    assert hid.header["device"]["kind"] == "hid" and sim.header["device"]["kind"] == "sim"
+    assert hid.header["device"]["force_resolution_N"] == sim.header["device"]["force_resolution_N"]
+    assert hid.header["excitation"] == sim.header["excitation"]
+    assert hid.header["law"] == sim.header["law"]
+    a = hid.records[(hid.records["flags"] & NO_SAMPLE) == 0]
+    b = sim.records
+    assert a.dtype == b.dtype and a.size == b.size, (hid_path.name, a.size, b.size)
+    for name in a.dtype.names:
+        if name in LINK_FIELDS:
+            continue
+        x, y = a[name], b[name]
+        same = (x == y) | (np.isnan(x) & np.isnan(y)) if x.dtype.kind == "f" else x == y
+        assert np.all(same), f"{hid_path.name}: {name} differs first at tick {int(np.argmin(same))}"
+    return int(hid.records.size - a.size)
 
 
 def test_one_trial_logs_the_same_record_on_hid_and_on_sim_tick_for_tick(rig, tmp_path) -> None:
-    # One trial at 0.9 of the boundary (21) = 230.75 N/m for 1.5 s, with an impulse
-    # of 3 samples of 6667 command units (a force the link carries exactly). On
-    # sim:// the law's force is quantized to the link's units (WireResolution), the
-    # only thing the hidraw link does to it; then every fresh record is the same, tick
-    # for tick, except the link's own fields. (Ticks without a fresh report on
-    # hid://, read timeouts of the device clock, are the link's timing too.)
+    # One trial at 0.9 of the boundary (21) = 230.75 N/m for 1.5 s, the same law
+    # object type on both. The sim:// device applies the rig's command resolution
+    # (sim_like_the_rig), as the rig's link does: every fresh record is the same, tick
+    # for tick, except the link's own fields, velocity estimate and device time included.
     r, model_path, logs = rig
     model = device_model(f"sim://{model_path}")
-    law = spring_damper(model, *law_args())
-    trial = dict(duration_s=1.5, excitation=Impulse(3 * 1e-3 * 6667 * NEWTONS_PER_UNIT))
-    run_trial(f"{URI}#model={model_path}", law, **trial)
+    trial = dict(duration_s=1.5, excitation=Impulse(0.02))
+    run_trial(f"{URI}#model={model_path}", spring_damper(model, *law_args()), **trial)
     sim_logs = tmp_path / "sim-logs"
     with trial_settings(TrialSettings(log_dir=str(sim_logs))):
-        run_trial(f"sim://{model_path}", WireResolution(spring_damper(model, *law_args())), **trial)
+        run_trial(sim_like_the_rig(model_path, r), spring_damper(model, *law_args()), **trial)
     (hid_path,) = sorted(logs.glob("*.hrlog"))
     (sim_path,) = sorted(sim_logs.glob("*.hrlog"))
-    hid, sim = logfile.load(hid_path), logfile.load(sim_path)
-    assert hid.header["device"]["kind"] == "hid" and sim.header["device"]["kind"] == "sim"
-    assert hid.header["excitation"] == sim.header["excitation"]
-    a = hid.records[(hid.records["flags"] & NO_SAMPLE) == 0]
-    b = sim.records
-    assert a.dtype == b.dtype and a.size == b.size == 1500
-    print(f"\n{hid.records.size - a.size} hid:// ticks without a fresh report")
-    pulse = a["tick"] < 3
-    for name in a.dtype.names:
-        if name in LINK_FIELDS or name == "velocity_m_s":  # a Python law has no estimate
-            continue
-        x, y = a[name], b[name]
-        if name in ("force_law_N", "force_command_N"):
-            x = np.where(pulse, x, _wire(x))
-        same = (x == y) | (np.isnan(x) & np.isnan(y)) if x.dtype.kind == "f" else x == y
-        assert np.all(same), f"{name} differs first at record {int(np.argmin(same))}"
+    gaps = assert_same_log(hid_path, sim_path)
+    print(f"\n{gaps} hid:// ticks without a fresh report")
+    sim = logfile.load(sim_path)
+    assert sim.records.size == 1500
+    # the pulse (3 samples of 6.67 N) then the law's force, applied in whole 1 mN units
+    assert sim.header["excitation"]["pulse_ticks"] == 3
     # and the trial really moved: the pulse, then a decaying ring of several mm
-    assert np.abs(a["x_hat_m"]).max() > 1e-3
+    assert np.abs(sim.records["x_hat_m"]).max() > 1e-3
+
+
+def test_sim_force_resolution_is_validated_and_described() -> None:
+    # The simulated device applies whole units of its command resolution; a bad one
+    # is refused naming the key and the fix.
+    law = hr.SpringDamperLaw(K=100.0, B=0.0, f0=0.0, n=0, k=0, T=1e-3)
+    opts = hr.LoopOptions(rate_hz=1000.0, duration_s=0.05)
+    run = hr.run_law("sim://phantom?force_resolution=0.001&x0=0.0123456", law, opts)
+    assert run.device["force_resolution_N"] == 0.001
+    with pytest.raises(ValueError, match=r"force_resolution must be finite and >= 0 N.*got -1"):
+        hr.run_law("sim://phantom?force_resolution=-1", law, opts)
 
 
 def law_args() -> tuple[float, float, float, int]:

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
+
 #include "hapticrig/transport/device_uri.h"
 
 namespace hapticrig {
@@ -64,7 +67,7 @@ TEST(SimDevice, BadUrisNameKeyAndValue) {
             "device URI 'sim://phantom?mass=1': unknown key 'mass' (value '1'); accepted keys: m, "
             "b, c, delta, T, td, max_force, kappa, m_h, b_h, k_h, x_hand, F_ext, x0, v0, "
             "event_substeps, event_tolerance, mode_f_hz, mode_zeta, mode_mass_ratio, amp_bw_hz, "
-            "c_static, enc_jitter_counts, seed");
+            "c_static, enc_jitter_counts, seed, force_resolution");
   EXPECT_EQ(message("sim://phantom?m=abc"),
             "device URI 'sim://phantom?m=abc': value 'abc' of key 'm' is not a finite number");
   EXPECT_EQ(message("sim://phantom?delta=-1e-3"),
@@ -79,6 +82,39 @@ TEST(SimDevice, BadUrisNameKeyAndValue) {
   EXPECT_EQ(message("phantom"),
             "device URI 'phantom' has no scheme; expected e.g. sim://phantom, sim://FILE.json or "
             "hid://VID:PID");
+}
+
+// A rig's link carries the force in whole command units (rig_link.h); a simulated
+// device given the same resolution applies the force the same way: round(F / r) r,
+// half away from zero, and says so in its description.
+TEST(SimDevice, ForceResolutionAppliesWholeCommandUnitsAsARigLinkDoes) {
+  const double r = static_cast<double>(0.001f);  // the rig's float32 unit, widened
+  char uri[96];
+  std::snprintf(uri, sizeof(uri), "sim://phantom?force_resolution=%.17g", r);
+  auto dev = OpenSimDevice(DeviceUri::Parse(uri), kCalibration);
+  EXPECT_EQ(dev->Info().force_resolution_N, r);
+  dev->Configure();
+  dev->Activate();
+  for (const double f : {0.0123456, -0.0123456, 0.0005, -0.0015, 2.0, 6.666666666}) {
+    ASSERT_EQ(dev->Write(f), IoStatus::kOk);
+    EXPECT_EQ(dev->plant().command_N(), std::round(f / r) * r) << f;
+  }
+  // without it the force goes through as given
+  auto plain = OpenSimDevice(DeviceUri::Parse("sim://phantom"), kCalibration);
+  EXPECT_EQ(plain->Info().force_resolution_N, 0.0);
+  plain->Configure();
+  plain->Activate();
+  plain->Write(0.0123456);
+  EXPECT_EQ(plain->plant().command_N(), 0.0123456);
+  try {
+    OpenSimDevice(DeviceUri::Parse("sim://phantom?force_resolution=-0.001"), kCalibration);
+    ADD_FAILURE() << "a negative resolution was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "device URI 'sim://phantom?force_resolution=-0.001': sim device: force_resolution "
+              "must be finite and >= 0 N (0: the force as given, e.g. 0.001 for a rig's 1 mN "
+              "command unit), got -0.001");
+  }
 }
 
 TEST(SimDevice, ResetStateRestartsAtTimeZero) {

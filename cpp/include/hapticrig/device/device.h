@@ -57,6 +57,8 @@ struct DeviceInfo {
   std::string firmware_version;  ///< firmware version (may be empty)
   double counts_per_m = 0.0;     ///< encoder resolution, 1/Δ [counts/m] (0: unquantized sim)
   double max_force_N = 0.0;      ///< actuator limit [N] (0: unlimited)
+  double force_resolution_N = 0.0;  ///< force per command unit [N]: the device applies
+                                    ///< round(F / it) units (0: the force as given)
   double period_s = 0.0;         ///< nominal report period [s]
 };
 

@@ -7,7 +7,9 @@
 /// state; the first Read() returns the sample at t = 0, every later Read()
 /// first advances the plant by T. Write(F) sets the actuator command, held
 /// (ZOH) until the next Write and applied t_d later; an inactive device holds
-/// zero force. Read returns counts = floor(x/Δ + κ) and x̂ = Δ counts
+/// zero force. With a command resolution r > 0 (options.force_resolution_N,
+/// the URI key force_resolution) the plant receives round(F / r) r, as a rig
+/// whose protocol carries the force in units of r (rig_link.h) applies it. Read returns counts = floor(x/Δ + κ) and x̂ = Δ counts
 /// (x itself when Δ = 0), device_time_us = round(t · 1e6), sequence = reads.
 ///
 /// It presents itself as a rig does (Info()): a name, a serial and a
@@ -35,6 +37,9 @@ struct SimDeviceOptions {
   PlantOptions plant;     ///< integrator knobs
   std::uint64_t seed = 0; ///< seed of the encoder-jitter generator (model's enc_jitter_counts)
   std::string uri;        ///< reported by Info(); empty: "sim://<model name>"
+  /// Force per command unit [N] (Info().force_resolution_N): the plant receives
+  /// round(F / it) units of it, as from a rig's link; 0 (default): F as given.
+  double force_resolution_N = 0.0;
 };
 
 class SimDevice final : public Device {
@@ -83,7 +88,7 @@ const std::vector<std::string>& SimUriKeys();
 /// ending in `.json` is a file (`sim:///abs/path.json` for an absolute path).
 /// Query keys (SI units): m, b, c, delta, T, td, max_force (override the
 /// model); kappa; m_h, b_h, k_h, x_hand, F_ext (human); x0, v0 (initial
-/// state); event_substeps, event_tolerance (integrator); mode_f_hz,
+/// state); force_resolution (command resolution [N], see above); event_substeps, event_tolerance (integrator); mode_f_hz,
 /// mode_zeta, mode_mass_ratio, amp_bw_hz, c_static, enc_jitter_counts (plant
 /// elements, override the model's), seed (jitter generator). Unknown keys or bad
 /// values throw std::invalid_argument naming them and listing the keys.
