@@ -150,10 +150,8 @@ def fig21_checks(
     touch_opts, cycle_opts = touch.options(rel_tol=rel_tol), cycle.options()
     for B in onset_B:
         at = Setting(B, f0, n)
-        yield Fig21Item(
-            "malicious-onset", at, touch.run(device, at, touch_opts, None, False),
-            touch.predict(model, at, touch_opts),
-        )  # fmt: skip
+        onset = touch.run(device, at, touch_opts, None, False)
+        yield Fig21Item("malicious-onset", at, onset, touch.predict(model, at, touch_opts))
     lc_onset = uncoupled_lc_k_max(model, trial_B, f0, n)
     for K in uncoupled_K:
         at = Setting(trial_B, f0, n, K)
