@@ -61,8 +61,9 @@ def test_a_simulated_device_describes_itself_as_a_rig() -> None:
     c = run_law("sim://phantom?m=0.2", law, LoopOptions(duration_s=0.01)).device
     assert set(a) == {
         "uri", "kind", "name", "serial", "firmware_version", "counts_per_m", "max_force_N",
-        "period_s",
+        "force_resolution_N", "period_s",
     }  # fmt: skip
+    assert a["force_resolution_N"] == 0.0  # the force as given, unless a resolution is set
     assert a["kind"] == "sim" and a["serial"].startswith("SIM-") and len(a["serial"]) == 20
     assert a["serial"] == b["serial"]  # who touches it and where it starts: the same device
     assert a["serial"] != c["serial"]  # another plant: another device
