@@ -4,11 +4,37 @@
 
 namespace hapticrig {
 
+namespace {
+// Words i and i + 1 (little-endian halves) of a 64-bit field at word i.
+std::uint32_t PairTerm(std::uint64_t v, std::uint32_t i) noexcept {
+  return (2u * i + 1u) * static_cast<std::uint32_t>(v) +
+         (2u * i + 3u) * static_cast<std::uint32_t>(v >> 32);
+}
+std::uint64_t Bits(double d) noexcept {
+  std::uint64_t u;
+  std::memcpy(&u, &d, sizeof(u));
+  return u;
+}
+}  // namespace
+
+// The sum over the 23 words, field by field: each field is read at its own
+// width (no 16-byte reloads of a record just written with 8-byte stores, which
+// stall store forwarding in the tick), the same value as the word loop.
 std::uint32_t RecordChecksum(const LogRecord& r) noexcept {
-  std::uint32_t words[23];
-  std::memcpy(words, &r, sizeof(words));
+  static_assert(offsetof(LogRecord, measured_force_N) == 64 && offsetof(LogRecord, sequence) == 72,
+                "the checksum's word indices follow the record layout");
   std::uint32_t sum = 0x9E3779B9u;
-  for (std::uint32_t i = 0; i < 23; ++i) sum += (2u * i + 1u) * words[i];
+  sum += PairTerm(static_cast<std::uint64_t>(r.host_time_ns), 0);
+  sum += PairTerm(static_cast<std::uint64_t>(r.device_time_us), 2);
+  sum += PairTerm(r.tick, 4);
+  sum += PairTerm(static_cast<std::uint64_t>(r.encoder_counts), 6);
+  sum += PairTerm(Bits(r.x_hat_m), 8);
+  sum += PairTerm(Bits(r.velocity_m_s), 10);
+  sum += PairTerm(Bits(r.force_law_N), 12);
+  sum += PairTerm(Bits(r.force_command_N), 14);
+  sum += PairTerm(Bits(r.measured_force_N), 16);
+  sum += 37u * r.sequence + 39u * r.echoed_sequence + 41u * r.device_status + 43u * r.flags +
+         45u * r.compute_ns;
   return sum;
 }
 
