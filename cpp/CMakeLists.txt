@@ -6,7 +6,7 @@ add_library(hapticrig_core STATIC ${HR_CORE_SOURCES})
 target_include_directories(hapticrig_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hapticrig_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads hapticrig_protocol
-  PRIVATE Ceres::ceres PkgConfig::HIDAPI PkgConfig::LIBUSB)
+  PRIVATE Ceres::ceres PkgConfig::HIDAPI PkgConfig::LIBUSB OpenSSL::Crypto)
 
 if(HAPTICRIG_BUILD_PYTHON)
   find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)

@@ -31,6 +31,8 @@
 #include "hapticrig/logging/log_writer.h"
 #include "hapticrig/loop/pulse_excitation.h"
 #include "hapticrig/loop/realtime_loop.h"
+#include "hapticrig/safety/gain_guard.h"
+#include "hapticrig/safety/gains_envelope.h"
 #include "json_cast.h"
 #include "registry.h"
 
@@ -45,7 +47,33 @@ struct PyLoopOptions {
   std::optional<double> rate_hz;       // None: the device's report rate
   std::optional<std::string> clock;    // None: lockstep on sim, host on a rig
   double flush_interval_s = 0.01;      // log writer period [s]
+  // The gains envelope the loop enforces (GainGuard) and the gain schedule.
+  std::optional<std::string> gains;    // gains.json path; None: no envelope
+  bool unsafe = false;
+  py::object model = py::none();       // None, a model file path or a DeviceModel
+  nlohmann::json gain_schedule;        // null, a list of steps or {"steps": [...]}
 };
+
+// The envelope options of `p` as the loop takes them (the schedule parsed
+// from the law's gains `start`).
+GainGuardOptions GuardOptions(const PyLoopOptions& p, const SpringDamperGains& start) {
+  GainGuardOptions g;
+  g.envelope_path = p.gains.value_or("");
+  g.unsafe = p.unsafe;
+  if (py::isinstance<DeviceModel>(p.model)) {
+    g.model = p.model.cast<DeviceModel>();
+  } else if (!p.model.is_none()) {
+    g.model_file = py::str(py::module_::import("os").attr("fspath")(p.model));
+  }
+  if (!p.gain_schedule.is_null()) g.schedule = ParseGainSchedule(p.gain_schedule, "gain_schedule", start);
+  return g;
+}
+
+nlohmann::json GainsOptionsJson(const PyLoopOptions& p) {
+  return {{"gains", p.gains ? nlohmann::json(*p.gains) : nlohmann::json()},
+          {"unsafe", p.unsafe},
+          {"gain_schedule", p.gain_schedule}};
+}
 
 nlohmann::json DescribeDevice(const DeviceInfo& i) {
   return {{"uri", i.uri},
@@ -112,6 +140,7 @@ nlohmann::json PyLoopOptionsJson(const PyLoopOptions& p) {
   j["rate_hz"] = p.rate_hz ? nlohmann::json(*p.rate_hz) : nlohmann::json(nullptr);
   j["clock"] = p.clock ? nlohmann::json(*p.clock) : nlohmann::json(nullptr);
   j["flush_interval_s"] = p.flush_interval_s;
+  j.update(GainsOptionsJson(p));
   return j;
 }
 
@@ -326,6 +355,15 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
                            {"utc", UtcNow()},
                            {"unix_ns", RealtimeNs()}};
 
+  // The envelope: read (GainsEnvelopeError) and checked (GainsRefused) by the
+  // loop before the log is created and before any force.
+  SpringDamperGains start;
+  law.GetGains(&start);
+  o.gains = GuardOptions(po, start);
+  RealtimeLoop loop(*device, pulsed, o, nullptr);
+  const nlohmann::json admitted = loop.Admit();
+  if (!admitted.is_null()) header["gains"] = admitted;
+
   std::unique_ptr<LogWriter> log;
   if (log_path) {
     LogWriterOptions lo;
@@ -340,7 +378,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
 
   LoopSummary summary;
   {
-    RealtimeLoop loop(*device, pulsed, o, log.get());
+    loop.set_log(log.get());
     if (keep_records) loop.set_record_buffer(&records);
     py::gil_scoped_release release;
     summary = loop.Run();  // ends with zero force commanded
@@ -446,13 +484,24 @@ its own 1/T). clock 'host' | 'device' | 'lockstep', None: the device's natural
 clock (lockstep on sim://, host on a rig). duration_s [s]: N =
 round(duration_s * rate_hz) deadlines. watchdog_s [s]: stop when no fresh
 sample arrived for this long. safety: SafetyOptions (max_force_N 0: the
-device's limit); realtime: RealtimeOptions.)doc")
+device's limit); realtime: RealtimeOptions. gains: a gains.json the loop
+enforces (refuses the run before any force when the law's gains are outside
+it, the device serial or the model hash differs, or the file is malformed;
+unsafe=True runs anyway and says so in the log header); model: the model file
+(or DeviceModel) the run is for; gain_schedule: gain changes during the run,
+each checked before it takes effect (a refused one keeps the last allowed
+gains and is logged).)doc")
       .def(py::init([](std::optional<double> rate_hz, double duration_s,
                        std::optional<std::string> clock, double watchdog_s, bool enable_safety,
                        std::optional<SafetyOptions> safety, std::optional<RealtimeOptions> realtime,
                        double flush_interval_s, int max_consecutive_protocol_errors,
-                       bool handle_signals) {
+                       bool handle_signals, std::optional<std::string> gains, bool unsafe,
+                       py::object model, py::object gain_schedule) {
              PyLoopOptions p;
+             p.gains = gains;
+             p.unsafe = unsafe;
+             p.model = model;
+             if (!gain_schedule.is_none()) p.gain_schedule = PyToJson(gain_schedule, "gain_schedule");
              if (clock) ParseClockSource(*clock);  // a bad name is refused here
              if (rate_hz) CheckPositive(*rate_hz, "loop rate rate_hz", "Hz");
              CheckPositive(duration_s, "duration_s", "s");
@@ -473,7 +522,33 @@ device's limit); realtime: RealtimeOptions.)doc")
            py::arg("clock") = py::none(), py::kw_only(), py::arg("watchdog_s") = 0.1,
            py::arg("enable_safety") = true, py::arg("safety") = py::none(),
            py::arg("realtime") = py::none(), py::arg("flush_interval_s") = 0.01,
-           py::arg("max_consecutive_protocol_errors") = 3, py::arg("handle_signals") = true)
+           py::arg("max_consecutive_protocol_errors") = 3, py::arg("handle_signals") = true,
+           py::arg("gains") = py::none(), py::arg("unsafe") = false, py::arg("model") = py::none(),
+           py::arg("gain_schedule") = py::none())
+      .def_property(
+          "gains", [](const PyLoopOptions& p) { return p.gains; },
+          [](PyLoopOptions& p, std::optional<std::string> v) { p.gains = v; },
+          "gains envelope file (gains.json) the loop enforces; None = no envelope")
+      .def_property(
+          "unsafe", [](const PyLoopOptions& p) { return p.unsafe; },
+          [](PyLoopOptions& p, bool v) { p.unsafe = v; },
+          "run (and apply scheduled changes) outside the envelope, recorded in the log (False)")
+      .def_property(
+          "model", [](const PyLoopOptions& p) { return p.model; },
+          [](PyLoopOptions& p, py::object v) { p.model = v; },
+          "the model the run is for (a model file path or a DeviceModel), checked against the "
+          "envelope's model hash; None = not checked")
+      .def_property(
+          "gain_schedule",
+          [](const PyLoopOptions& p) {
+            return p.gain_schedule.is_null() ? py::object(py::none()) : JsonToPy(p.gain_schedule);
+          },
+          [](PyLoopOptions& p, py::object v) {
+            p.gain_schedule = v.is_none() ? nlohmann::json() : PyToJson(v, "gain_schedule");
+          },
+          "gain changes during the run: a list of {t_s, K_N_per_m, B_Ns_per_m, f0_Hz, n, "
+          "ramp_s} (missing gains keep the previous step's); each is checked by the loop "
+          "against the envelope before it takes effect")
       .def_property(
           "rate_hz", [](const PyLoopOptions& p) { return p.rate_hz; },
           [](PyLoopOptions& p, std::optional<double> v) {
@@ -555,6 +630,13 @@ usable, the tick counters and the timing statistics.)doc")
       .def_readonly("last_force_command_N", &LoopSummary::last_force_command_N)
       .def_readonly("force_zeroed", &LoopSummary::force_zeroed)
       .def_readonly("warnings", &LoopSummary::warnings)
+      .def_readonly("gain_changes_applied", &LoopSummary::gain_changes_applied,
+                    "scheduled gain changes that took effect")
+      .def_readonly("gain_changes_refused", &LoopSummary::gain_changes_refused,
+                    "gain changes refused by the envelope (the last allowed gains stayed)")
+      .def_property_readonly(
+          "gains", [](const LoopSummary& s) { return JsonToPy(s.gains); },
+          "the envelope check and gain-change events (dict), None without envelope or schedule")
       .def_property_readonly(
           "statistics", [](const LoopSummary& s) { return JsonToPy(s.statistics.ToJson()); },
           "period, wake-up, compute and latency statistics (dict)")
@@ -634,6 +716,69 @@ structured array of the log's record dtype, or None), device, header, log
 (writer counters or None), log_path. The GIL is released while the loop runs;
 SIGINT/SIGTERM end it cleanly.)doc");
   m.attr("LOG_RECORD_DTYPE") = RecordDtype();
+  py::register_exception<EnvelopeError>(m, "GainsEnvelopeError", PyExc_ValueError);
+  py::register_exception<GainsRefused>(m, "GainsRefused", PyExc_ValueError);
+  m.def(
+      "read_gains_envelope",
+      [](const std::string& path) {
+        const GainsEnvelope e = GainsEnvelope::Load(path);
+        nlohmann::json j = e.Describe();
+        nlohmann::json regions = nlohmann::json::array();
+        for (const EnvelopeRegion& r : e.regions) {
+          regions.push_back({{"name", r.name},
+                             {"n", r.n},
+                             {"f0_Hz", {r.f0_low_Hz, r.f0_high_Hz}},
+                             {"B_Ns_per_m", {r.B_low_Ns_per_m, r.B_high_Ns_per_m}},
+                             {"K_N_per_m", {r.K_low_N_per_m, r.K_high_N_per_m}},
+                             {"margin", r.margin}});
+        }
+        j["regions"] = regions;
+        j["criterion"] = e.criterion;
+        return JsonToPy(j);
+      },
+      py::arg("path"), py::call_guard<py::gil_scoped_release>(),
+      R"doc(
+Read and validate a gains envelope with the C++ reader the loop uses
+(safety/gains_envelope.h); raises GainsEnvelopeError (a ValueError) naming
+the file and the field. Returns a dict: file, schema, model_hash,
+device_serial, model_file, limit_basis, criterion, regions (name, n, f0_Hz,
+B_Ns_per_m, K_N_per_m, margin).)doc");
+  m.def(
+      "check_gains_envelope",
+      [](const std::string& path, double K, double B, double f0, int n, const std::string& uri,
+         const std::string& serial, py::object model) {
+        const GainsEnvelope e = GainsEnvelope::Load(path);
+        DeviceBinding binding{uri, serial, "", std::nullopt};
+        if (py::isinstance<DeviceModel>(model)) {
+          binding.model = model.cast<DeviceModel>();
+        } else if (!model.is_none()) {
+          binding.model_file = py::str(py::module_::import("os").attr("fspath")(model));
+        }
+        std::vector<std::string> violations = CheckDevice(e, binding);
+        EnvelopeCheck c = CheckGains(e, SpringDamperGains{K, B, f0, n});
+        violations.insert(violations.end(), c.violations.begin(), c.violations.end());
+        c.violations = violations;
+        c.inside = violations.empty();
+        return JsonToPy(c.ToJson());
+      },
+      py::arg("path"), py::arg("K_N_per_m"), py::arg("B_Ns_per_m"), py::arg("f0_Hz"),
+      py::arg("n"), py::kw_only(), py::arg("uri") = "", py::arg("serial") = "",
+      py::arg("model") = py::none(),
+      R"doc(
+The loop's envelope check of gains K [N/m], B [Ns/m], f0 [Hz], n for the
+device with `serial` (at `uri`) and the model the run is for (a model file
+or DeviceModel, None: not checked). Returns a dict: inside, violations (one
+sentence each, binding first), region, limit_K_N_per_m [N/m].)doc");
+  m.def(
+      "gains_model_hash",
+      [](py::object model) {
+        const nlohmann::json j = py::isinstance<DeviceModel>(model)
+                                     ? model.cast<DeviceModel>().ToJson()
+                                     : PyToJson(model, "model");
+        return ModelHash(j);
+      },
+      py::arg("model"),
+      "The envelope's model_hash of a model (DeviceModel or dict), computed in C++.");
   m.def(
       "read_log_header", [](const std::string& path) { return JsonToPy(ReadLogHeader(path)); },
       py::arg("path"), "The JSON header of a hapticrig log file (C++ reader).");

@@ -16,6 +16,16 @@ The published API (stable; engineers of issue 12 code against it)::
     opts.safety.instability.enabled = True      # InstabilityOptions: window_s, growth_ratio, ...
     opts.realtime = RealtimeOptions(fifo_priority=0, lock_memory=False, cpu=-1)
     opts.to_dict()                              # what the log header's "loop" records
+    opts.gains = "gains.json"                   # the envelope the C++ loop enforces: refused
+    #   before any force (GainsRefused, a ValueError naming the limit) when the law's gains
+    #   are outside it or it is bound to another serial / model; a malformed file raises
+    #   GainsEnvelopeError (a ValueError naming the field). opts.unsafe = True runs anyway
+    #   (header["gains"]["unsafe"] is True). opts.model = "model.json" (or a DeviceModel):
+    #   the model the run is for, checked against the envelope's model hash.
+    opts.gain_schedule = [{"t_s": 1.0, "K_N_per_m": 300.0},             # a step at 1 s
+                          {"t_s": 2.0, "K_N_per_m": 500.0, "ramp_s": 0.5}]  # a ramp of K, B
+    #   each change checked by the loop before it takes effect; a refused one keeps the
+    #   last allowed gains (record flag "gain_refused", run.summary.gains["events"]).
 
     law = hr.SpringDamperLaw(K=500.0, B=2.0, f0=50.0, n=2, k=0, T=0.001)
     #   or hr.VirtualWall(...), hr.LtiLaw.from_tf(num, den), or a Python subclass of
@@ -71,12 +81,16 @@ from ._core import (
     ControlLaw,
     Device,
     ForcePulse,
+    GainsEnvelopeError,
+    GainsRefused,
     InstabilityOptions,
     LoopOptions,
     LoopSummary,
     RealtimeOptions,
     SafetyOptions,
 )
+from ._core import check_gains_envelope as _check_gains_envelope
+from ._core import read_gains_envelope as _read_gains_envelope
 from ._core import run_law as _run_law
 from .model import calibration_dir
 from .version import __version__
@@ -84,12 +98,16 @@ from .version import __version__
 __all__ = [
     "RECORD_DTYPE",
     "ForcePulse",
+    "GainsEnvelopeError",
+    "GainsRefused",
     "InstabilityOptions",
     "LoopOptions",
     "LoopRun",
     "LoopSummary",
     "RealtimeOptions",
     "SafetyOptions",
+    "check_gains_envelope",
+    "read_gains_envelope",
     "run_law",
 ]
 
@@ -152,6 +170,79 @@ class LoopRun:
         if self.records is None:
             raise ValueError("this run kept no records (keep_records=False); read its log")
         return (self.records["flags"] & NO_SAMPLE_FLAGS) == 0
+
+
+def read_gains_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate a gains envelope with the C++ reader the loop enforces.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``gains.json`` file.
+
+    Returns
+    -------
+    dict
+        ``file``, ``schema``, ``model_hash``, ``device_serial``, ``model_file``,
+        ``limit_basis``, ``criterion`` and ``regions`` (``name``, ``n``, ``f0_Hz``
+        [Hz], ``B_Ns_per_m`` [N s/m], ``K_N_per_m`` [N/m] intervals, ``margin``).
+
+    Raises
+    ------
+    GainsEnvelopeError
+        A malformed file (a ``ValueError``; the message names the file and field).
+    """
+    return dict(_read_gains_envelope(os.fspath(path)))
+
+
+def check_gains_envelope(
+    path: str | os.PathLike[str],
+    K: float,
+    B: float,
+    f0: float,
+    n: int,
+    *,
+    uri: str = "",
+    serial: str = "",
+    model: object | None = None,
+) -> dict[str, Any]:
+    """The loop's own check of gains against an envelope file (C++).
+
+    Parameters
+    ----------
+    path : path-like
+        The ``gains.json`` file.
+    K : float
+        Virtual stiffness [N/m].
+    B : float
+        Virtual damping [N s/m].
+    f0 : float
+        Low-pass cut-off [Hz].
+    n : int
+        Number of first-order low-pass filters.
+    uri, serial : str
+        The connected device (its serial is checked against ``device_serial``).
+    model : path-like, DeviceModel or None
+        The model the run is for (checked against the model hash); None: not checked.
+
+    Returns
+    -------
+    dict
+        ``inside`` (bool), ``violations`` (list of str, the binding first),
+        ``region`` (str or None), ``limit_K_N_per_m`` [N/m] or None.
+
+    Raises
+    ------
+    GainsEnvelopeError
+        A malformed file.
+    """
+    if model is not None and isinstance(model, os.PathLike):
+        model = os.fspath(model)
+    return dict(
+        _check_gains_envelope(
+            os.fspath(path), K, B, f0, n, uri=uri, serial=serial, model=model
+        )
+    )
 
 
 @functools.lru_cache(maxsize=8)

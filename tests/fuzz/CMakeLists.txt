@@ -3,6 +3,8 @@
 #   device_model  DeviceModel::Load      (model.json files)
 #   device_uri    DeviceUri::Parse + OpenSimDevice (sim:// URIs and their queries)
 #   log_header    ReadLogHeader          (the .hrlog header)
+#   envelope      GainsEnvelope::Load    (gains.json, the reader the loop enforces; the
+#                 Python reader's target envelope_fuzzer.py shares the corpus)
 # Each target is two ctest tests:
 #   fuzz_<t>_replay  its seed corpus and regressions/ through the harness, built
 #                    with the project's compiler (so also under HAPTICRIG_SANITIZE);
@@ -21,7 +23,11 @@ set(HR_FUZZ_SOURCES_device_uri
 set(HR_FUZZ_SOURCES_log_header
   ${PROJECT_SOURCE_DIR}/cpp/src/logging/log_writer.cc
   ${PROJECT_SOURCE_DIR}/cpp/src/logging/log_record.cc)
-set(HR_FUZZ_TARGETS device_model device_uri log_header)
+set(HR_FUZZ_SOURCES_envelope
+  ${PROJECT_SOURCE_DIR}/cpp/src/safety/gains_envelope.cc
+  ${PROJECT_SOURCE_DIR}/cpp/src/model/device_model.cc)
+set(HR_FUZZ_LIBS_envelope -lcrypto)  # SHA-256 (OpenSSL, libssl-dev)
+set(HR_FUZZ_TARGETS device_model device_uri log_header envelope)
 
 foreach(t ${HR_FUZZ_TARGETS})
   set(_harness ${HR_FUZZ_DIR}/${t}/${t}_fuzzer.cc)
@@ -44,7 +50,7 @@ if(HR_FUZZ_CLANGXX)
         -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
         "-DHAPTICRIG_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\""
         -I${PROJECT_SOURCE_DIR}/cpp/include -I${EIGEN3_INCLUDE_DIR}
-        ${_src} -o ${_bin}
+        ${_src} ${HR_FUZZ_LIBS_${t}} -o ${_bin}
       DEPENDS ${_src} ${HR_FUZZ_DIR}/fuzz_check.h
       COMMENT "Building the ${t} fuzzer with ${HR_FUZZ_CLANGXX}"
       VERBATIM)

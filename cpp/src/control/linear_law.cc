@@ -22,9 +22,18 @@ VelocityFilter::VelocityFilter(double T_s, double f0_Hz, int n) {
   }
   if (n > 0) CheckPositive(f0_Hz, "low-pass cut-off f0", "Hz");
   inv_T_ = 1.0 / T_s;
+  T_ = T_s;
   n_ = n;
   a_ = n > 0 ? std::exp(-2.0 * M_PI * f0_Hz * T_s) : 0.0;
   one_minus_a_ = n > 0 ? -std::expm1(-2.0 * M_PI * f0_Hz * T_s) : 1.0;
+}
+
+void VelocityFilter::Retune(double f0_Hz, int n) noexcept {
+  const double last = n_ > 0 ? y_[n_ - 1] : 0.0;
+  for (int j = n_; j < n; ++j) y_[j] = last;
+  n_ = n;
+  a_ = n > 0 ? std::exp(-2.0 * M_PI * f0_Hz * T_) : 0.0;
+  one_minus_a_ = n > 0 ? -std::expm1(-2.0 * M_PI * f0_Hz * T_) : 1.0;
 }
 
 void VelocityFilter::Reset() noexcept {

@@ -38,10 +38,38 @@ SpringDamperLaw::SpringDamperLaw(const SpringDamperParameters& params)
       filter_(params.T_s, params.f0_Hz, damped_ ? params.n : 0),
       delay_(params.k) {}
 
+bool ValidSpringDamperGains(const SpringDamperGains& g) noexcept {
+  if (!std::isfinite(g.K_N_per_m) || !std::isfinite(g.B_Ns_per_m)) return false;
+  if (g.n < 0 || g.n > VelocityFilter::kMaxOrder) return false;
+  if (g.n > 0 && g.B_Ns_per_m != 0.0 && !(std::isfinite(g.f0_Hz) && g.f0_Hz > 0.0)) return false;
+  return true;
+}
+
 void SpringDamperLaw::Reset() noexcept {
   filter_.Reset();
   delay_.Reset();
   v_hat_ = 0.0;
+  x_last_ = 0.0;
+}
+
+bool SpringDamperLaw::GetGains(SpringDamperGains* out) const noexcept {
+  *out = SpringDamperGains{p_.K_N_per_m, p_.B_Ns_per_m, p_.f0_Hz, p_.n};
+  return true;
+}
+
+bool SpringDamperLaw::SetGains(const SpringDamperGains& g) noexcept {
+  if (!ValidSpringDamperGains(g)) return false;
+  const bool damped = g.B_Ns_per_m != 0.0;
+  if (damped && !damped_) filter_.Restart(x_last_);
+  if (damped) filter_.Retune(g.f0_Hz, g.n);
+  damped_ = damped;
+  K_ = g.K_N_per_m;
+  B_ = g.B_Ns_per_m;
+  p_.K_N_per_m = g.K_N_per_m;
+  p_.B_Ns_per_m = g.B_Ns_per_m;
+  p_.f0_Hz = g.f0_Hz;
+  p_.n = g.n;
+  return true;
 }
 
 double SpringDamperLaw::velocity_estimate_m_s() const noexcept {

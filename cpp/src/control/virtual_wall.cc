@@ -33,6 +33,7 @@ VirtualWall::VirtualWall(const VirtualWallParameters& params)
       delay_(params.contact.k) {}
 
 double VirtualWall::Update(double x_hat_m) noexcept {
+  x_last_ = x_hat_m;
   if (damped_) v_hat_ = filter_.Update(x_hat_m);
   const double p = s_ * (x_hat_m - p_.wall_position_m);
   double u = 0.0;
@@ -47,6 +48,26 @@ void VirtualWall::Reset() noexcept {
   filter_.Reset();
   delay_.Reset();
   v_hat_ = 0.0;
+  x_last_ = 0.0;
+}
+
+bool VirtualWall::GetGains(SpringDamperGains* out) const noexcept {
+  const SpringDamperParameters& c = p_.contact;
+  *out = SpringDamperGains{c.K_N_per_m, c.B_Ns_per_m, c.f0_Hz, c.n};
+  return true;
+}
+
+bool VirtualWall::SetGains(const SpringDamperGains& g) noexcept {
+  if (!ValidSpringDamperGains(g)) return false;
+  const bool damped = g.B_Ns_per_m != 0.0;
+  if (damped && !damped_) filter_.Restart(x_last_);
+  if (damped) filter_.Retune(g.f0_Hz, g.n);
+  damped_ = damped;
+  p_.contact.K_N_per_m = g.K_N_per_m;
+  p_.contact.B_Ns_per_m = g.B_Ns_per_m;
+  p_.contact.f0_Hz = g.f0_Hz;
+  p_.contact.n = g.n;
+  return true;
 }
 
 double VirtualWall::velocity_estimate_m_s() const noexcept {

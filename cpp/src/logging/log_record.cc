@@ -63,7 +63,8 @@ nlohmann::json LogFlagNames() {
           {"write_error", kFlagWriteError},     {"saturated", kFlagSaturated},
           {"velocity_brake", kFlagVelocityBrake}, {"instability", kFlagInstability},
           {"late", kFlagLate},                  {"sequence_gap", kFlagSequenceGap},
-          {"stopping", kFlagStopping}};
+          {"stopping", kFlagStopping},          {"gain_changed", kFlagGainChanged},
+          {"gain_refused", kFlagGainRefused}};
 }
 
 }  // namespace hapticrig

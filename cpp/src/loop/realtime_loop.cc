@@ -65,6 +65,7 @@ void LoopOptions::Validate() const {
   SafetyOptions s = safety;
   s.period_s = 1.0 / rate_hz;
   s.Validate();
+  gains.Validate();
 }
 
 namespace {
@@ -158,6 +159,9 @@ nlohmann::json LoopSummary::ToJson() const {
           {"last_force_command_N", last_force_command_N},
           {"force_zeroed", force_zeroed},
           {"warnings", warnings},
+          {"gain_changes_applied", gain_changes_applied},
+          {"gain_changes_refused", gain_changes_refused},
+          {"gains", gains},
           {"statistics", statistics.ToJson()}};
 }
 
@@ -176,6 +180,15 @@ std::string LoopSummary::Report() const {
                 (unsigned long long)saturated_ticks, (unsigned long long)brake_ticks,
                 (unsigned long long)log_ring_dropped, force_zeroed ? "yes" : "NO");
   out += line;
+  if (!gains.is_null()) {
+    const bool unsafe = gains.value("unsafe", false);
+    std::snprintf(line, sizeof(line), "  gains: %s%s; changes applied %llu, refused %llu\n",
+                  gains["envelope"].is_null() ? "no envelope" : "checked against the envelope",
+                  unsafe ? " (UNSAFE: outside gains allowed)" : "",
+                  (unsigned long long)gain_changes_applied,
+                  (unsigned long long)gain_changes_refused);
+    out += line;
+  }
   if (!device_diagnostics.empty() && message.find(device_diagnostics) == std::string::npos) {
     out += "  device: " + device_diagnostics + "\n";
   }
@@ -187,6 +200,14 @@ RealtimeLoop::RealtimeLoop(Device& device, ControlLaw& law, const LoopOptions& o
     : device_(device), law_(law), options_(options), log_(log) {
   options_.Validate();
   options_.safety.period_s = 1.0 / options_.rate_hz;
+  if (options_.gains.active()) guard_ = std::make_unique<GainGuard>(options_.gains);
+}
+
+nlohmann::json RealtimeLoop::Admit() {
+  if (guard_ == nullptr) return nullptr;
+  if (device_.state() == LifecycleState::kUnconfigured) device_.Configure();
+  guard_->Admit(device_.Info(), law_, options_.rate_hz);
+  return guard_->HeaderJson();
 }
 
 LoopSummary RealtimeLoop::Run() {
@@ -199,6 +220,17 @@ LoopSummary RealtimeLoop::Run() {
   const bool lockstep = o.clock == ClockSource::kLockstep;
   sum.statistics = LoopStatistics(period_ns, !lockstep);
   sum.deadlines_planned = n_planned;
+  // The gains envelope: refused before the device is activated (before any force).
+  if (guard_ != nullptr && !guard_->admitted()) Admit();
+  if (guard_ != nullptr && guard_->unsafe()) {
+    for (const std::string& v : guard_->HeaderJson()["check"].value("violations",
+                                                                    std::vector<std::string>{})) {
+      sum.warnings.push_back("--unsafe: running outside the envelope: " + v);
+      if (o.realtime.print_warnings) {
+        std::fprintf(stderr, "hapticrig: warning: %s\n", sum.warnings.back().c_str());
+      }
+    }
+  }
   if (device_.state() == LifecycleState::kUnconfigured) device_.Configure();
   if (device_.state() == LifecycleState::kInactive) device_.Activate();
   if (device_.state() != LifecycleState::kActive) {
@@ -245,14 +277,15 @@ LoopSummary RealtimeLoop::Run() {
     std::int64_t start = pacer.Wait(&sum.statistics);
     if (PendingStopSignal() != 0) continue;
 
-    // Read -> update -> write.
+    // Gain changes due now (checked against the envelope), then read -> update -> write.
+    const std::uint32_t gain_flags = guard_ != nullptr ? guard_->OnTick(pacer.deadline()) : 0;
     const IoStatus status = core.Tick(&tr);
     const std::int64_t end = lockstep ? MonotonicNs() : tr.write_done_ns;
 
     // Bookkeeping: sequence tracking, latency, statistics.
     const bool fresh = tr.read_status == IoStatus::kOk;
     if (o.clock == ClockSource::kDevice) start = tr.read_done_ns;
-    std::uint32_t flags = next_flags | TickFlags(tr);
+    std::uint32_t flags = next_flags | TickFlags(tr) | gain_flags;
     next_flags = 0;
     std::uint64_t tick_index = pacer.deadline();
     const char* sequence_fault = nullptr;
@@ -331,6 +364,11 @@ LoopSummary RealtimeLoop::Run() {
   sum.saturated_ticks = monitor.saturated_ticks();
   sum.brake_ticks = monitor.brake_ticks();
   if (log_ != nullptr) sum.log_ring_dropped = log_->stats().ring_dropped;
+  if (guard_ != nullptr) {
+    sum.gain_changes_applied = guard_->changes_applied();
+    sum.gain_changes_refused = guard_->changes_refused();
+    sum.gains = guard_->SummaryJson();
+  }
   return sum;
 }
 

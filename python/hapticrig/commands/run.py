@@ -5,14 +5,28 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
 from ..device import DeviceSpec
-from ..envelope import GainsOutsideEnvelope, check_device, check_gains, load_envelope
+from ..envelope import (
+    EnvelopeError,
+    GainsOutsideEnvelope,
+    check_device,
+    check_gains,
+    load_envelope,
+)
 from ..experiments.laws import LawSpec
 from ..live import add_live_arguments, live_view
-from ..loop import ForcePulse, LoopOptions, RealtimeOptions, run_law
+from ..loop import (
+    ForcePulse,
+    GainsEnvelopeError,
+    GainsRefused,
+    LoopOptions,
+    RealtimeOptions,
+    run_law,
+)
 
 __all__ = ["register"]
 
@@ -25,6 +39,9 @@ EPILOG = """examples:
       --duration 5 --log run.hrlog --gains gains.json
   hapticrig run --device 'hid://1209:4852/SN1#model=calibration/rig/model.json' \\
       --K 300 --B 0.2 --f0 50 --n 1 --gains gains.json
+  hapticrig run --K 200 --B 0.5 --f0 100 --n 2 --gains gains.json \\
+      --gain-schedule steps.json --duration 5 --log steps.hrlog
+  # steps.json: [{"t_s": 1.0, "K_N_per_m": 400}, {"t_s": 2.0, "K_N_per_m": 800, "ramp_s": 1.0}]
   hapticrig run --device hid://1209:4852 --clock device --K 300 --B 0.2 --f0 50 --n 1 \\
       --duration 30 --log rig.hrlog --fifo 80 --mlock --cpu 1
   # watch it in Foxglove (ws://localhost:8765, layout rig/foxglove/hapticrig-live.json)
@@ -34,6 +51,15 @@ laws (--law): spring-damper F = -[K + B H(z)^n D(z)] x_hat (paper Eq. 15);
 wall: the same on penetration past --wall-position only, never pulling;
 lti:FILE: F = -Q(z) x_hat with Q = num/den in powers of z^-1 from a JSON or
 TOML file holding num = [...] and den = [...] (no K, B, f0, n).
+
+gains envelope (--gains): the C++ loop reads and enforces it. It refuses to
+start, before any force, when the gains are outside it, the device's serial or
+the model named with #model= differs, or the file is malformed; --unsafe runs
+anyway and the log header records it ("gains": {"unsafe": true, ...}). Each
+change of a --gain-schedule (a JSON list, or TOML [[steps]], of t_s [s] and any
+of K_N_per_m, B_Ns_per_m, f0_Hz, n, ramp_s [s]) is checked by the loop before it
+takes effect; a refused change keeps the last allowed gains and is logged
+(record flag gain_refused, an event in the summary).
 
 exit status: 0 completed, 1 stopped by a safety interlock, the device or the
 watchdog, 2 bad arguments or gains refused by the envelope, 130 interrupted.
@@ -94,8 +120,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="force impulse at the start [N s], an open-loop pulse within the force limit "
         "(default 0: none)",
     )
-    p.add_argument("--gains", default=None, help="safe-gains envelope file (gains.json)")
-    p.add_argument("--unsafe", action="store_true", help="run even outside the envelope")
+    p.add_argument(
+        "--gains", default=None, help="safe-gains envelope file (gains.json) the loop enforces"
+    )
+    p.add_argument(
+        "--unsafe",
+        action="store_true",
+        help="run even outside the envelope (recorded in the log header)",
+    )
+    p.add_argument(
+        "--gain-schedule",
+        default=None,
+        metavar="FILE",
+        help="gain changes during the run (JSON list or TOML [[steps]] of t_s and any of "
+        "K_N_per_m, B_Ns_per_m, f0_Hz, n, ramp_s), each checked against --gains",
+    )
     s = p.add_argument_group("safety")
     s.add_argument(
         "--max-force",
@@ -158,6 +197,32 @@ def law_from_args(args: argparse.Namespace) -> LawSpec:
     return spec
 
 
+def load_gain_schedule(path: str | Path) -> list[dict[str, Any]]:
+    """The steps of a gain-schedule file: a JSON list (or ``{"steps": [...]}``) or a
+    TOML file of ``[[steps]]`` tables; the loop validates each step's fields.
+
+    Raises
+    ------
+    ValueError
+        The file is not JSON/TOML or holds no list of steps (the message names it).
+    FileNotFoundError
+        ``path`` does not exist.
+    """
+    path = Path(path)
+    text = path.read_text()
+    try:
+        data: Any = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"--gain-schedule {path}: not valid JSON or TOML: {exc}") from exc
+    steps = data.get("steps") if isinstance(data, dict) else data
+    if not isinstance(steps, list):
+        raise ValueError(
+            f"--gain-schedule {path}: expected a list of steps (or 'steps' = [...]), "
+            f"e.g. [{{\"t_s\": 1.0, \"K_N_per_m\": 300}}]"
+        )
+    return steps
+
+
 def options_from_args(args: argparse.Namespace) -> LoopOptions:
     """The loop options of the command line."""
     opts = LoopOptions(
@@ -170,6 +235,11 @@ def options_from_args(args: argparse.Namespace) -> LoopOptions:
     opts.safety.max_force_N = args.max_force
     opts.safety.velocity_limit_m_s = args.velocity_limit
     opts.safety.instability.enabled = not args.no_instability_detector
+    opts.gains = getattr(args, "gains", None)
+    opts.unsafe = bool(getattr(args, "unsafe", False))
+    schedule = getattr(args, "gain_schedule", None)
+    if schedule is not None:
+        opts.gain_schedule = load_gain_schedule(schedule)
     return opts
 
 
@@ -185,11 +255,15 @@ def _named_model(device: DeviceSpec) -> Any:
 def envelope_guard(
     gains: str | None, spec: LawSpec, *, unsafe: bool, device: DeviceSpec | None = None
 ) -> Any:
-    """The ``before_run`` check of ``--gains``: refuse gains outside the envelope.
+    """The ``before_run`` record of ``--gains``: the Python reader's view of the run.
 
-    The envelope binds to the device's serial (when it names one) and to the
-    model file it was built from (when ``device`` names one with ``#model=``);
-    the gains must lie in one of its regions.
+    The C++ loop reads and enforces the envelope itself (``LoopOptions.gains``):
+    it refuses the run, before any force, with ``GainsRefused``. This reads the
+    file first with :func:`~hapticrig.envelope.load_envelope` (a malformed file is
+    refused here, before the device is opened, with the Python reader's message)
+    and writes its check into the log header as ``"envelope"`` (the serial, the
+    model file named with ``#model=``, the gains); the loop's own check is the
+    header's ``"gains"``.
     """
     envelope = None if gains is None else load_envelope(gains)
     model = None if device is None else _named_model(device)
@@ -225,16 +299,6 @@ def envelope_guard(
             "unsafe": unsafe,
             **check,
         }
-        if not check["inside"]:
-            text = "; ".join(check["violations"])
-            if not unsafe:
-                raise GainsOutsideEnvelope(
-                    f"gains refused by {envelope['_path']}: {text} (pass --unsafe to run anyway)"
-                )
-            print(
-                f"hapticrig: warning: --unsafe: running outside the envelope: {text}",
-                file=sys.stderr,
-            )
         return header
 
     return before_run
@@ -245,17 +309,25 @@ def _run(args: argparse.Namespace) -> int:
     spec = law_from_args(args)
     opts = options_from_args(args)
     excitation = ForcePulse.from_impulse(args.impulse) if args.impulse != 0.0 else None
+    if args.gains is not None:
+        opts.model = _named_model(device)  # the loop checks its hash (and a file's bytes)
+    before_run = envelope_guard(args.gains, spec, unsafe=args.unsafe, device=device)
     with live_view(args, args.log) as log_path:  # --live: a log is kept for the stream
-        run = run_law(
-            device,
-            spec.build,
-            opts,
-            excitation=excitation,
-            log_path=log_path,
-            log_header={"command": "hapticrig run", "law_spec": spec.describe()},
-            before_run=envelope_guard(args.gains, spec, unsafe=args.unsafe, device=device),
-            keep_records=False,
-        )
+        try:
+            run = run_law(
+                device,
+                spec.build,
+                opts,
+                excitation=excitation,
+                log_path=log_path,
+                log_header={"command": "hapticrig run", "law_spec": spec.describe()},
+                before_run=before_run,
+                keep_records=False,
+            )
+        except GainsRefused as exc:  # the loop's refusal, before any force
+            raise GainsOutsideEnvelope(str(exc)) from exc
+        except GainsEnvelopeError as exc:
+            raise EnvelopeError(str(exc)) from exc
     summary = run.summary
     if args.json:
         out = summary.to_dict()

@@ -12,6 +12,15 @@
 
 namespace hapticrig {
 
+/// The spring-damper gains of Eq. (15) a law renders (the quantities a gains
+/// envelope bounds): K [N/m], B [N s/m], low-pass cut-off f0 [Hz], order n.
+struct SpringDamperGains {
+  double K_N_per_m = 0.0;
+  double B_Ns_per_m = 0.0;
+  double f0_Hz = 0.0;
+  int n = 0;
+};
+
 class ControlLaw {
  public:
   virtual ~ControlLaw() = default;
@@ -23,6 +32,14 @@ class ControlLaw {
   virtual double velocity_estimate_m_s() const noexcept {
     return std::numeric_limits<double>::quiet_NaN();
   }
+  /// The spring-damper gains the law renders now; false when it has none
+  /// (an LTI law, a Python law). noexcept, no allocation.
+  virtual bool GetGains(SpringDamperGains* /*out*/) const noexcept { return false; }
+  /// Switches to `gains` between two samples (internal states carry over, see
+  /// the law); false, and nothing changes, when the law has no such gains or
+  /// they are invalid for it. noexcept, no allocation (the loop calls it in
+  /// the tick, after GainGuard allowed the change).
+  virtual bool SetGains(const SpringDamperGains& /*gains*/) noexcept { return false; }
 };
 
 }  // namespace hapticrig

@@ -41,11 +41,23 @@ class VelocityFilter {
     return in;
   }
   void Reset() noexcept;
+  /// New cut-off f0 [Hz] and order n between two samples: the states of the
+  /// stages kept carry over; stages added start at the output of the last
+  /// kept one (0 when there was none). Caller guarantees n in [0, 16] and
+  /// f0 > 0 when n > 0.
+  void Retune(double f0_Hz, int n) noexcept;
+  /// Zero states with x_prev = x_prev_m [m] (the first velocity is then the
+  /// step from it, not from 0).
+  void Restart(double x_prev_m) noexcept {
+    Reset();
+    x_prev_ = x_prev_m;
+  }
   double pole() const noexcept { return a_; }
   int order() const noexcept { return n_; }
 
  private:
   double inv_T_ = 0, a_ = 0, one_minus_a_ = 1;
+  double T_ = 0;
   int n_ = 0;
   double x_prev_ = 0;
   double y_[kMaxOrder] = {};

@@ -23,11 +23,16 @@ struct SpringDamperParameters {
   void Validate() const;
 };
 
+/// The rule SpringDamperParameters::Validate applies to K, B, f0, n, as a
+/// noexcept test (what SetGains accepts).
+bool ValidSpringDamperGains(const SpringDamperGains& g) noexcept;
+
 class SpringDamperLaw final : public LinearLaw {
  public:
   explicit SpringDamperLaw(const SpringDamperParameters& params);
 
   double Update(double x_hat_m) noexcept override {
+    x_last_ = x_hat_m;
     double u = K_ * x_hat_m;
     if (damped_) {
       v_hat_ = filter_.Update(x_hat_m);
@@ -38,6 +43,11 @@ class SpringDamperLaw final : public LinearLaw {
   void Reset() noexcept override;
   double velocity_estimate_m_s() const noexcept override;
   std::unique_ptr<LinearLaw> Clone() const override;
+  bool GetGains(SpringDamperGains* out) const noexcept override;
+  /// K and B take effect at the next sample; a new f0 or n retunes the
+  /// velocity filter keeping its states (VelocityFilter::Retune); switching
+  /// damping on starts the filter from the last position (no velocity spike).
+  bool SetGains(const SpringDamperGains& gains) noexcept override;
 
   const SpringDamperParameters& parameters() const noexcept { return p_; }
 
@@ -48,6 +58,7 @@ class SpringDamperLaw final : public LinearLaw {
   VelocityFilter filter_;
   DelayLine delay_;
   double v_hat_ = 0;
+  double x_last_ = 0;
 };
 
 }  // namespace hapticrig

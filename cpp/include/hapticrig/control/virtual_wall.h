@@ -36,6 +36,9 @@ class VirtualWall final : public ControlLaw {
   std::vector<double> ImpulseResponse(std::size_t n) const;
 
   const VirtualWallParameters& parameters() const noexcept { return p_; }
+  /// The contact gains; SetGains changes them as SpringDamperLaw::SetGains does.
+  bool GetGains(SpringDamperGains* out) const noexcept override;
+  bool SetGains(const SpringDamperGains& gains) noexcept override;
 
  private:
   VirtualWallParameters p_;
@@ -44,6 +47,7 @@ class VirtualWall final : public ControlLaw {
   VelocityFilter filter_;
   DelayLine delay_;
   double v_hat_ = 0;
+  double x_last_ = 0;
 };
 
 }  // namespace hapticrig

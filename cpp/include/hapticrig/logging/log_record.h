@@ -32,6 +32,8 @@ enum LogFlag : std::uint32_t {
   kFlagLate = 1u << 6,           ///< one or more deadlines were missed before this tick
   kFlagSequenceGap = 1u << 7,    ///< the device sequence skipped reports before this tick
   kFlagStopping = 1u << 8,       ///< the loop is stopping; force zero commanded
+  kFlagGainChanged = 1u << 9,    ///< new gains took effect this tick (GainGuard)
+  kFlagGainRefused = 1u << 10,   ///< a gain change was refused this tick; the last allowed stay
 };
 
 struct LogRecord {

@@ -79,6 +79,8 @@ class PulsedLaw final : public ControlLaw {
   double velocity_estimate_m_s() const noexcept override {
     return inner_.velocity_estimate_m_s();
   }
+  bool GetGains(SpringDamperGains* out) const noexcept override { return inner_.GetGains(out); }
+  bool SetGains(const SpringDamperGains& g) noexcept override { return inner_.SetGains(g); }
   const ForcePulse& pulse() const noexcept { return pulse_; }
 
  private:

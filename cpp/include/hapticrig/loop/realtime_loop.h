@@ -38,6 +38,7 @@
 /// the run (restored after), so clock_nanosleep wakes at the deadline.
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,7 @@
 #include "hapticrig/loop/loop_core.h"
 #include "hapticrig/loop/loop_parts.h"
 #include "hapticrig/loop/loop_statistics.h"
+#include "hapticrig/safety/gain_guard.h"
 #include "hapticrig/safety/safety_monitor.h"
 
 namespace hapticrig {
@@ -82,6 +84,10 @@ struct LoopOptions {
   bool enable_safety = true;           ///< run the SafetyMonitor between law and device
   SafetyOptions safety;                ///< period_s is set from rate_hz
   RealtimeOptions realtime;
+  /// The gains envelope the loop enforces and the gain schedule (GainGuard):
+  /// with an envelope the run is refused before any force when the law's gains
+  /// are outside it or it is bound to another device or model, unless unsafe.
+  GainGuardOptions gains;
   /// Throws std::invalid_argument naming the bad field.
   void Validate() const;
 };
@@ -105,7 +111,10 @@ struct LoopSummary {
   double elapsed_s = 0.0;              ///< wall time of the run [s]
   double last_force_command_N = 0.0;   ///< force of the last tick before the final zero [N]
   bool force_zeroed = false;           ///< SafeStop was sent at the end
-  std::vector<std::string> warnings;   ///< real-time requests that were refused
+  std::vector<std::string> warnings;   ///< real-time requests refused; an unsafe run's violations
+  std::uint64_t gain_changes_applied = 0;  ///< scheduled gain changes that took effect
+  std::uint64_t gain_changes_refused = 0;  ///< changes refused (the last allowed gains stayed)
+  nlohmann::json gains;                ///< GainGuard::SummaryJson(), null without envelope/schedule
   LoopStatistics statistics{1000000, false};
   nlohmann::json ToJson() const;
   std::string Report() const;          ///< multi-line end-of-run printout
@@ -120,8 +129,18 @@ class RealtimeLoop {
 
   /// Runs to the end (see the file comment). The device is configured and
   /// activated if it is not yet; it is left active with zero force. Throws
-  /// only before the first tick (lifecycle errors).
+  /// only before the first tick (lifecycle errors, GainsRefused).
   LoopSummary Run();
+
+  /// The gains envelope check (GainGuard::Admit) before any force: configures
+  /// the device if needed and returns what the log header should record
+  /// (GainGuard::HeaderJson(); null without envelope or schedule). Run() calls
+  /// it when the caller has not. Throws GainsRefused naming the violations.
+  nlohmann::json Admit();
+
+  /// The log to write (replaces the constructor's), e.g. opened after Admit()
+  /// so that its header records the envelope check. Call before Run().
+  void set_log(LogWriter* log) noexcept { log_ = log; }
 
   /// Thread-safe, async-signal-safe: ends the run at the next tick.
   void RequestStop() noexcept { stop_.store(true, std::memory_order_relaxed); }
@@ -141,6 +160,7 @@ class RealtimeLoop {
   LoopOptions options_;
   LogWriter* log_;
   std::vector<LogRecord>* records_ = nullptr;
+  std::unique_ptr<GainGuard> guard_;  // null without envelope or schedule
   std::atomic<bool> stop_{false};
 };
 
