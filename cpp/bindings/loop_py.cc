@@ -736,7 +736,7 @@ SIGINT/SIGTERM end it cleanly.)doc");
         j["criterion"] = e.criterion;
         return JsonToPy(j);
       },
-      py::arg("path"), py::call_guard<py::gil_scoped_release>(),
+      py::arg("path"),
       R"doc(
 Read and validate a gains envelope with the C++ reader the loop uses
 (safety/gains_envelope.h); raises GainsEnvelopeError (a ValueError) naming

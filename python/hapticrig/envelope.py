@@ -1,4 +1,4 @@
-"""The safe-gains envelope file (``gains.json``, schema ``hapticrig.gains_envelope/1``).
+"""The safe-gains envelope file (``gains.json``, schema ``hapticrig.gains_envelope/2``).
 
 The envelope says which spring-damper gains (paper Eq. 15: stiffness K, damping B,
 low-pass cut-off f0 and filter order n) the real-time loop may render on one device
@@ -7,34 +7,77 @@ model. ``hapticrig run`` refuses gains outside it unless ``--unsafe`` is given.
 File layout (all SI units, names carry them)::
 
     {
-      "schema": "hapticrig.gains_envelope/1",
+      "schema": "hapticrig.gains_envelope/2",
       "device_model": {...},            # the DeviceModel dict (model.json contents)
       "model_hash": "sha256:<hex>",     # of the model's physical parameters, see model_hash()
       "device_serial": "SN1",           # optional: only the device with this serial
       "model_file": {"path": "calibration/rig/model.json", "hash": "sha256:<hex>"},
                                         # optional: the identified model file (its bytes)
       "criterion": "uncoupled stability (Eq. 22)",
-      "margin": 0.8,                    # default fraction of the predicted limit allowed
+      "margin": 0.8,                    # default fraction of the basis limit allowed
+      "limit_basis": {                  # /2: what each region's K limit is a fraction of
+        "method": "margin", "margin": 0.8
+        # or: "method": "confidence", "confidence": 0.99, "margin": 1.0,
+        #     "uncertainty_method": "<name>", ... (draws, order statistic, see below)
+      },
       "regions": [
         {
           "name": "n2-f0_50-200",
           "n": 2,                       # filter order (exact match)
           "f0_Hz": [50.0, 200.0],       # closed interval of cut-off frequencies
           "B_Ns_per_m": [0.0, 1.0],     # closed interval of virtual damping
-          "K_N_per_m": [0.0, 888.5],    # allowed stiffness = margin * min predicted K_max
+          "K_N_per_m": [0.0, 888.5],    # allowed stiffness, see the rule below
           "margin": 0.8,
-          "stability_limit_N_per_m": 1110.6,    # min predicted K_max over the cell
+          "stability_limit_N_per_m": 1110.6,    # nominal model: bound of K_max over the cell
+          "confident_limit_N_per_m": 1020.3,    # confidence basis only: K_max that holds
+                                                # with probability P over the whole cell
+          "certification": {            # /2: how stability_limit_N_per_m bounds the cell
+            "method": "monotone",       # or "refined"
+            "tolerance_rel": 0.0,       # bound >= (1 - tolerance_rel) * sampled minimum
+            ...                         # method details (axes, evaluations), informative
+          },
           "predictions": [{"B_Ns_per_m": .., "f0_Hz": .., "K_max_N_per_m": ..}, ...]
         }
       ],
+      "recommended": {"K_N_per_m": .., "B_Ns_per_m": .., "f0_Hz": .., "n": ..,
+                      "probability": 0.99, ...},      # optional, informative
       "provenance": {"tool": .., "created_utc": .., "method": .., ...}
     }
 
+Validation rules (:func:`load_envelope`; the C++ reader applies the same ones):
+
+- ``schema`` is ``hapticrig.gains_envelope/2`` or the older ``/1`` (still read: no
+  ``limit_basis``, no ``certification``, only ``K_N_per_m[1] <=
+  stability_limit_N_per_m`` when the limit is given). Anything else is refused.
+- ``device_model`` is a valid model; ``model_hash`` matches it; ``device_serial`` is a
+  string when present; ``model_file`` is ``{"path": str, "hash": "sha256:..."}``
+  when present. ``regions`` is a non-empty list.
+- Per region: ``n`` an integer >= 0; ``f0_Hz``, ``B_Ns_per_m``, ``K_N_per_m``
+  finite ``[low, high]`` with low <= high, f0 low > 0, B and K low >= 0; ``margin``
+  (the region's, else the top-level one) a number in (0, 1].
+- ``/2`` only: ``limit_basis`` is an object whose ``method`` is ``"margin"`` or
+  ``"confidence"``; its ``margin`` is a number in (0, 1]; with ``"confidence"``,
+  ``confidence`` is a number in the open interval (0, 1) and ``uncertainty_method``
+  a non-empty string. Every region has ``stability_limit_N_per_m`` (finite >= 0)
+  and ``certification`` (an object with ``method`` ``"monotone"`` or
+  ``"refined"`` and ``tolerance_rel`` a finite number >= 0); with the confidence
+  basis every region also has ``confident_limit_N_per_m`` (finite >= 0). The
+  region's **basis limit** is ``stability_limit_N_per_m`` (margin basis) or
+  ``min(stability_limit_N_per_m, confident_limit_N_per_m)`` (confidence basis: never
+  above what the nominal model allows), and ``K_N_per_m[1] <= min(basis limit,
+  margin * basis limit * (1 + 1e-9))`` (the factor only absorbs the rounding of the
+  product; K never exceeds the basis limit itself).
+
+Certification methods: ``"monotone"`` -- the limit is monotone in B and in f0 over
+the cell (checked along every edge and grid line of the cell, and proven by the test
+suite for the criteria that use it), so its minimum over the cell is the minimum at
+the corners, exactly (``tolerance_rel`` 0); ``"refined"`` -- the cell is subdivided
+until the bound (sampled minimum minus a Lipschitz term from the measured slopes,
+see :func:`certify_cell`) is within ``tolerance_rel`` of the sampled minimum.
+
 Gains are inside the envelope when some region has the same ``n``, contains ``f0``
-and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. A region's K limit must come
-from a prediction evaluated over the whole cell (:func:`build_envelope` takes the
-minimum of ``hapticrig.analysis.uncoupled_k_max`` over a grid including the corners).
-The envelope binds to a device the way a rig identifies itself: by the
+and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. The envelope binds to a
+device the way a rig identifies itself: by the
 **serial** the device reports (a rig's, or a simulated device's ``SIM-...``
 serial, which names its plant) and by the **model** the user identified on it:
 ``model_hash`` is the SHA-256 of the canonical JSON (sorted keys, no spaces) of
@@ -58,18 +101,24 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ._core import DeviceModel
 
 __all__ = [
+    "CERTIFICATION_METHODS",
+    "CellBound",
+    "LIMIT_BASES",
     "SCHEMA",
+    "SCHEMAS",
+    "SCHEMA_V1",
     "EnvelopeCheck",
     "EnvelopeError",
     "GainsOutsideEnvelope",
     "build_envelope",
+    "certify_cell",
     "check_device",
     "check_gains",
     "load_envelope",
@@ -79,7 +128,13 @@ __all__ = [
     "save_envelope",
 ]
 
-SCHEMA = "hapticrig.gains_envelope/1"
+SCHEMA = "hapticrig.gains_envelope/2"
+SCHEMA_V1 = "hapticrig.gains_envelope/1"
+SCHEMAS = (SCHEMA, SCHEMA_V1)
+LIMIT_BASES = ("margin", "confidence")
+CERTIFICATION_METHODS = ("monotone", "refined")
+#: relative slack of ``K_N_per_m[1] <= margin * basis limit`` (decimal round trip only)
+K_LIMIT_RTOL = 1e-9
 _PHYSICAL = ("m_kg", "b_Ns_per_m", "c_N", "delta_m", "T_s", "td_s", "max_force_N")
 
 
@@ -144,6 +199,31 @@ def _interval(region: dict[str, Any], key: str, where: str, floor: float) -> tup
     return low, float(value[1])
 
 
+def _strict_float(text: str) -> float:
+    x = float(text)
+    if not math.isfinite(x):
+        raise ValueError(f"number {text[:40]} is beyond the range of a double")
+    return x
+
+
+def _strict_int(text: str) -> int | float:
+    v = int(text)
+    # An integer beyond 64 bits is a double to the C++ reader (nlohmann::json): the same here.
+    return v if -(2**63) <= v < 2**64 else _strict_float(text)
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON (RFC 8259); an envelope holds finite numbers only")
+
+
+# Strict JSON, as the C++ reader the loop enforces (safety/gains_envelope.h) parses it.
+_STRICT_JSON: dict[str, Any] = {
+    "parse_float": _strict_float,
+    "parse_int": _strict_int,
+    "parse_constant": _no_constant,
+}
+
+
 def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and validate an envelope file.
 
@@ -156,13 +236,18 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        data = json.loads(path.read_text(), **_STRICT_JSON)
+    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError
         raise EnvelopeError(f"{path}: not valid JSON: {exc}") from exc
     if not isinstance(data, dict):
         raise EnvelopeError(f"{path}: an envelope must be a JSON object")
-    if data.get("schema") != SCHEMA:
-        raise EnvelopeError(f"{path}: schema must be '{SCHEMA}', got {data.get('schema')!r}")
+    if data.get("schema") not in SCHEMAS:
+        raise EnvelopeError(
+            f"{path}: schema must be '{SCHEMA}' (or the older '{SCHEMA_V1}'), "
+            f"got {data.get('schema')!r}"
+        )
+    v2 = data["schema"] == SCHEMA
+    basis = _limit_basis(data, path) if v2 else None
     if not isinstance(data.get("device_model"), dict):
         raise EnvelopeError(f"{path}: 'device_model' must be the model dict")
     try:
@@ -210,12 +295,10 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
         if not _is_number(margin) or not 0 < margin <= 1:
             raise EnvelopeError(f"{where}: 'margin' must be a number in (0, 1], got {margin!r}")
         limit = r.get("stability_limit_N_per_m")
-        if limit is not None:
-            if not _is_number(limit) or not math.isfinite(limit) or limit < 0:
-                raise EnvelopeError(
-                    f"{where}: 'stability_limit_N_per_m' must be a finite stiffness >= 0 "
-                    f"[N/m], got {limit!r}"
-                )
+        if basis is not None:
+            _check_v2_region(r, where, basis, float(margin), k_hi)
+        elif limit is not None:
+            _stiffness(r, "stability_limit_N_per_m", where)
             if k_hi > limit:
                 raise EnvelopeError(
                     f"{where}: 'K_N_per_m' allows up to {_fmt(k_hi)} N/m, above the region's "
@@ -227,6 +310,75 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
             raise EnvelopeError(f"{where}: 'name' must be a string, got {name!r}")
     data["_path"] = str(path)
     return data
+
+
+def _stiffness(r: dict[str, Any], key: str, where: str) -> float:
+    value = r.get(key)
+    if not _is_number(value) or not math.isfinite(value) or value < 0:
+        raise EnvelopeError(
+            f"{where}: '{key}' must be a finite stiffness >= 0 [N/m], got {value!r}"
+        )
+    return float(value)
+
+
+def _limit_basis(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The validated ``limit_basis`` of a ``/2`` envelope."""
+    basis = data.get("limit_basis")
+    if not isinstance(basis, dict) or basis.get("method") not in LIMIT_BASES:
+        got = basis.get("method") if isinstance(basis, dict) else basis
+        raise EnvelopeError(
+            f"{path}: 'limit_basis' must be an object with 'method' one of "
+            f"{list(LIMIT_BASES)}, got {got!r}"
+        )
+    margin = basis.get("margin")
+    if not _is_number(margin) or not 0 < margin <= 1:
+        raise EnvelopeError(
+            f"{path}: limit_basis 'margin' must be a number in (0, 1], got {margin!r}"
+        )
+    if basis["method"] == "confidence":
+        p = basis.get("confidence")
+        if not _is_number(p) or not 0 < p < 1:
+            raise EnvelopeError(
+                f"{path}: limit_basis 'confidence' must be a probability in (0, 1), got {p!r}"
+            )
+        um = basis.get("uncertainty_method")
+        if not isinstance(um, str) or not um:
+            raise EnvelopeError(
+                f"{path}: limit_basis 'uncertainty_method' must name the method, got {um!r}"
+            )
+    return basis
+
+
+def _check_v2_region(
+    r: dict[str, Any], where: str, basis: dict[str, Any], margin: float, k_hi: float
+) -> None:
+    """The ``/2`` rules of one region: certification, basis limits, K within them."""
+    limit = _stiffness(r, "stability_limit_N_per_m", where)
+    cert = r.get("certification")
+    if not isinstance(cert, dict) or cert.get("method") not in CERTIFICATION_METHODS:
+        got = cert.get("method") if isinstance(cert, dict) else cert
+        raise EnvelopeError(
+            f"{where}: 'certification' must be an object with 'method' one of "
+            f"{list(CERTIFICATION_METHODS)}, got {got!r}"
+        )
+    tol = cert.get("tolerance_rel")
+    if not _is_number(tol) or not math.isfinite(tol) or tol < 0:
+        raise EnvelopeError(
+            f"{where}: certification 'tolerance_rel' must be a finite number >= 0, got {tol!r}"
+        )
+    what = "predicted stability limit"
+    if basis["method"] == "confidence":
+        confident = _stiffness(r, "confident_limit_N_per_m", where)
+        if confident < limit:
+            limit = confident
+            what = f"limit at confidence {_fmt(basis['confidence'])}"
+    allowed = margin * limit
+    if k_hi > min(limit, allowed * (1 + K_LIMIT_RTOL)):
+        raise EnvelopeError(
+            f"{where}: 'K_N_per_m' allows up to {_fmt(k_hi)} N/m, above margin "
+            f"{_fmt(margin)} x the region's {what} {_fmt(limit)} N/m = {_fmt(allowed)} N/m; "
+            "rebuild the envelope with `hapticrig export-gains` instead of editing it"
+        )
 
 
 @dataclass(frozen=True)
@@ -391,6 +543,15 @@ def check_gains(
             if limit is not None
             else ""
         )
+        basis = envelope.get("limit_basis") or {}
+        confident = best.get("confident_limit_N_per_m")
+        if basis.get("method") == "confidence" and confident is not None:
+            why = (
+                f" (margin {_fmt(margin)} x the {envelope.get('criterion', 'stability')} "
+                f"limit that holds with probability {_fmt(basis['confidence'])}, "
+                f"{_fmt(min(confident, limit if limit is not None else confident))} N/m; "
+                f"nominal {_fmt(limit)} N/m)"
+            )
         violations.append(
             f"K = {_fmt(K)} N/m exceeds the envelope's limit {_fmt(k_hi)} N/m for region "
             f"'{name}' (n = {n}, f0 = {_fmt(f0)} Hz, B = {_fmt(B)} Ns/m){why}"
@@ -401,6 +562,255 @@ def check_gains(
             f"region '{name}'"
         )
     return EnvelopeCheck(not violations, violations, name, float(k_hi))
+
+
+class CellBound(NamedTuple):
+    """A certified lower bound of a stiffness limit over one (f0, B) cell.
+
+    Attributes
+    ----------
+    bound_N_per_m : float
+        The limit holds at every point of the cell at or above this [N/m].
+    sampled_min_N_per_m : float
+        Smallest limit on the finest grid evaluated [N/m].
+    method : str
+        ``"monotone"`` or ``"refined"`` (see the module docstring).
+    tolerance_rel : float
+        ``1 - bound / sampled_min`` achieved (0 for a monotone cell).
+    grid : int
+        Points per axis of the finest grid evaluated.
+    evaluations : int
+        Limit evaluations spent on the cell.
+    predictions : list of dict
+        The grid ``{"B_Ns_per_m", "f0_Hz", "K_max_N_per_m"}`` of the first (coarse) level.
+    detail : dict
+        Method details recorded in the envelope (monotone directions, slopes).
+    """
+
+    bound_N_per_m: float
+    sampled_min_N_per_m: float
+    method: str
+    tolerance_rel: float
+    grid: int
+    evaluations: int
+    predictions: list[dict[str, float]]
+    detail: dict[str, Any]
+
+
+def _monotone_direction(values: np.ndarray, axis: int, rtol: float = 1e-9) -> str | None:
+    """``"increasing"``/``"decreasing"``/``"constant"`` if every line along ``axis`` is
+    monotone the same way (differences within ``rtol`` of the scale count as flat)."""
+    d = np.diff(values, axis=axis)
+    slack = rtol * max(1.0, float(np.max(np.abs(values))))
+    up = bool(np.all(d >= -slack))
+    down = bool(np.all(d <= slack))
+    if up and down:
+        return "constant"
+    if up:
+        return "increasing"
+    if down:
+        return "decreasing"
+    return None
+
+
+def certify_cell(
+    k_max: Callable[[Any, float, float, int], float],
+    model: Any,
+    n: int,
+    f0_range_Hz: tuple[float, float],
+    B_range_Ns_per_m: tuple[float, float],
+    *,
+    grid: int = 3,
+    tolerance_rel: float = 0.02,
+    monotone_grid: int = 5,
+    max_grid: int = 17,
+    slope_safety: float = 1.25,
+) -> CellBound:
+    """Certify a lower bound of ``k_max(model, B, f0, n)`` [N/m] over a whole cell.
+
+    The limit is evaluated on nested grids of the cell (``grid`` points per axis, then
+    ``2 grid - 1``, ... up to ``max_grid``; each includes the corners and reuses the
+    coarser points).
+
+    * **monotone**: when on a ``monotone_grid`` x ``monotone_grid`` grid every line of
+      constant f0 is monotone in B the same way and every line of constant B monotone
+      in f0 the same way, the minimum over the cell is at the corner both directions
+      point down to, and the bound is that corner's value (``tolerance_rel`` 0). The
+      claim is checked densely over the cell by the test suite.
+    * **refined**: otherwise each grid sub-cell is bounded from its four corners with a
+      Lipschitz bound: with slopes at most ``slope_safety`` x the steepest measured on
+      the sub-cell and its neighbours (per axis), each point is at least every
+      corner's value minus the slopes times its distance to that corner; the minimum
+      over the sub-cell of the largest of those four cones is the sub-cell's bound.
+      The grid is refined until the bound is within ``tolerance_rel`` of the sampled
+      minimum or ``max_grid`` is reached (the achieved tolerance is recorded; the
+      bound is never negative). The bound is as good as the measured slope: the
+      factor covers slopes steeper between grid points than on them.
+
+    Parameters
+    ----------
+    k_max : callable
+        ``k_max(model, B [Ns/m], f0 [Hz], n) -> K [N/m]``.
+    model : DeviceModel
+        The device.
+    n : int
+        Filter order.
+    f0_range_Hz, B_range_Ns_per_m : (float, float)
+        The cell [Hz], [Ns/m].
+    grid : int
+        Points per axis of the first grid (>= 2).
+    tolerance_rel : float
+        Target of ``1 - bound / sampled minimum`` for a refined cell.
+    monotone_grid : int
+        Points per axis on which monotonicity is checked (>= grid).
+    max_grid : int
+        Largest points per axis of the refinement.
+    slope_safety : float
+        Factor (>= 1) on the measured slopes of the Lipschitz bound.
+
+    Returns
+    -------
+    CellBound
+
+    Raises
+    ------
+    ValueError
+        A limit that is not finite and >= 0 somewhere in the cell, or bad settings.
+    """
+    if grid < 2:
+        raise ValueError(f"grid must be >= 2 points per axis to include the corners, got {grid}")
+    if not tolerance_rel >= 0:
+        raise ValueError(f"tolerance_rel must be >= 0, got {tolerance_rel}")
+    if slope_safety < 1:
+        raise ValueError(f"slope_safety must be >= 1, got {slope_safety}")
+    (f_lo, f_hi), (b_lo, b_hi) = f0_range_Hz, B_range_Ns_per_m
+    cache: dict[tuple[float, float], float] = {}
+
+    def at(f0: float, B: float) -> float:
+        key = (f0, B)
+        if key not in cache:
+            kmax = float(k_max(model, B, f0, int(n)))
+            if not (math.isfinite(kmax) and kmax >= 0.0):
+                raise ValueError(
+                    f"the predicted K_max at n = {n}, f0 = {_fmt(f0)} Hz, B = {_fmt(B)} Ns/m "
+                    f"is {kmax}: an envelope needs a finite stiffness limit everywhere in a cell"
+                )
+            cache[key] = kmax
+        return cache[key]
+
+    def level(g: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        fs = np.linspace(f_lo, f_hi, g)
+        bs = np.linspace(b_lo, b_hi, g)
+        vals = np.array([[at(float(f), float(b)) for b in bs] for f in fs])
+        return fs, bs, vals
+
+    fs, bs, vals = level(grid)
+    predictions = [
+        {"B_Ns_per_m": float(b), "f0_Hz": float(f), "K_max_N_per_m": float(vals[i, j])}
+        for i, f in enumerate(fs)
+        for j, b in enumerate(bs)
+    ]
+    g = grid
+    while g < monotone_grid:
+        g = 2 * g - 1
+    fs, bs, vals = level(g)
+    dir_b = _monotone_direction(vals, axis=1) if b_hi > b_lo else "constant"
+    dir_f = _monotone_direction(vals, axis=0) if f_hi > f_lo else "constant"
+    sampled = float(vals.min())
+    if dir_b is not None and dir_f is not None:
+        i = -1 if dir_f == "decreasing" else 0
+        j = -1 if dir_b == "decreasing" else 0
+        corner = float(vals[i, j])
+        return CellBound(
+            corner,
+            sampled,
+            "monotone",
+            0.0,
+            g,
+            len(cache),
+            predictions,
+            {
+                "B": dir_b,
+                "f0": dir_f,
+                "checked_grid": g,
+                "corner": {"f0_Hz": float(fs[i]), "B_Ns_per_m": float(bs[j])},
+            },
+        )
+    while True:
+        bound, slopes = _lipschitz_bound(fs, bs, vals, slope_safety)
+        sampled = float(vals.min())
+        gap = 0.0 if sampled <= 0 else 1.0 - bound / sampled
+        if gap <= tolerance_rel or 2 * g - 1 > max_grid:
+            break
+        g = 2 * g - 1
+        fs, bs, vals = level(g)
+    return CellBound(
+        bound,
+        sampled,
+        "refined",
+        float(max(gap, 0.0)),
+        g,
+        len(cache),
+        predictions,
+        {
+            "slope_safety": slope_safety,
+            "max_slope_N_per_m_per_Ns_per_m": slopes[0],
+            "max_slope_N_per_m_per_Hz": slopes[1],
+            "target_tolerance_rel": tolerance_rel,
+        },
+    )
+
+
+def _lipschitz_bound(
+    fs: np.ndarray, bs: np.ndarray, vals: np.ndarray, safety: float
+) -> tuple[float, tuple[float, float]]:
+    """Lower bound over the grid's sub-cells from their corners and local slopes."""
+    if vals.shape[0] < 2 or vals.shape[1] < 2:
+        return float(vals.min()), (0.0, 0.0)
+    hb = float(bs[1] - bs[0])
+    hf = float(fs[1] - fs[0])
+    # |slope| along B on each horizontal edge, along f0 on each vertical edge
+    sb = np.abs(np.diff(vals, axis=1)) / hb if hb > 0 else np.zeros((vals.shape[0], 1))
+    sf = np.abs(np.diff(vals, axis=0)) / hf if hf > 0 else np.zeros((1, vals.shape[1]))
+    nf, nb = vals.shape[0] - 1, vals.shape[1] - 1
+    # per sub-cell (i, j): its two edges along each axis, then the 3 x 3 neighbourhood max
+    cb = np.maximum(sb[:-1, :], sb[1:, :]) if hb > 0 else np.zeros((nf, nb))
+    cf = np.maximum(sf[:, :-1], sf[:, 1:]) if hf > 0 else np.zeros((nf, nb))
+
+    def neighbourhood_max(a: np.ndarray) -> np.ndarray:
+        p = np.pad(a, 1, mode="edge")
+        return np.max(
+            [
+                p[1 + di : 1 + di + nf, 1 + dj : 1 + dj + nb]
+                for di in (-1, 0, 1)
+                for dj in (-1, 0, 1)
+            ],
+            axis=0,
+        )
+
+    lb = neighbourhood_max(cb)
+    lf = neighbourhood_max(cf)
+    # On a sub-cell with slopes at most (Lb, Lf), every point is >= each corner's value
+    # minus Lb |dB| + Lf |df| (a cone per corner); the largest of the four cones is a
+    # lower bound, its minimum is taken on an m x m lattice of the sub-cell, less the
+    # cone function's own variation between lattice points.
+    m = 17
+    u = np.linspace(0.0, 1.0, m)
+    uf, ub = np.meshgrid(u, u, indexing="ij")  # fraction of the sub-cell in f0 and B
+    Lb = (safety * lb * hb)[..., None, None]  # [N/m] across a whole sub-cell, per axis
+    Lf = (safety * lf * hf)[..., None, None]
+    corners = (
+        (vals[:-1, :-1], 0.0, 0.0),
+        (vals[:-1, 1:], 0.0, 1.0),
+        (vals[1:, :-1], 1.0, 0.0),
+        (vals[1:, 1:], 1.0, 1.0),
+    )
+    cones = [
+        v[..., None, None] - Lb * np.abs(ub - cb) - Lf * np.abs(uf - cf) for v, cf, cb in corners
+    ]
+    lattice_min = np.max(cones, axis=0).min(axis=(-2, -1))
+    cell_bound = lattice_min - 0.5 * (Lb[..., 0, 0] + Lf[..., 0, 0]) / (m - 1)
+    return max(0.0, float(cell_bound.min())), (float(lb.max()), float(lf.max()))
 
 
 def build_envelope(
@@ -414,21 +824,45 @@ def build_envelope(
     criterion: str = "uncoupled stability (Eq. 22)",
     device_serial: str | None = None,
     model_file: str | os.PathLike[str] | None = None,
+    tolerance_rel: float = 0.02,
+    confident_k_max: Callable[[Any, float, float, int], float] | None = None,
+    confidence: dict[str, Any] | None = None,
+    confident_max_grid: int = 9,
 ) -> dict[str, Any]:
     """Envelope with one region per cell ``(n, (f0_lo, f0_hi) [Hz], (B_lo, B_hi) [Ns/m])``.
 
-    Each region's stiffness limit is ``margin`` times the minimum of
-    ``k_max(model, B, f0, n)`` [N/m] over a ``grid`` x ``grid`` grid of the cell that
-    includes its corners (e.g. ``hapticrig.analysis.uncoupled_k_max``). With
-    ``device_serial`` the envelope applies to that one device only; by default it
-    is the serial of the device the model was identified on
-    (:func:`model_serial`), none for a hand-written model. ``model_file`` (the
-    identified model's file) is recorded with the hash of its bytes.
+    Each region's ``stability_limit_N_per_m`` is a bound of ``k_max(model, B, f0, n)``
+    [N/m] over the whole cell certified by :func:`certify_cell` (monotone, or refined
+    to ``tolerance_rel``), starting from a ``grid`` x ``grid`` grid that includes the
+    corners (e.g. ``hapticrig.analysis.uncoupled_k_max``).
+
+    With the margin basis (default) the allowed stiffness is ``margin`` times it. With
+    ``confident_k_max`` (the limit that holds with a probability over the model's
+    uncertainty, e.g. from :func:`hapticrig.analysis.uncertainty.confident_k_max`) and
+    ``confidence`` (the ``limit_basis`` members: ``confidence``, ``uncertainty_method``
+    and details), each region also gets ``confident_limit_N_per_m``, certified over
+    the cell the same way, and the allowed stiffness is ``margin`` times the smaller of
+    the two limits. A confident limit costs many exact evaluations, so its refinement
+    stops at ``confident_max_grid`` points per axis (the tolerance reached is recorded
+    in ``confident_certification``; the bound stays a bound, only looser).
+
+    With ``device_serial`` the envelope applies to that one device only; by default it
+    is the serial of the device the model was identified on (:func:`model_serial`),
+    none for a hand-written model. ``model_file`` (the identified model's file) is
+    recorded with the hash of its bytes.
     """
     if not 0 < margin <= 1:
         raise ValueError(f"margin must be in (0, 1], got {margin}")
     if grid < 2:
         raise ValueError(f"grid must be >= 2 points per axis to include the corners, got {grid}")
+    if (confident_k_max is None) != (confidence is None):
+        raise ValueError("confident_k_max and confidence are given together or not at all")
+    if confidence is not None:
+        p = confidence.get("confidence")
+        if not (_is_number(p) and 0 < p < 1):
+            raise ValueError(f"confidence must be a probability in (0, 1), got {p!r}")
+        if not confidence.get("uncertainty_method"):
+            raise ValueError("confidence needs its 'uncertainty_method' named")
     regions = []
     for n, (f_lo, f_hi), (b_lo, b_hi) in cells:
         # The same rules load_envelope applies: never write a file it would refuse.
@@ -438,35 +872,44 @@ def build_envelope(
             raise ValueError(f"cell f0 range must have 0 < low <= high [Hz], got {f_lo}..{f_hi}")
         if not 0 <= b_lo <= b_hi:
             raise ValueError(f"cell B range must have 0 <= low <= high [Ns/m], got {b_lo}..{b_hi}")
-        preds = []
-        for f0 in np.linspace(f_lo, f_hi, grid):
-            for B in np.linspace(b_lo, b_hi, grid):
-                kmax = float(k_max(model, float(B), float(f0), int(n)))
-                if not (math.isfinite(kmax) and kmax >= 0.0):
-                    raise ValueError(
-                        f"the predicted K_max at n = {n}, f0 = {_fmt(float(f0))} Hz, "
-                        f"B = {_fmt(float(B))} Ns/m is {kmax}: an envelope needs a finite "
-                        "stiffness limit everywhere in a cell"
-                    )
-                preds.append({"B_Ns_per_m": float(B), "f0_Hz": float(f0), "K_max_N_per_m": kmax})
-        limit = min(p["K_max_N_per_m"] for p in preds)
-        regions.append(
-            {
-                "name": f"n{n}-f0_{_fmt(f_lo)}-{_fmt(f_hi)}-B_{_fmt(b_lo)}-{_fmt(b_hi)}",
-                "n": int(n),
-                "f0_Hz": [float(f_lo), float(f_hi)],
-                "B_Ns_per_m": [float(b_lo), float(b_hi)],
-                "K_N_per_m": [0.0, margin * limit],
-                "margin": margin,
-                "stability_limit_N_per_m": limit,
-                "predictions": preds,
-            }
+        cert = certify_cell(
+            k_max, model, n, (f_lo, f_hi), (b_lo, b_hi), grid=grid, tolerance_rel=tolerance_rel
         )
+        limit = cert.bound_N_per_m
+        region: dict[str, Any] = {
+            "name": f"n{n}-f0_{_fmt(f_lo)}-{_fmt(f_hi)}-B_{_fmt(b_lo)}-{_fmt(b_hi)}",
+            "n": int(n),
+            "f0_Hz": [float(f_lo), float(f_hi)],
+            "B_Ns_per_m": [float(b_lo), float(b_hi)],
+            "K_N_per_m": [0.0, margin * limit],
+            "margin": margin,
+            "stability_limit_N_per_m": limit,
+            "certification": _certification(cert),
+            "predictions": cert.predictions,
+        }
+        if confident_k_max is not None:
+            ccert = certify_cell(
+                confident_k_max,
+                model,
+                n,
+                (f_lo, f_hi),
+                (b_lo, b_hi),
+                grid=grid,
+                tolerance_rel=tolerance_rel,
+                max_grid=confident_max_grid,
+            )
+            region["confident_limit_N_per_m"] = ccert.bound_N_per_m
+            region["confident_certification"] = _certification(ccert)
+            region["K_N_per_m"] = [0.0, margin * min(limit, ccert.bound_N_per_m)]
+            for p_nom, p_conf in zip(cert.predictions, ccert.predictions, strict=True):
+                p_nom["K_max_confident_N_per_m"] = p_conf["K_max_N_per_m"]
+        regions.append(region)
     prov = {
         "tool": "hapticrig.envelope.build_envelope",
         "method": getattr(k_max, "__module__", "") + "." + getattr(k_max, "__name__", "k_max"),
         "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "grid_points_per_axis": grid,
+        "certification_tolerance_rel": tolerance_rel,
     }
     prov.update(provenance or {})
     md = _model_dict(model)
@@ -476,6 +919,11 @@ def build_envelope(
         if model_file is not None
         else {}
     )
+    basis: dict[str, Any] = (
+        {"method": "margin", "margin": margin}
+        if confidence is None
+        else {"method": "confidence", **confidence, "margin": margin}
+    )
     return {
         "schema": SCHEMA,
         "device_model": md,
@@ -484,8 +932,20 @@ def build_envelope(
         **bound_file,
         "criterion": criterion,
         "margin": margin,
+        "limit_basis": basis,
         "regions": regions,
         "provenance": prov,
+    }
+
+
+def _certification(cert: CellBound) -> dict[str, Any]:
+    return {
+        "method": cert.method,
+        "tolerance_rel": cert.tolerance_rel,
+        "sampled_min_N_per_m": cert.sampled_min_N_per_m,
+        "grid": cert.grid,
+        "evaluations": cert.evaluations,
+        **cert.detail,
     }
 
 

@@ -345,7 +345,10 @@ GainsEnvelope GainsEnvelope::FromJson(const nlohmann::json& data, const std::str
     env.model_file_hash = mf["hash"].get<std::string>();
   }
   const nlohmann::json& criterion = Get(data, "criterion");
-  env.criterion = criterion.is_string() ? criterion.get<std::string>() : "";
+  // As Python's f"{envelope.get('criterion', 'stability')}" prints it.
+  env.criterion = !data.contains("criterion") ? std::string("stability")
+                  : criterion.is_string()      ? criterion.get<std::string>()
+                                               : PyRepr(criterion);
   const nlohmann::json& regions = Get(data, "regions");
   if (!regions.is_array() || regions.empty()) Fail(path + ": 'regions' must be a non-empty list");
   for (std::size_t i = 0; i < regions.size(); ++i) {
@@ -394,7 +397,7 @@ GainsEnvelope GainsEnvelope::FromJson(const nlohmann::json& data, const std::str
         }
       }
       const double allowed = out.margin * basis_limit;
-      if (k_hi > allowed * (1 + kLimitRtol)) {
+      if (k_hi > std::min(basis_limit, allowed * (1 + kLimitRtol))) {
         Fail(where + ": 'K_N_per_m' allows up to " + Fmt(k_hi) + " N/m, above margin " +
              Fmt(out.margin) + " x the region's " + what + " " + Fmt(basis_limit) + " N/m = " +
              Fmt(allowed) + " N/m; rebuild the envelope with `hapticrig export-gains` instead "
@@ -505,8 +508,16 @@ EnvelopeCheck CheckGains(const GainsEnvelope& env, const SpringDamperGains& g) {
     std::string why;
     if (best->stability_limit_N_per_m) {
       why = " (margin " + Fmt(best->margin) + " x predicted " +
-            (env.criterion.empty() ? std::string("stability") : env.criterion) + " limit " +
+            env.criterion + " limit " +
             Fmt(*best->stability_limit_N_per_m) + " N/m)";
+    }
+    if (env.limit_basis == "confidence" && best->confident_limit_N_per_m) {
+      const double limit = best->stability_limit_N_per_m.value_or(*best->confident_limit_N_per_m);
+      why = " (margin " + Fmt(best->margin) + " x the " +
+            env.criterion +
+            " limit that holds with probability " + Fmt(*env.confidence) + ", " +
+            Fmt(std::min(*best->confident_limit_N_per_m, limit)) + " N/m; nominal " +
+            Fmt(limit) + " N/m)";
     }
     out.violations.push_back("K = " + Fmt(K) + " N/m exceeds the envelope's limit " + Fmt(k_hi) +
                              " N/m for region '" + best->name + "' (n = " + std::to_string(n) +

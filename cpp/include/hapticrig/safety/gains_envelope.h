@@ -13,7 +13,7 @@
 ///  - regions: n an integer >= 0, finite [low, high] intervals of f0 > 0 Hz,
 ///    B >= 0 Ns/m, K >= 0 N/m, margin in (0, 1]; /1: K high <= the region's
 ///    stability_limit_N_per_m when given; /2: limit_basis, certification and
-///    K high <= margin x basis limit x (1 + 1e-9).
+///    K high <= min(basis limit, margin x basis limit x (1 + 1e-9)).
 ///  - a file must be strict JSON (RFC 8259: no NaN/Infinity literals, no
 ///    number beyond the range of a double) in UTF-8 without a byte-order mark.
 ///
@@ -76,7 +76,7 @@ struct GainsEnvelope {
   std::string model_hash;         ///< "sha256:..."
   std::optional<std::string> device_serial;  ///< only this device ("" binds none)
   std::optional<std::string> model_file_path, model_file_hash;
-  std::string criterion;          ///< e.g. "uncoupled stability (Eq. 22)"
+  std::string criterion;          ///< e.g. "uncoupled stability (Eq. 22)"; "stability" if absent
   std::string limit_basis;        ///< /2: "margin" or "confidence"; "" for /1
   std::optional<double> confidence;  ///< /2 confidence basis: P
   std::vector<EnvelopeRegion> regions;
