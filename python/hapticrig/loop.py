@@ -239,9 +239,7 @@ def check_gains_envelope(
     if model is not None and isinstance(model, os.PathLike):
         model = os.fspath(model)
     return dict(
-        _check_gains_envelope(
-            os.fspath(path), K, B, f0, n, uri=uri, serial=serial, model=model
-        )
+        _check_gains_envelope(os.fspath(path), K, B, f0, n, uri=uri, serial=serial, model=model)
     )
 
 

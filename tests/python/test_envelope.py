@@ -8,6 +8,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hapticrig.analysis import uncoupled_k_max
@@ -106,7 +107,11 @@ def test_edited_or_malformed_files_are_rejected_naming_the_problem(
         load_envelope(bad)
     data["schema"] = "other/1"
     bad.write_text(json.dumps(data))
-    with pytest.raises(EnvelopeError, match="schema must be 'hapticrig.gains_envelope/1'"):
+    with pytest.raises(
+        EnvelopeError,
+        match=r"schema must be 'hapticrig.gains_envelope/2' \(or the older "
+        r"'hapticrig.gains_envelope/1'\), got 'other/1'",
+    ):
         load_envelope(bad)
 
 
@@ -178,4 +183,106 @@ def test_a_malformed_model_file_binding_is_named(tmp_path: Path) -> None:
     path = tmp_path / "gains.json"
     save_envelope(env, path)
     with pytest.raises(EnvelopeError, match=r"'model_file' must be \{\"path\": str"):
+        load_envelope(path)
+
+
+# -- schema /2: limit basis and certified cells (issue #13) -------------------------------
+def _b1(m, B, f0, n):
+    from hapticrig.analysis.region_limits import region_k_limit
+
+    return region_k_limit(m, B, f0, n, "B1")
+
+
+@pytest.fixture(scope="module")
+def b1_envelope() -> dict:
+    model = load_model("phantom")
+    cells = [
+        (1, (30.0, 50.0), (0.0, 0.5)),
+        (2, (50.0, 100.0), (0.5, 1.0)),
+        (2, (50.0, 100.0), (1.0, 2.0)),
+        (3, (20.0, 30.0), (1.0, 2.0)),
+    ]
+    return build_envelope(model, cells, k_max=_b1, margin=0.8)
+
+
+def test_every_cell_limit_bounds_the_exact_limit_everywhere_in_the_cell(b1_envelope) -> None:
+    """Hunt: the exact B1 limit at 200 random points and on a 9 x 9 grid of each cell is
+    never below the cell's certified limit; a monotone cell is monotone in the recorded
+    directions on that grid (the proof of its corner bound)."""
+    model = load_model("phantom")
+    rng = np.random.default_rng(5)
+    for r in b1_envelope["regions"]:
+        (f_lo, f_hi), (b_lo, b_hi) = r["f0_Hz"], r["B_Ns_per_m"]
+        pts = [(rng.uniform(f_lo, f_hi), rng.uniform(b_lo, b_hi)) for _ in range(200)]
+        fs, bs = np.linspace(f_lo, f_hi, 9), np.linspace(b_lo, b_hi, 9)
+        grid = np.array([[_b1(model, b, f, r["n"]) for b in bs] for f in fs])
+        worst = min(min(_b1(model, b, f, r["n"]) for f, b in pts), float(grid.min()))
+        assert worst >= r["stability_limit_N_per_m"] * (1 - 1e-12), r["name"]
+        cert = r["certification"]
+        if cert["method"] == "monotone":
+            for axis, key in ((1, "B"), (0, "f0")):
+                d = np.diff(grid, axis=axis)
+                if cert[key] == "increasing":
+                    assert np.all(d >= -1e-9 * grid.max()), (r["name"], key)
+                elif cert[key] == "decreasing":
+                    assert np.all(d <= 1e-9 * grid.max()), (r["name"], key)
+        else:
+            # refined to the target 2 %, or to the finest grid with the tolerance it reached
+            assert cert["method"] == "refined"
+            assert cert["tolerance_rel"] <= 0.02 + 1e-12 or cert["grid"] == 17
+            assert r["stability_limit_N_per_m"] == pytest.approx(
+                (1 - cert["tolerance_rel"]) * cert["sampled_min_N_per_m"]
+            )
+    assert {r["certification"]["method"] for r in b1_envelope["regions"]} == {
+        "monotone",
+        "refined",
+    }
+
+
+def test_v2_file_records_its_basis_and_edits_above_it_are_refused(
+    b1_envelope, tmp_path: Path
+) -> None:
+    path = tmp_path / "gains.json"
+    save_envelope(b1_envelope, path)
+    env = load_envelope(path)
+    assert env["schema"] == "hapticrig.gains_envelope/2"
+    assert env["limit_basis"] == {"method": "margin", "margin": 0.8}
+    data = json.loads(path.read_text())
+    data["regions"][1]["K_N_per_m"][1] = 0.9 * data["regions"][1]["stability_limit_N_per_m"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(
+        EnvelopeError, match=r"regions\[1\]: 'K_N_per_m' allows up to .* above margin 0.8 x"
+    ):
+        load_envelope(path)
+    data = json.loads(json.dumps(b1_envelope))
+    del data["regions"][0]["certification"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(EnvelopeError, match=r"regions\[0\]: 'certification' must be an object"):
+        load_envelope(path)
+    data = json.loads(json.dumps(b1_envelope))
+    data["limit_basis"] = {"method": "confidence", "confidence": 1.0, "margin": 1.0}
+    path.write_text(json.dumps(data))
+    with pytest.raises(
+        EnvelopeError, match=r"'confidence' must be a probability in \(0, 1\), got 1.0"
+    ):
+        load_envelope(path)
+    data["limit_basis"] = {
+        "method": "confidence",
+        "confidence": 0.99,
+        "margin": 1.0,
+        "uncertainty_method": "ellipsoid",
+    }
+    path.write_text(json.dumps(data))
+    with pytest.raises(
+        EnvelopeError, match=r"regions\[0\]: 'confident_limit_N_per_m' must be a finite"
+    ):
+        load_envelope(path)
+    data = json.loads(json.dumps(b1_envelope))
+    data["limit_basis"]["method"] = "hope"
+    path.write_text(json.dumps(data))
+    with pytest.raises(
+        EnvelopeError,
+        match=r"'limit_basis' must be an object with 'method' one of "
+        r"\['margin', 'confidence'\], got 'hope'",
+    ):
         load_envelope(path)

@@ -218,7 +218,7 @@ def load_gain_schedule(path: str | Path) -> list[dict[str, Any]]:
     if not isinstance(steps, list):
         raise ValueError(
             f"--gain-schedule {path}: expected a list of steps (or 'steps' = [...]), "
-            f"e.g. [{{\"t_s\": 1.0, \"K_N_per_m\": 300}}]"
+            f'e.g. [{{"t_s": 1.0, "K_N_per_m": 300}}]'
         )
     return steps
 

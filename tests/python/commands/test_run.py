@@ -120,7 +120,7 @@ def test_gains_past_the_stability_limit_are_refused_naming_the_limit(
 
 
 def test_unsafe_run_past_the_limit_is_stopped_by_the_instability_detector(
-    frictionless: tuple[Path, Path, float], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    frictionless: tuple[Path, Path, float], tmp_path: Path, capfd: pytest.CaptureFixture[str]
 ) -> None:
     """1.3 K_max: closed-loop poles outside the unit circle, the oscillation grows
     (x1.6 in 0.5 s here) until the detector zeroes the force and ends the run."""
@@ -147,18 +147,74 @@ def test_unsafe_run_past_the_limit_is_stopped_by_the_instability_detector(
         "--unsafe",
     ]
     assert main(argv) == 1
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err  # the loop (C++) prints the warning
     assert "warning: --unsafe: running outside the envelope: K = " in err
     assert "hapticrig run: stopped: instability detector: force oscillation grew" in err
     lf = load(log)
     assert lf.summary["reason"] == "instability" and lf.summary["force_zeroed"] is True
     assert lf.header["envelope"]["unsafe"] is True and lf.header["envelope"]["inside"] is False
+    # The loop's own check, in the header before the first tick and in the summary.
+    assert lf.header["gains"]["unsafe"] is True and lf.header["gains"]["check"]["inside"] is False
+    assert "exceeds the envelope's limit" in lf.header["gains"]["check"]["violations"][0]
+    assert lf.summary["gains"]["unsafe"] is True
     last = lf.records[-1]
     assert last["force_command_N"] == 0.0 and last["flags"] & lf.header["flags"]["instability"]
     assert lf.records.size < 5000
     # It was a growing oscillation: the first 100 ms swing less than the last 100 ms.
     f = lf.records["force_law_N"]
     assert np.ptp(f[-100:]) > 1.25 * np.ptp(f[100:200])
+
+
+def test_the_loop_refuses_the_gains_without_the_python_check(
+    frictionless: tuple[Path, Path, float],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """--gains goes through the C++ check: with the Python before_run check replaced
+    by one that checks nothing, the loop still refuses 1.3 K_max before any tick."""
+    from hapticrig.commands import run as run_command
+
+    model_path, env_path, k_max = frictionless
+    monkeypatch.setattr(run_command, "envelope_guard", lambda *a, **k: lambda d: {})
+    log = tmp_path / "refused.hrlog"
+    argv = ["run", "--device", f"sim://{model_path}?x0=0.002", "--K", f"{1.3 * k_max}"]
+    argv += ["--B", "0.5", "--f0", "100", "--n", "2", "--duration", "1", "--log", str(log)]
+    assert main([*argv, "--gains", str(env_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"gains refused by {env_path}: K = {1.3 * k_max:.6g} N/m exceeds" in err
+    assert not log.exists()
+
+
+def test_a_scheduled_gain_change_past_the_limit_is_refused_and_the_last_gains_stay(
+    frictionless: tuple[Path, Path, float], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """K = 0.5 K_max; at 0.5 s the schedule asks 1.3 K_max (outside: refused, the
+    loop keeps 0.5 K_max and stays stable), at 1.0 s 0.6 K_max (inside: applied)."""
+    model_path, env_path, k_max = frictionless
+    schedule = tmp_path / "steps.toml"
+    schedule.write_text(
+        f"[[steps]]\nt_s = 0.5\nK_N_per_m = {1.3 * k_max}\n\n"
+        f"[[steps]]\nt_s = 1.0\nK_N_per_m = {0.6 * k_max}\n"
+    )
+    log = tmp_path / "steps.hrlog"
+    argv = ["run", "--device", f"sim://{model_path}?x0=0.002", "--K", f"{0.5 * k_max}"]
+    argv += ["--B", "0.5", "--f0", "100", "--n", "2", "--duration", "1.5", "--log", str(log)]
+    assert main([*argv, "--gains", str(env_path), "--gain-schedule", str(schedule)]) == 0
+    out = capsys.readouterr().out
+    assert "changes applied 1, refused 1" in out, out
+    lf = load(log)
+    assert lf.summary["reason"] == "completed"
+    assert lf.summary["gain_changes_refused"] == 1 and lf.summary["gain_changes_applied"] == 1
+    flags = lf.records["flags"]
+    ticks = lf.records["tick"]
+    assert ticks[(flags & lf.header["flags"]["gain_refused"]) != 0].tolist() == [500]
+    assert ticks[(flags & lf.header["flags"]["gain_changed"]) != 0].tolist() == [1000]
+    refused, applied = lf.summary["gains"]["events"]
+    assert not refused["applied"] and "exceeds the envelope's limit" in refused["message"]
+    assert applied["applied"] and lf.summary["gains"]["final_gains"]["K_N_per_m"] == pytest.approx(
+        0.6 * k_max
+    )
 
 
 def test_sigint_zeroes_force_and_closes_the_log(tmp_path: Path) -> None:
