@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hapticrig._core import gains_model_hash
 
 from hapticrig import DeviceModel
-from hapticrig._core import gains_model_hash
 from hapticrig.envelope import EnvelopeError, check_gains, load_envelope, model_hash
 from hapticrig.loop import GainsEnvelopeError, check_gains_envelope, read_gains_envelope
 
