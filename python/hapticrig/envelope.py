@@ -199,29 +199,22 @@ def _interval(region: dict[str, Any], key: str, where: str, floor: float) -> tup
     return low, float(value[1])
 
 
-def _strict_float(text: str) -> float:
-    x = float(text)
-    if not math.isfinite(x):
-        raise ValueError(f"number {text[:40]} is beyond the range of a double")
-    return x
-
-
-def _strict_int(text: str) -> int | float:
+def _wide_int(text: str) -> int | float:
     v = int(text)
     # An integer beyond 64 bits is a double to the C++ reader (nlohmann::json): the same here.
-    return v if -(2**63) <= v < 2**64 else _strict_float(text)
+    return v if -(2**63) <= v < 2**64 else float(text)
 
 
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not JSON (RFC 8259); an envelope holds finite numbers only")
-
-
-# Strict JSON, as the C++ reader the loop enforces (safety/gains_envelope.h) parses it.
-_STRICT_JSON: dict[str, Any] = {
-    "parse_float": _strict_float,
-    "parse_int": _strict_int,
-    "parse_constant": _no_constant,
-}
+def _non_finite(x: Any, at: str = "") -> str | None:
+    """Where in ``x`` a NaN or infinite number is (``regions[0].predictions[2].K``)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return at or "(top)"
+    items = x.items() if isinstance(x, dict) else enumerate(x) if isinstance(x, list) else ()
+    for k, v in items:
+        found = _non_finite(v, f"{at}[{k}]" if isinstance(k, int) else f"{at}.{k}".lstrip("."))
+        if found is not None:
+            return found
+    return None
 
 
 def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -236,7 +229,7 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text(), **_STRICT_JSON)
+        data = json.loads(path.read_text(), parse_int=_wide_int)
     except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError
         raise EnvelopeError(f"{path}: not valid JSON: {exc}") from exc
     if not isinstance(data, dict):
@@ -308,6 +301,13 @@ def load_envelope(path: str | os.PathLike[str]) -> dict[str, Any]:
         name = r.get("name", "")
         if not isinstance(name, str):
             raise EnvelopeError(f"{where}: 'name' must be a string, got {name!r}")
+    # Strict JSON (RFC 8259) everywhere, as the C++ reader the loop enforces reads it.
+    bad = _non_finite(data)
+    if bad is not None:
+        raise EnvelopeError(
+            f"{path}: '{bad}' is not a finite number (NaN, Infinity or beyond a double); "
+            "JSON has no such value: write a finite number"
+        )
     data["_path"] = str(path)
     return data
 

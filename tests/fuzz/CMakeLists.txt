@@ -58,8 +58,12 @@ if(HR_FUZZ_CLANGXX)
     set(_work ${CMAKE_CURRENT_BINARY_DIR}/corpus/${t})
     set(_art ${CMAKE_CURRENT_BINARY_DIR}/fuzz_artifacts/${t}/)
     file(MAKE_DIRECTORY ${_work} ${_art})
+    set(_dict "")
+    if(EXISTS ${HR_FUZZ_DIR}/${t}/${t}.dict)
+      set(_dict -dict=${HR_FUZZ_DIR}/${t}/${t}.dict)
+    endif()
     add_test(NAME fuzz_${t}
-      COMMAND ${_bin} -max_total_time=${HAPTICRIG_FUZZ_TIME_S} -seed=1 -max_len=4096
+      COMMAND ${_bin} -max_total_time=${HAPTICRIG_FUZZ_TIME_S} -seed=1 -max_len=4096 ${_dict}
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix=${_art}
         ${_work} ${HR_FUZZ_DIR}/${t}/corpus)
     set_tests_properties(fuzz_${t} PROPERTIES LABELS "fuzz" TIMEOUT 120)
