@@ -231,6 +231,13 @@ LoopSummary RealtimeLoop::Run() {
       }
     }
   }
+  if (guard_ != nullptr && guard_->envelope() == nullptr && !o.gains.schedule.empty()) {
+    sum.warnings.push_back("a gain schedule without a gains envelope: its changes are applied "
+                           "unchecked; give the envelope (gains.json) to have each one checked");
+    if (o.realtime.print_warnings) {
+      std::fprintf(stderr, "hapticrig: warning: %s\n", sum.warnings.back().c_str());
+    }
+  }
   if (device_.state() == LifecycleState::kUnconfigured) device_.Configure();
   if (device_.state() == LifecycleState::kInactive) device_.Activate();
   if (device_.state() != LifecycleState::kActive) {
