@@ -60,6 +60,7 @@ GainGuardOptions GuardOptions(const PyLoopOptions& p, const SpringDamperGains& s
   GainGuardOptions g;
   g.envelope_path = p.gains.value_or("");
   g.unsafe = p.unsafe;
+  g.print_warnings = false;  // hapticrig run prints the Python reader's friendlier warning
   if (py::isinstance<DeviceModel>(p.model)) {
     g.model = p.model.cast<DeviceModel>();
   } else if (!p.model.is_none()) {

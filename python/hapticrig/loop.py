@@ -20,7 +20,8 @@ The published API (stable; engineers of issue 12 code against it)::
     #   before any force (GainsRefused, a ValueError naming the limit) when the law's gains
     #   are outside it or it is bound to another serial / model; a malformed file raises
     #   GainsEnvelopeError (a ValueError naming the field). opts.unsafe = True runs anyway
-    #   (header["gains"]["unsafe"] is True). opts.model = "model.json" (or a DeviceModel):
+    #   (header["gains"]["unsafe"] is True; the violations are in run.summary.warnings).
+    #   opts.model = "model.json" (or a DeviceModel):
     #   the model the run is for, checked against the envelope's model hash.
     opts.gain_schedule = [{"t_s": 1.0, "K_N_per_m": 300.0},             # a step at 1 s
                           {"t_s": 2.0, "K_N_per_m": 500.0, "ramp_s": 0.5}]  # a ramp of K, B

@@ -226,7 +226,7 @@ LoopSummary RealtimeLoop::Run() {
     for (const std::string& v : guard_->HeaderJson()["check"].value("violations",
                                                                     std::vector<std::string>{})) {
       sum.warnings.push_back("--unsafe: running outside the envelope: " + v);
-      if (o.realtime.print_warnings) {
+      if (o.realtime.print_warnings && o.gains.print_warnings) {
         std::fprintf(stderr, "hapticrig: warning: %s\n", sum.warnings.back().c_str());
       }
     }

@@ -299,6 +299,12 @@ def envelope_guard(
             "unsafe": unsafe,
             **check,
         }
+        if not check["inside"] and unsafe:  # (without --unsafe the loop refuses the run)
+            text = "; ".join(check["violations"])
+            print(
+                f"hapticrig: warning: --unsafe: running outside the envelope: {text}",
+                file=sys.stderr,
+            )
         return header
 
     return before_run

@@ -60,6 +60,9 @@ struct GainGuardOptions {
   std::string model_file;          ///< model file the user names for the run ("" = none)
   std::optional<DeviceModel> model;  ///< a model named otherwise (a shipped name), no file
   std::vector<GainStep> schedule;  ///< gain changes during the run
+  /// Print an unsafe run's violations to stderr as it starts (they are in the
+  /// summary's warnings either way); off when the caller prints its own.
+  bool print_warnings = true;
   /// Throws std::invalid_argument naming the bad step and field.
   void Validate() const;
   bool active() const { return !envelope_path.empty() || !schedule.empty(); }
