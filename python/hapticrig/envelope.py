@@ -68,12 +68,16 @@ Validation rules (:func:`load_envelope`; the C++ reader applies the same ones):
   margin * basis limit * (1 + 1e-9))`` (the factor only absorbs the rounding of the
   product; K never exceeds the basis limit itself).
 
-Certification methods: ``"monotone"`` -- the limit is monotone in B and in f0 over
-the cell (checked along every edge and grid line of the cell, and proven by the test
-suite for the criteria that use it), so its minimum over the cell is the minimum at
-the corners, exactly (``tolerance_rel`` 0); ``"refined"`` -- the cell is subdivided
-until the bound (sampled minimum minus a Lipschitz term from the measured slopes,
-see :func:`certify_cell`) is within ``tolerance_rel`` of the sampled minimum.
+Certification methods (:func:`certify_cell`): ``"monotone"`` -- the limit is
+monotone in B and in f0, each the same way, on every line of a 5 x 5 (or finer) grid
+of the cell, so its minimum over the cell is taken at the corner both directions
+point down to (``tolerance_rel`` 0); the test suite checks the claim on a 9 x 9 grid
+and at random points of the cells it builds -- a numerical check over the cell, not
+an analytic proof. ``"refined"`` -- a Lipschitz bound (every point is at least each
+grid corner minus 1.25 x the steepest slope measured around it times the distance),
+whose boxes below ``(1 - tolerance_rel)`` x the sampled minimum are split until none
+is or the evaluation budget is spent; the tolerance reached (and ``converged``) is
+what is recorded.
 
 Gains are inside the envelope when some region has the same ``n``, contains ``f0``
 and ``B``, and ``K_N_per_m[0] <= K <= K_N_per_m[1]``. The envelope binds to a
@@ -642,10 +646,12 @@ def certify_cell(
       the sub-cell and its neighbours (per axis), each point is at least every
       corner's value minus the slopes times its distance to that corner; the minimum
       over the sub-cell of the largest of those four cones is the sub-cell's bound.
-      The grid is refined until the bound is within ``tolerance_rel`` of the sampled
-      minimum or ``max_grid`` is reached (the achieved tolerance is recorded; the
-      bound is never negative). The bound is as good as the measured slope: the
-      factor covers slopes steeper between grid points than on them.
+      Sub-cells whose bound is below ``(1 - tolerance_rel)`` x the sampled minimum are
+      split in four (children keep the larger of the parent's slopes and their own)
+      until none is or ``max_grid**2`` evaluations are spent (the achieved tolerance
+      and ``converged`` are recorded; the bound is never negative). The bound is as
+      good as the measured slope: the factor covers slopes steeper between grid
+      points than on them.
 
     Parameters
     ----------
@@ -736,14 +742,10 @@ def certify_cell(
                 "corner": {"f0_Hz": float(fs[i]), "B_Ns_per_m": float(bs[j])},
             },
         )
-    while True:
-        bound, slopes = _lipschitz_bound(fs, bs, vals, slope_safety)
-        sampled = float(vals.min())
-        gap = 0.0 if sampled <= 0 else 1.0 - bound / sampled
-        if gap <= tolerance_rel or 2 * g - 1 > max_grid:
-            break
-        g = 2 * g - 1
-        fs, bs, vals = level(g)
+    bound, sampled, boxes, slopes, converged = _refine(
+        at, lambda: len(cache), fs, bs, vals, slope_safety, tolerance_rel, max_grid * max_grid
+    )
+    gap = 0.0 if sampled <= 0 else 1.0 - bound / sampled
     return CellBound(
         bound,
         sampled,
@@ -757,25 +759,23 @@ def certify_cell(
             "max_slope_N_per_m_per_Ns_per_m": slopes[0],
             "max_slope_N_per_m_per_Hz": slopes[1],
             "target_tolerance_rel": tolerance_rel,
+            "boxes": boxes,
+            "converged": converged,
+            "max_evaluations": max_grid * max_grid,
         },
     )
 
 
-def _lipschitz_bound(
-    fs: np.ndarray, bs: np.ndarray, vals: np.ndarray, safety: float
-) -> tuple[float, tuple[float, float]]:
-    """Lower bound over the grid's sub-cells from their corners and local slopes."""
-    if vals.shape[0] < 2 or vals.shape[1] < 2:
-        return float(vals.min()), (0.0, 0.0)
-    hb = float(bs[1] - bs[0])
-    hf = float(fs[1] - fs[0])
-    # |slope| along B on each horizontal edge, along f0 on each vertical edge
-    sb = np.abs(np.diff(vals, axis=1)) / hb if hb > 0 else np.zeros((vals.shape[0], 1))
-    sf = np.abs(np.diff(vals, axis=0)) / hf if hf > 0 else np.zeros((1, vals.shape[1]))
+def _grid_slopes(fs: np.ndarray, bs: np.ndarray, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sub-cell of a uniform grid: the steepest |secant| along B and along f0 on
+    its edges and those of its 3 x 3 neighbourhood ([N/m per Ns/m], [N/m per Hz])."""
     nf, nb = vals.shape[0] - 1, vals.shape[1] - 1
-    # per sub-cell (i, j): its two edges along each axis, then the 3 x 3 neighbourhood max
-    cb = np.maximum(sb[:-1, :], sb[1:, :]) if hb > 0 else np.zeros((nf, nb))
-    cf = np.maximum(sf[:, :-1], sf[:, 1:]) if hf > 0 else np.zeros((nf, nb))
+    hb = float(bs[1] - bs[0]) if nb > 0 else 0.0
+    hf = float(fs[1] - fs[0]) if nf > 0 else 0.0
+    sb = np.abs(np.diff(vals, axis=1)) / hb if hb > 0 else np.zeros((nf + 1, max(nb, 1)))
+    sf = np.abs(np.diff(vals, axis=0)) / hf if hf > 0 else np.zeros((max(nf, 1), nb + 1))
+    cb = np.maximum(sb[:-1, :], sb[1:, :]) if hb > 0 and nf > 0 else np.zeros((nf, nb))
+    cf = np.maximum(sf[:, :-1], sf[:, 1:]) if hf > 0 and nb > 0 else np.zeros((nf, nb))
 
     def neighbourhood_max(a: np.ndarray) -> np.ndarray:
         p = np.pad(a, 1, mode="edge")
@@ -788,29 +788,88 @@ def _lipschitz_bound(
             axis=0,
         )
 
-    lb = neighbourhood_max(cb)
-    lf = neighbourhood_max(cf)
-    # On a sub-cell with slopes at most (Lb, Lf), every point is >= each corner's value
-    # minus Lb |dB| + Lf |df| (a cone per corner); the largest of the four cones is a
-    # lower bound, its minimum is taken on an m x m lattice of the sub-cell, less the
-    # cone function's own variation between lattice points.
-    m = 17
-    u = np.linspace(0.0, 1.0, m)
-    uf, ub = np.meshgrid(u, u, indexing="ij")  # fraction of the sub-cell in f0 and B
-    Lb = (safety * lb * hb)[..., None, None]  # [N/m] across a whole sub-cell, per axis
-    Lf = (safety * lf * hf)[..., None, None]
-    corners = (
-        (vals[:-1, :-1], 0.0, 0.0),
-        (vals[:-1, 1:], 0.0, 1.0),
-        (vals[1:, :-1], 1.0, 0.0),
-        (vals[1:, 1:], 1.0, 1.0),
-    )
+    return neighbourhood_max(cb), neighbourhood_max(cf)
+
+
+_LATTICE = 17
+
+
+def _cone_bounds(corners: np.ndarray, across_b: np.ndarray, across_f: np.ndarray) -> np.ndarray:
+    """Lower bounds of boxes from their corner values and slope bounds.
+
+    ``corners[:, (v00, v01, v10, v11)]`` at (f_lo, B_lo), (f_lo, B_hi), (f_hi, B_lo),
+    (f_hi, B_hi); ``across_b``/``across_f`` the slope bound times the box's width along
+    B / f0 [N/m]. Every point is at least each corner's value minus those times its
+    fractional distance to it (a cone per corner); the largest of the four cones is a
+    lower bound, minimised on a lattice of the box less its variation between lattice
+    points.
+    """
+    u = np.linspace(0.0, 1.0, _LATTICE)
+    uf, ub = np.meshgrid(u, u, indexing="ij")
+    Lb = across_b[:, None, None]
+    Lf = across_f[:, None, None]
+    offsets = ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))  # (f, B) per corner
     cones = [
-        v[..., None, None] - Lb * np.abs(ub - cb) - Lf * np.abs(uf - cf) for v, cf, cb in corners
+        corners[:, c, None, None] - Lb * np.abs(ub - ob) - Lf * np.abs(uf - of)
+        for c, (of, ob) in enumerate(offsets)
     ]
     lattice_min = np.max(cones, axis=0).min(axis=(-2, -1))
-    cell_bound = lattice_min - 0.5 * (Lb[..., 0, 0] + Lf[..., 0, 0]) / (m - 1)
-    return max(0.0, float(cell_bound.min())), (float(lb.max()), float(lf.max()))
+    return lattice_min - 0.5 * (across_b + across_f) / (_LATTICE - 1)
+
+
+def _refine(
+    at: Callable[[float, float], float],
+    count: Callable[[], int],
+    fs: np.ndarray,
+    bs: np.ndarray,
+    vals: np.ndarray,
+    safety: float,
+    tolerance_rel: float,
+    max_evaluations: int,
+) -> tuple[float, float, int, tuple[float, float], bool]:
+    """Adaptive Lipschitz bound of a cell from a uniform grid of it.
+
+    Each box starts with the slopes measured around it on the grid (its neighbourhood);
+    a box whose bound is below ``(1 - tolerance_rel)`` x the smallest value seen is
+    split in four, each child keeping the larger of its parent's slopes and its own
+    edges' secants, until no box is below or ``max_evaluations`` limits have been
+    spent (``count()`` is the number of distinct evaluations so far). Returns (bound,
+    sampled minimum, boxes, steepest slopes, whether the tolerance was reached).
+    """
+    lb, lf = _grid_slopes(fs, bs, vals)
+    boxes = [
+        (float(fs[i]), float(fs[i + 1]), float(bs[j]), float(bs[j + 1]), lb[i, j], lf[i, j])
+        for i in range(len(fs) - 1)
+        for j in range(len(bs) - 1)
+    ]
+    sampled = float(vals.min())
+    steepest = [float(lb.max(initial=0.0)), float(lf.max(initial=0.0))]
+    while True:
+        corners = np.array(
+            [[at(f0, b0), at(f0, b1), at(f1, b0), at(f1, b1)] for f0, f1, b0, b1, _, _ in boxes]
+        )
+        sampled = min(sampled, float(corners.min()))
+        widths = np.array([[b1 - b0, f1 - f0] for f0, f1, b0, b1, _, _ in boxes])
+        slope = np.array([[sb, sf] for *_, sb, sf in boxes])
+        bounds = _cone_bounds(
+            corners, safety * slope[:, 0] * widths[:, 0], safety * slope[:, 1] * widths[:, 1]
+        )
+        low = bounds < (1.0 - tolerance_rel) * sampled
+        if not low.any() or count() + 5 * int(low.sum()) > max_evaluations:
+            bound = max(0.0, float(bounds.min()))
+            return bound, sampled, len(boxes), (steepest[0], steepest[1]), not low.any()
+        keep = [bx for bx, lo in zip(boxes, low, strict=True) if not lo]
+        for f0, f1, b0, b1, sb, sf in (bx for bx, lo in zip(boxes, low, strict=True) if lo):
+            fm, bm = 0.5 * (f0 + f1), 0.5 * (b0 + b1)
+            for cf0, cf1 in ((f0, fm), (fm, f1)):
+                for cb0, cb1 in ((b0, bm), (bm, b1)):
+                    v00, v01, v10, v11 = at(cf0, cb0), at(cf0, cb1), at(cf1, cb0), at(cf1, cb1)
+                    hb, hf = cb1 - cb0, cf1 - cf0
+                    own_b = max(abs(v01 - v00), abs(v11 - v10)) / hb if hb > 0 else 0.0
+                    own_f = max(abs(v10 - v00), abs(v11 - v01)) / hf if hf > 0 else 0.0
+                    keep.append((cf0, cf1, cb0, cb1, max(sb, own_b), max(sf, own_f)))
+                    steepest = [max(steepest[0], own_b), max(steepest[1], own_f)]
+        boxes = keep
 
 
 def build_envelope(

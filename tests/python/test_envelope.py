@@ -227,9 +227,12 @@ def test_every_cell_limit_bounds_the_exact_limit_everywhere_in_the_cell(b1_envel
                 elif cert[key] == "decreasing":
                     assert np.all(d <= 1e-9 * grid.max()), (r["name"], key)
         else:
-            # refined to the target 2 %, or to the finest grid with the tolerance it reached
+            # refined to the target 2 %, or out of evaluations with the tolerance reached
             assert cert["method"] == "refined"
-            assert cert["tolerance_rel"] <= 0.02 + 1e-12 or cert["grid"] == 17
+            if cert["converged"]:
+                assert cert["tolerance_rel"] <= 0.02 + 1e-12
+            else:
+                assert cert["evaluations"] + 5 > cert["max_evaluations"] - 5 * cert["boxes"]
             assert r["stability_limit_N_per_m"] == pytest.approx(
                 (1 - cert["tolerance_rel"]) * cert["sampled_min_N_per_m"]
             )
