@@ -3,8 +3,9 @@
 // (loop/pulse_excitation.h) and the log writer (logging/log_writer.h).
 //
 // One entry point, run_law(): opens the device (a URI, or a Device object),
-// asks an optional Python `before_run(description) -> dict` (the envelope
-// check; it may raise to refuse), runs any ControlLaw (C++ or a Python
+// asks an optional Python `before_run(description) -> dict` (it may raise to
+// refuse), has the loop read and check the gains envelope of
+// LoopOptions.gains (GainGuard: GainsRefused before any force), runs any ControlLaw (C++ or a Python
 // subclass) on the RealtimeLoop with the GIL released, zeroes the force,
 // shuts the device down, then closes the log with the run summary. The
 // device's natural clock is lockstep for the simulator and the host clock
