@@ -547,7 +547,8 @@ def check_gains(
             if limit is not None
             else ""
         )
-        basis = envelope.get("limit_basis") or {}
+        basis = envelope.get("limit_basis")
+        basis = basis if isinstance(basis, dict) else {}  # a /1 file's stray key is ignored
         confident = best.get("confident_limit_N_per_m")
         if basis.get("method") == "confidence" and confident is not None:
             why = (
