@@ -46,8 +46,8 @@ import numpy as np
 
 from . import _validate as v
 from .errors import BoundaryPrecisionError
-from .plant import zoh_plant
-from .quantization import baf_factor
+from .plant import condition_notes, device_plant
+from .quantization import baf_attenuation, baf_factor
 from .stability import DEFAULT_TOLERANCES as DEFAULT_TOL
 
 __all__ = ["ClassificationArrays", "classify", "classify_many", "uncoupled_k_max_many"]
@@ -68,6 +68,8 @@ class ClassificationArrays(NamedTuple):
     The fields and their units are those of ``Classification``; ``stability_region``
     is an array of "A"/"B"/"C" strings and ``quantization_region`` of ints 1-4.
     ``fallback`` marks the rows answered by the per-configuration path.
+    ``plant_notes`` (one tuple for all rows: they share the device) says how each
+    condition treats the model's plant elements, as ``Classification.plant_notes``.
     """
 
     sampled_data_passive: np.ndarray
@@ -85,6 +87,7 @@ class ClassificationArrays(NamedTuple):
     passivity_required_damping: np.ndarray
     baf_convention: str
     fallback: np.ndarray
+    plant_notes: tuple[str, ...] = ()
 
     def __len__(self) -> int:  # type: ignore[override]
         return int(self.l1_norm.size)
@@ -96,6 +99,9 @@ class ClassificationArrays(NamedTuple):
             val = getattr(self, key)
             if key == "baf_convention":
                 out[key] = val
+                continue
+            if key == "plant_notes":
+                out[key] = list(val)
                 continue
             x = val[i]
             if isinstance(x, np.bool_):
@@ -126,6 +132,7 @@ _FIELDS = (
     "k_max_uncoupled",
     "passivity_required_damping",
     "baf_convention",
+    "plant_notes",
 )
 
 
@@ -277,13 +284,16 @@ class _BatchLoop:
         M = B.size
         self.plant, self.B, self.oma, self.n, self.k, self.T = plant, B, oma, n, k, T
         da = -oma
-        dz = plant.zero_offset
+        # G = gain prod(W - zeros)/prod(W - poles): one factor per zero and per pole
+        # (stability._Loop), padded to a common degree by (1 - w) factors
+        zs = [_unscaled(complex(dz), T) for dz in plant.zero_offsets]
+        pads = plant.order - len(zs) + k
         t1 = [_scaled(np.full(M, d), T) for d in plant.pole_offsets]
         t1 += [_scaled(da, T)] * n + [_unscaled(-1.0, T)] * (k + e)
-        t2 = [_unscaled(dz, T), _scaled(np.zeros(M), T)]
-        t2 += [_unscaled(-1.0, T)] * (n - 1 + e) + [(1.0, -T / 2.0)] * (k + 1)
-        r = [_unscaled(dz, T)] + [_scaled(da, T)] * n
-        r += [_unscaled(-1.0, T)] * e + [(1.0, -T / 2.0)] * (k + 1)
+        t2 = [*zs, _scaled(np.zeros(M), T)]
+        t2 += [_unscaled(-1.0, T)] * (n - 1 + e) + [(1.0, -T / 2.0)] * pads
+        r = [*zs] + [_scaled(da, T)] * n
+        r += [_unscaled(-1.0, T)] * e + [(1.0, -T / 2.0)] * pads
         logs = np.zeros(M)
         count = np.zeros(M)
         for f0, f1 in t1:
@@ -298,8 +308,8 @@ class _BatchLoop:
         p1, l1 = _bprod(t1, self.s0)
         p2, l2 = _bprod(t2, self.s0)
         pr, lr = _bprod(r, self.s0)
-        c2_unit = (plant.b1 / T**2) * (oma / T) ** n
-        cr = plant.b1 / T**2
+        c2_unit = (plant.gain / T**plant.order) * (oma / T) ** n
+        cr = plant.gain / T**plant.order
         with np.errstate(over="ignore", under="ignore", invalid="ignore"):
             s2 = c2_unit * np.exp(l2 - l1)
             sr = cr * np.exp(lr - l1)
@@ -556,7 +566,7 @@ def uncoupled_k_max_many(
     fa = np.ravel(np.asarray(f0, dtype=float))
     x = 2.0 * math.pi * fa * T
     oma = -np.expm1(-x)
-    plant = zoh_plant(model.m, model.b, T)
+    plant = device_plant(model)
     km = np.empty(Ba.size)
     th = np.empty(Ba.size)
     first = np.full(Ba.size, np.nan)
@@ -727,7 +737,7 @@ def classify_many(
 
     Ka, Ba, f0a, na = _inputs(K, B, f0, n, where)
     M = Ka.size
-    plant = zoh_plant(model.m, model.b, T)
+    plant = device_plant(model)
     a = np.zeros(M)
     oma = np.ones(M)
     filt = na > 0
@@ -745,7 +755,7 @@ def classify_many(
     kern, fac = _use_kernel(plant)
     for nn in np.unique(na):
         nn = int(nn)
-        degree = 2 + nn + k + (1 if nn == 0 else 0)
+        degree = plant.order + nn + k + (1 if nn == 0 else 0)
         idx_n = np.flatnonzero(na == nn)
         if degree > MAX_BATCH_DEGREE:
             fallback[idx_n] = True
@@ -780,7 +790,8 @@ def classify_many(
     w_star = theta / T
     with np.errstate(divide="ignore", invalid="ignore"):
         gm = np.where(np.isinf(k_max), np.inf, np.where(Ka > 0, k_max / Ka, np.inf))
-    bafv = np.abs(baf) if use_abs else baf
+    # an amplifier lag shrinks the alternating force reaching the device (regions.classify)
+    bafv = (np.abs(baf) if use_abs else baf) * baf_attenuation(model)
     qp = c > l1 * delta
     nm = c > bafv * frac * delta
     nu = c + b * delta / T > bafv * frac * delta
@@ -819,6 +830,7 @@ def classify_many(
         need,
         baf_convention,
         fallback,
+        tuple(f"{cond}: {note}" for cond, note in condition_notes(model).items()),
     )
 
 

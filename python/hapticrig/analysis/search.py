@@ -33,7 +33,7 @@ from . import _validate as v
 from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid
-from .quantization import baf_factor
+from .quantization import baf_attenuation, baf_factor
 from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
 
@@ -307,11 +307,14 @@ def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int
         return {1: full, 2: full, 3: full}
     g0, s1, dbaf = (x[None, :] for x in _damper_parts(np.asarray(grid.f0), n, T))
     frac, use_abs = baf_factor(convention)
+    # an amplifier lag multiplies |Q|_BAF in (52)/(53) by tanh(pi amp_bw_hz T), which
+    # divides their budgets (regions._quant_intervals)
+    att = baf_attenuation(model)
     q1 = c / delta - np.abs(Bs) * s1 - Bs * g0
     d = Bs * dbaf
     if use_abs or k % 2 == 0:
-        q2 = c / (frac * delta) - d
-        q3 = (c + b * delta / T) / (frac * delta) - d
+        q2 = c / (frac * delta * att) - d
+        q3 = (c + b * delta / T) / (frac * delta * att) - d
     else:
         q2 = np.full(q1.shape, np.inf)
         q3 = np.full(q1.shape, np.inf)

@@ -168,3 +168,51 @@ def test_kernel_refuses_bad_arrays_naming_them():
         kern.uncoupled_boundaries(1e-3, 1e-6, [-2.0], [0.0, -0.002], 3, 1, [1.0, 2.0], [0.5])
     with pytest.raises(ValueError, match=r"delay k must be >= 0 samples, got -2"):
         kern.uncoupled_boundaries(1e-3, 1e-6, [-2.0], [0.0, -0.002], -2, 1, [1.0], [0.5])
+
+
+# -- plant elements (issue 14): the batch builds G(z) from the model's elements -----------
+ELEMENT_DEVICES = {
+    "mode 80 Hz, zeta 0.05": dict(mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3),
+    "amplifier lag 300 Hz": dict(amp_bw_hz=300.0),
+    "mode 450 Hz zeta 0.01 + lag 800 Hz": dict(
+        mode_f_hz=450.0, mode_zeta=0.01, mode_mass_ratio=0.3, amp_bw_hz=800.0
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(ELEMENT_DEVICES))
+def test_batch_equals_the_per_configuration_path_with_plant_elements(name, batch_path):
+    # With a structural mode (plant order 4), an amplifier lag (order 3) or both (order
+    # 5) the batch uses the same G(z) as the reference (one factor per plant zero and
+    # pole): booleans and regions bit-identical, values to 1e-9 relative, and the
+    # (52)/(53) decisions use |Q|_BAF attenuated by the lag, as regions.classify does.
+    dev = hr.DeviceModel(
+        name="t", **DEVICES["example (T = 1 ms, 3 samples)"], **ELEMENT_DEVICES[name]
+    )
+    rng = np.random.default_rng(14)
+    K, B, f0, n = _random_set(dev, rng, 30)
+    arr = classify_many(dev, K, B, f0, n)
+    assert np.count_nonzero(arr.fallback) <= 5
+    for i in range(K.size):
+        fi = None if n[i] == 0 else float(f0[i])
+        ref = classify(dev, float(K[i]), float(B[i]), fi, int(n[i]))
+        _assert_row_equal(arr, i, ref, f"{name} row {i}")
+        assert arr.row(i)["plant_notes"] == list(ref.plant_notes)
+    assert arr.plant_notes and all(": " in note for note in arr.plant_notes)
+
+
+def test_uncoupled_k_max_many_sees_the_amplifier_lag(make_device, batch_path):
+    # A 300 Hz amplifier lag adds phase lag at the crossover, so the uncoupled boundary
+    # falls below the rigid device's; the batch gives the per-configuration value, not
+    # the rigid one.
+    from hapticrig.analysis import uncoupled_k_max
+    from hapticrig.analysis.batch import uncoupled_k_max_many
+
+    kw = dict(m=0.25, b=0.5, c=0.1, delta=5e-5, T=1e-3, td=3e-3)
+    lag = make_device(**kw, amp_bw_hz=300.0)
+    B, f0 = np.array([0.1, 2.0, 8.0]), np.array([20.0, 60.0, 150.0])
+    km, _w = uncoupled_k_max_many(lag, B, f0, 1)
+    rigid, _w = uncoupled_k_max_many(make_device(**kw), B, f0, 1)
+    for i in range(B.size):
+        assert km[i] == pytest.approx(uncoupled_k_max(lag, B[i], f0[i], 1), rel=1e-9)
+    assert np.all(km < rigid)
