@@ -42,6 +42,20 @@ passive range from a refined frequency grid); the returned point is recomputed
 and re-classified by the exact per-point path (:func:`hapticrig.analysis.search`).
 The facts are checked numerically in ``tests/python/analysis/test_certified.py``.
 
+Plant elements (issue 14; :func:`hapticrig.analysis.plant.device_plant`). Facts 1-3
+carry over to a plant with a structural mode or an amplifier lag, with these
+changes: the (52)/(53) budgets are divided by the lag's attenuation of |Q|_BAF
+(:func:`hapticrig.analysis.quantization.baf_attenuation`, constant over a box); (13)
+does not involve the plant, so fact 2 is unchanged; and fact 3's arc bounds are
+taken from the factored G(z) = gain prod(W - z_i)/prod(W - p_j): on an arc
+|W - W_c| <= dtheta, |W - p| <= |W_c - p| + dtheta and |W - z| >= |W_c - z| - dtheta,
+which bound |1/G| and |d(1/G)/dW| = |1/G| |sum 1/(W - p) - sum 1/(W - z)| (an arc
+that comes within dtheta of a zero, e.g. a lightly damped anti-resonance, gets no
+bound and is never certified). With elements the A-region centre values also take
+the uncoupled K_max (with an amplifier lag, passivity (13) no longer implies
+stability), and the compiled fact-3 kernels (rigid second-order closed forms) give
+way to the Python references.
+
 The box bounds of fact 3, the crossing levels of the low-K_max certificate and the
 passive top at box centres are compiled (``cpp/src/analysis/crossing_bounds.cc``:
 ``_core.stability_upper_bounds``, ``_core.crossing_free_levels``,
@@ -58,8 +72,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as v
-from .plant import zoh_plant
-from .quantization import baf_factor
+from .plant import device_plant
+from .quantization import baf_attenuation, baf_factor
 from .regions import parse_region
 
 __all__ = ["CertifiedOptimum", "certified_optimum"]
@@ -86,7 +100,11 @@ class _Dev:
     def __init__(self, model) -> None:
         _m, self.b, self.c, self.delta, self.T, self.k = v.model_params(model)
         self.model = model
-        self.plant = zoh_plant(model.m, model.b, self.T)
+        self.plant = device_plant(model)
+        #: the rigid second-order plant (closed-form arc bounds, compiled kernels)
+        self.rigid = self.plant.elements.rigid
+        #: factor of |Q|_BAF in (52)/(53) (amplifier lag; 1 without)
+        self.att = baf_attenuation(model)
         th = np.unique(
             np.concatenate([np.linspace(0.0, math.pi, 256), np.geomspace(1e-6, 0.1, 48)])
         )
@@ -141,7 +159,7 @@ def _quant_upper(dev: _Dev, quant: int, conv: str, n, Blo, alo, ahi) -> np.ndarr
         return np.full(Blo.size, np.inf)
     budget = dev.c if quant == 2 else dev.c + dev.b * dev.delta / dev.T
     t = (1.0 - ahi) / (1.0 + ahi)
-    return budget / (frac * dev.delta) - Blo * 2.0 / dev.T * t**n
+    return budget / (frac * dev.delta * dev.att) - Blo * 2.0 / dev.T * t**n
 
 
 def _pi_B(dev: _Dev, theta: np.ndarray, a: np.ndarray, n: int) -> np.ndarray:
@@ -182,17 +200,13 @@ def _arc_bounds(dev: _Dev, n, tc, dth, alo, ahi):
     Centre values plus Lipschitz terms (|e^{j theta} - e^{j tc}| <= |theta - tc|), so
     they tend to the centre's own values as the arc and the box shrink.
     """
-    p = dev.plant
     zc = np.exp(1j * tc)
     Wc = zc - 1.0
     w_s = np.abs(Wc) + dth
-    tr, det = p.trace_E, p.det_E
-    dd = 2.0 * w_s + abs(tr)
-    den_s = np.abs(Wc * Wc - tr * Wc + det) + dd * dth
-    nm = np.abs(p.b1 * Wc + p.g0) - abs(p.b1) * dth
-    nm = np.where(nm > 0, nm, np.nan)
-    A_s = den_s / nm
-    dA_s = dev.k * A_s + dd / nm + den_s * abs(p.b1) / nm**2
+    if dev.rigid:
+        A_s, dA_s = _rigid_arc_A(dev, Wc, w_s, dth)
+    else:
+        A_s, dA_s = _factored_arc_A(dev, Wc, dth)
     ac, ha = 0.5 * (alo + ahi), 0.5 * (ahi - alo)
     dm = np.abs(zc - ac) - dth - ha
     dm = np.where(dm > 0, dm, np.nan)
@@ -204,6 +218,47 @@ def _arc_bounds(dev: _Dev, n, tc, dth, alo, ahi):
     dC_th = Hs**n / dev.T + D_s * n * Hs ** (n - 1) * dHdth
     dC_a = D_s * n * Hs ** (n - 1) * dHda
     return A_s, dA_s, C_s, dC_th, dC_a
+
+
+def _rigid_arc_A(dev: _Dev, Wc, w_s, dth):
+    """(|A| bound, |dA/dtheta| bound) on the arc, rigid G = (b1 W + g0)/(W^2 - tr W + det)."""
+    p = dev.plant
+    tr, det = p.trace_E, p.det_E
+    dd = 2.0 * w_s + abs(tr)
+    den_s = np.abs(Wc * Wc - tr * Wc + det) + dd * dth
+    nm = np.abs(p.b1 * Wc + p.g0) - abs(p.b1) * dth
+    nm = np.where(nm > 0, nm, np.nan)
+    A_s = den_s / nm
+    dA_s = dev.k * A_s + dd / nm + den_s * abs(p.b1) / nm**2
+    return A_s, dA_s
+
+
+def _factored_arc_A(dev: _Dev, Wc, dth):
+    """(|A| bound, |dA/dtheta| bound) on the arc from the factored G(z) (any plant).
+
+    A = z^k N/D with N = prod(W - p_j), D = gain prod(W - z_i), |dW/dtheta| = 1:
+    |A| <= prod(|W_c - p| + dth) / (gain prod(|W_c - z| - dth)) and
+    |dA/dtheta| <= k |A| + |N'|/|D| + |A| sum 1/|W - z|, |N'| <= sum_j prod_{i != j};
+    nan (no bound) where the arc comes within dth of a zero.
+    """
+    p = dev.plant
+    shape = np.shape(Wc)
+    pole_up = [np.abs(Wc - q) + dth for q in p.pole_offsets]
+    N_s = np.ones(shape)
+    dN_s = np.zeros(shape)
+    for u in pole_up:
+        dN_s = dN_s * u + N_s  # (prod so far)' with one more factor
+        N_s = N_s * u
+    D_lo = np.full(shape, abs(p.gain))
+    rD = np.zeros(shape)
+    for q in p.zero_offsets:
+        lo = np.abs(Wc - q) - dth
+        lo = np.where(lo > 0, lo, np.nan)
+        D_lo = D_lo * lo
+        rD = rD + 1.0 / lo
+    A_s = N_s / D_lo
+    dA_s = dev.k * A_s + dN_s / D_lo + A_s * rD
+    return A_s, dA_s
 
 
 def _grid_crossing_upper(dev: _Dev, n, Blo, Bhi, alo, ahi) -> np.ndarray:
@@ -236,7 +291,7 @@ def _stab_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
     from .batch import _kernel
 
     kern = _kernel() if USE_KERNEL else None
-    if kern is None or not hasattr(kern, "stability_upper_bounds"):
+    if kern is None or not hasattr(kern, "stability_upper_bounds") or not dev.rigid:
         return _stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta_c)
     p = dev.plant
     args = (np.asarray(x, dtype=float) for x in (Blo, Bhi, alo, ahi, theta_c))
@@ -422,10 +477,11 @@ def _centre_values(dev: _Dev, region: str, n: int, Bc, fc):
     from .batch import _damper_parts, uncoupled_k_max_many
 
     stab, quant, conv = parse_region(region)
-    if stab == "A":
+    if stab == "A" and dev.rigid:
         # A lies inside the passive set, which lies inside the stable one: the
         # passive range bounds it and K_max is not needed (the final point is
-        # re-checked by the exact per-point path)
+        # re-checked by the exact per-point path). With plant elements (13) no longer
+        # implies stability (an amplifier lag is outside it), so K_max is computed.
         ks, theta = np.full(Bc.size, np.inf), np.full(Bc.size, np.nan)
     else:
         ks, w, w1 = uncoupled_k_max_many(
@@ -445,8 +501,8 @@ def _centre_values(dev: _Dev, region: str, n: int, Bc, fc):
         q1lo = np.maximum(-c / d + Bc * s1 - Bc * g0, 0.0)
         q1hi = c / d - Bc * s1 - Bc * g0
         if use_abs or dev.k % 2 == 0:
-            q2hi = c / (frac * d) - Bc * dbaf
-            q3hi = (c + b * d / T) / (frac * d) - Bc * dbaf
+            q2hi = c / (frac * d * dev.att) - Bc * dbaf
+            q3hi = (c + b * d / T) / (frac * d * dev.att) - Bc * dbaf
         else:
             q2hi = q3hi = np.full(Bc.size, np.inf)
     upper = {1: q1hi, 2: q2hi, 3: q3hi, 4: np.full(Bc.size, np.inf)}[quant]
@@ -499,7 +555,7 @@ def _crossing_levels(dev: _Dev, n: int, Blo, Bhi, alo, ahi, U: float) -> np.ndar
     from .batch import _kernel
 
     kern = _kernel() if USE_KERNEL else None
-    if kern is None or not hasattr(kern, "crossing_free_levels"):
+    if kern is None or not hasattr(kern, "crossing_free_levels") or not dev.rigid:
         return np.array(
             [_crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi, strict=True)]
         )
