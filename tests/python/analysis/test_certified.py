@@ -189,3 +189,59 @@ def test_compiled_box_bounds_equal_the_python_references(example):
         val, _arg = C._passive_hi_many(dev, Bc, C._a(fc, dev.T), n)
         rval, _rarg = C._passive_hi_many_py(dev, Bc, C._a(fc, dev.T), n)
         assert val == pytest.approx(rval, rel=1e-10)
+
+
+# -- plant elements (issue 14) ------------------------------------------------------------
+ELEMENTS = {
+    "mode 80 Hz, zeta 0.05": dict(mode_f_hz=80.0, mode_zeta=0.05, mode_mass_ratio=0.3),
+    "amplifier lag 300 Hz": dict(amp_bw_hz=300.0),
+    "mode 450 Hz, zeta 0.01 + lag 800 Hz": dict(
+        mode_f_hz=450.0, mode_zeta=0.01, mode_mass_ratio=0.3, amp_bw_hz=800.0
+    ),
+}
+EXAMPLE_KW = dict(m=0.25, b=0.5, c=0.1, delta=5e-5, T=1e-3, td=3e-3)
+
+
+@pytest.mark.parametrize("name", list(ELEMENTS))
+def test_factored_arc_bounds_hold_on_the_arc(name, make_device):
+    # |A| = |z^k / G| and |dA/dtheta| at sampled theta of an arc never exceed the bounds
+    # built from the distances of the arc to G's poles and zeros (the mode's lightly
+    # damped poles and anti-resonance zeros included).
+    dev = C._Dev(make_device(**EXAMPLE_KW, **ELEMENTS[name]))
+    assert not dev.rigid
+    rng = np.random.default_rng(11)
+    tc = np.exp(rng.uniform(math.log(1e-4), math.log(3.1), 60))
+    dth = tc * rng.uniform(1e-4, 0.2, 60)
+    A_s, dA_s = C._factored_arc_A(dev, np.exp(1j * tc) - 1.0, dth)
+    for t, d, a_s, da_s in zip(tc, dth, A_s, dA_s, strict=True):
+        th = t + d * np.linspace(-1.0, 1.0, 21)
+        h = 1e-7 * t
+        deriv = (dev.A(th + h) - dev.A(th - h)) / (2 * h)
+        if np.isfinite(a_s):
+            assert np.all(np.abs(dev.A(th)) <= a_s * (1 + 1e-9))
+            assert np.all(np.abs(deriv) <= da_s * (1 + 1e-6))
+
+
+@pytest.mark.parametrize("name", list(ELEMENTS))
+def test_box_bounds_hold_inside_boxes_with_plant_elements(name, make_device):
+    # Facts 1-3 with a mode or an amplifier lag: the lag-attenuated (52) upper end, the
+    # passive top and the crossing-bracket K_max bound are above the exact per-point
+    # values at random points of random boxes.
+    model = make_device(**EXAMPLE_KW, **ELEMENTS[name])
+    dev = C._Dev(model)
+    rng = np.random.default_rng(12)
+    box = _boxes(rng, 6)
+    alo, ahi = C._a(box[3], dev.T), C._a(box[2], dev.T)
+    for n in (1, 3):
+        Bc, fc = 0.5 * (box[0] + box[1]), np.sqrt(box[2] * box[3])
+        _lb, ks, theta, _p = C._centre_values(dev, "B1", n, Bc, fc)
+        ub = C._stab_upper(dev, n, box[0], box[1], alo, ahi, theta)
+        assert np.all(ub >= ks * (1 - 1e-9))
+        q2 = C._quant_upper(dev, 2, "table1", n, box[0], alo, ahi)
+        pu = C._passive_upper(dev, n, box[0], box[1], alo, ahi, np.zeros((6, 1)))
+        for i in range(6):
+            for B, f0 in zip(*_inside(rng, box, i, count=3), strict=True):
+                assert uncoupled_k_max(model, B, f0, n) <= ub[i] * (1 + 1e-9)
+                sets = region_sets(model, B, f0, n, convention="table1")
+                assert sup(sets.q_malicious_free) <= max(q2[i], 0.0) * (1 + 1e-9) + 1e-9
+                assert not passivity_k_interval(model, B, f0, n)[1] > pu[i] * (1 + 1e-9)

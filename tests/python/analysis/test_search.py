@@ -124,3 +124,82 @@ def test_empty_and_unbounded_regions(example):
     res = stiffest(example, regions=("A2", "C4"), orders=(1,), grid="paper")
     assert res.regions["A2"].K_max == 0.0 and res.regions["A2"].binding == "empty"
     assert math.isinf(res.regions["C4"].K_max)
+
+
+# -- plant elements (issue 14) ------------------------------------------------------------
+_LAG_MODE = dict(
+    m=0.25, b=0.5, c=0.1, delta=5e-5, T=1e-3, td=3e-3, amp_bw_hz=300.0,
+    mode_f_hz=120.0, mode_zeta=0.02, mode_mass_ratio=0.4,
+)  # fmt: skip
+
+
+def test_grid_search_with_plant_elements_matches_exhaustive_evaluation(make_device):
+    # With an amplifier lag and a mode the pruned, batched grid search (element G(z) in
+    # the batch; the (52)/(53) budgets divided by the lag's tanh(pi f_a T) = 0.74, which
+    # B3 is bound by) equals the maximum of the exact per-node region sets, and its
+    # point classifies inside the region, just outside above it.
+    dev = make_device(**_LAG_MODE)
+    grid = SearchGrid(np.linspace(0.0, 20.0, 6), np.array([30.0, 80.0, 200.0]))
+    for region, binding in (
+        ("B1", "quantization_passivity_eq44"),
+        ("B3", "uncoupled_limit_cycles_eq53"),
+    ):
+        stab, quant, conv = parse_region(region)
+        res = stiffest(dev, regions=(region,), orders=(2, 4), grid=grid)
+        assert res.regions[region].binding == binding
+        best = max(
+            sup(region_sets(dev, B, f0, n, convention=conv).region(stab, quant))
+            for n in (2, 4)
+            for B in grid.B
+            for f0 in grid.f0
+        )
+        o = res.regions[region]
+        assert o.K_max == pytest.approx(best, rel=1e-8), region
+        r = classify(dev, o.K_max, o.B, o.f0, o.n, baf_convention=conv)
+        assert (r.stability_region, r.quantization_region) == (stab, quant)
+        r = classify(dev, o.K_max * 1.001, o.B, o.f0, o.n, baf_convention=conv)
+        assert (r.stability_region, r.quantization_region) != (stab, quant)
+
+
+def test_continuous_search_with_plant_elements_is_certified_and_confirmed(make_device):
+    # On a small box the certified search with the element plant returns a point the
+    # exact per-point analysis classifies inside B1, at least the box's grid optimum,
+    # with a proven gap whose upper bound is above the exact B1 supremum at random
+    # points of the box.
+    dev = make_device(**_LAG_MODE)
+    box = dict(B_range=(2.0, 8.0), f0_range=(20.0, 80.0))
+    res = stiffest(dev, regions=("B1",), orders=(2,), **box).regions["B1"]
+    grid = SearchGrid(np.linspace(2.0, 8.0, 7), np.linspace(20.0, 80.0, 7))
+    on_grid = stiffest(dev, regions=("B1",), orders=(2,), grid=grid).regions["B1"]
+    assert res.K_max >= on_grid.K_max * (1 - 1e-9)
+    r = classify(dev, res.K_max, res.B, res.f0, res.n)
+    assert (r.stability_region, r.quantization_region) == ("B", 1)
+    assert res.certified_gap is not None and 0.0 <= res.certified_gap <= 1.05e-2
+    ub = res.K_max * (1.0 + res.certified_gap)
+    rng = np.random.default_rng(13)
+    for B, f0 in zip(rng.uniform(2.0, 8.0, 8), rng.uniform(20.0, 80.0, 8), strict=True):
+        k = sup(region_sets(dev, B, f0, 2, convention="table1").region("B", 1))
+        assert k <= ub * (1 + 1e-9)
+
+
+def test_grid_quantization_bounds_equal_the_lag_attenuated_intervals(make_device):
+    # The grid's closed-form upper ends of (44), (52), (53) are the exact intervals'
+    # upper ends at every node; with a 300 Hz lag |Q|_BAF is attenuated by
+    # tanh(pi 300 T) = 0.74, so the (52)/(53) ends are higher than the rigid device's.
+    from hapticrig.analysis.search import _grid_quant_hi
+
+    dev = make_device(**_LAG_MODE)
+    rigid = make_device(**{k: _LAG_MODE[k] for k in ("m", "b", "c", "delta", "T", "td")})
+    grid = SearchGrid(np.array([0.0, 3.0, 12.0]), np.array([30.0, 200.0]))
+    for n in (1, 3):
+        hi = _grid_quant_hi(dev, grid, n, "table1")
+        hi_rigid = _grid_quant_hi(rigid, grid, n, "table1")
+        for i, B in enumerate(grid.B):
+            for j, f0 in enumerate(grid.f0):
+                sets = region_sets(dev, B, f0, n, convention="table1")
+                for q, iv in ((1, sets.q1), (2, sets.q_malicious_free), (3, sets.q_uncoupled_free)):
+                    assert hi[q][i, j] == pytest.approx(sup(iv), rel=1e-12, abs=1e-9)
+                assert hi[2][i, j] >= hi_rigid[2][i, j] and hi[3][i, j] >= hi_rigid[3][i, j]
+        # at B = 0 the (52) end is c/(Delta att) against the rigid c/Delta
+        att = math.tanh(math.pi * 300.0 * dev.T)
+        assert hi[2][0, :] == pytest.approx(hi_rigid[2][0, :] / att, rel=1e-12)
