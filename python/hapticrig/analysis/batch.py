@@ -27,6 +27,12 @@ loop, on one thread per core; it takes the plant as (T, gain, zero offsets, pole
 offsets in W = z - 1), see :func:`plant_factors`. Without it (an older ``_core``, or
 ``USE_KERNEL = False``) the numpy batch below runs.
 
+The plant is the model's, with its elements (:func:`hapticrig.analysis.plant.device_plant`:
+a structural mode, an amplifier lag): P~ and R~ take one factor per zero and per pole
+of G(z), as the reference does, and (52)/(53) use |Q|_BAF times
+:func:`~hapticrig.analysis.quantization.baf_attenuation`; each result carries the
+model's ``plant_notes``.
+
 A row the batch cannot decide with confidence (a degenerate polynomial, a
 boundary that fails its root check, a degree above ``MAX_BATCH_DEGREE``) is
 handed to the per-configuration path, which answers it or raises
