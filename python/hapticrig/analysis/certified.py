@@ -53,7 +53,8 @@ which bound |1/G| and |d(1/G)/dW| = |1/G| |sum 1/(W - p) - sum 1/(W - z)| (an ar
 that comes within dtheta of a zero, e.g. a lightly damped anti-resonance, gets no
 bound and is never certified). With elements the A-region centre values also take
 the uncoupled K_max (with an amplifier lag, passivity (13) no longer implies
-stability), and the compiled fact-3 kernels (rigid second-order closed forms) give
+stability) and their upper bounds fact 3's bound as well (A lies inside the stable
+set), and the compiled fact-3 kernels (rigid second-order closed forms) give
 way to the Python references.
 
 The box bounds of fact 3, the crossing levels of the low-K_max certificate and the
@@ -525,6 +526,9 @@ def _upper(
     ub = _quant_upper(dev, quant, conv, n, Blo, alo, ahi) * (1 + _INFLATE)
     if stab == "A":
         ub = np.minimum(ub, _passive_upper(dev, n, Blo, Bhi, alo, ahi, p_arg[:, None]))
+        if not dev.rigid:
+            # A lies inside the stable set too; with elements stability can bind first
+            ub = np.minimum(ub, _stab_upper(dev, n, Blo, Bhi, alo, ahi, theta_c))
     else:
         ub = np.minimum(ub, _stab_upper(dev, n, Blo, Bhi, alo, ahi, theta_c))
         # boxes whose centre's K_max is far below U: if no crossing K lies in (L, U]

@@ -203,3 +203,22 @@ def test_grid_quantization_bounds_equal_the_lag_attenuated_intervals(make_device
         # at B = 0 the (52) end is c/(Delta att) against the rigid c/Delta
         att = math.tanh(math.pi * 300.0 * dev.T)
         assert hi[2][0, :] == pytest.approx(hi_rigid[2][0, :] / att, rel=1e-12)
+
+
+def test_continuous_a1_with_an_amplifier_lag_is_bounded_by_stability_too(make_device):
+    # With a lag, passivity (13) (which does not see it) no longer implies uncoupled
+    # stability: the A1 optimum of a light damper behind a fast filter is confirmed by
+    # the exact classification (bound by uncoupled stability, 191.8 N/m, just below the
+    # passive 191.83), and the certificate closes to 1 % (its boxes are bounded by the
+    # uncoupled K_max bound as well as the passive one; with the passive one alone the
+    # gap stays at 2.9 %).
+    dev = make_device(**_LAG_MODE)
+    res = stiffest(dev, regions=("A1",), orders=(1,), B_range=(0.0, 1.0), f0_range=(200.0, 500.0))
+    a1 = res.regions["A1"]
+    r = classify(dev, a1.K_max, a1.B, a1.f0, a1.n or 0)
+    assert (r.stability_region, r.quantization_region) == ("A", 1)
+    assert a1.certified_gap is not None and 0.0 <= a1.certified_gap <= 1.05e-2
+    rng = np.random.default_rng(15)
+    for B, f0 in zip(rng.uniform(0.0, 1.0, 6), rng.uniform(200.0, 500.0, 6), strict=True):
+        k = sup(region_sets(dev, B, f0, 1, convention="table1").region("A", 1))
+        assert k <= a1.K_max * (1.0 + a1.certified_gap) * (1 + 1e-9)
