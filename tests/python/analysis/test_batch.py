@@ -106,6 +106,7 @@ def test_batch_rows_at_the_mpmath_extremes_match_or_are_refused(make_device, bat
         dev = make_device(m=c["m"], b=c["b"], T=c["T"], td=c["k"] * c["T"], delta=1e-5)
         K = np.array([0.5, 0.999]) * classify(dev, 1.0, c["B"], c["f0"], c["n"]).k_max_uncoupled
         arr = classify_many(dev, K, c["B"], c["f0"], c["n"])
+        assert not arr.fallback.any(), name
         for i, Ki in enumerate(K):
             _assert_row_equal(arr, i, classify(dev, float(Ki), c["B"], c["f0"], c["n"]), name)
 
@@ -216,3 +217,20 @@ def test_uncoupled_k_max_many_sees_the_amplifier_lag(make_device, batch_path):
     for i in range(B.size):
         assert km[i] == pytest.approx(uncoupled_k_max(lag, B[i], f0[i], 1), rel=1e-9)
     assert np.all(km < rigid)
+
+
+def test_batch_rows_at_the_lightly_damped_mode_extremes_match(batch_path):
+    # The zeta = 0.01 mode cases of test_extremes.py (near and above Nyquist, T = 10 us
+    # with 3 samples and n = 4, with an amplifier lag; each checked there against a
+    # 40-digit reference): the batch answers every row itself (no hand-off), each
+    # equal to the per-configuration answer.
+    from test_extremes import MODE_CASES, _mode_device
+
+    for name, c in MODE_CASES.items():
+        dev = _mode_device(c)
+        k_max = classify(dev, 1.0, c["B"], c["f0"], c["n"]).k_max_uncoupled
+        K = np.array([0.5, 0.999, 1.001]) * (k_max if k_max > 0 else 1.0)
+        arr = classify_many(dev, K, c["B"], c["f0"], c["n"])
+        assert not arr.fallback.any(), name
+        for i, Ki in enumerate(K):
+            _assert_row_equal(arr, i, classify(dev, float(Ki), c["B"], c["f0"], c["n"]), name)
