@@ -33,6 +33,7 @@ from . import _validate as v
 from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid
+from .plant import plant_elements
 from .quantization import baf_attenuation, baf_factor
 from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
@@ -481,6 +482,7 @@ def stiffest(
             )[0]
 
     need_a = any(parse_region(r)[0] == "A" for r in regions)
+    rigid = plant_elements(model).rigid
     # a pruning bound only (any set of theta bounds the passive K from above, and
     # every node that survives it is evaluated exactly): 128 frequencies suffice
     kpas = {n: _grid_passive_hi(model, grid, n, 128) for n in orders} if need_a else {}
@@ -498,7 +500,11 @@ def stiffest(
             if quant < 4:
                 cheap = np.minimum(cheap, kq[(n, conv)][quant])
             ub = cheap.copy()
-            if stab == "B":
+            # A lies inside the stable set; for the rigid plant passivity implies
+            # stability, so K_max only prunes the B regions, but with plant elements
+            # (an amplifier lag is outside (13)) it can bind A first
+            use_kst = stab == "B" or not rigid
+            if use_kst:
                 known = ~np.isnan(kst[n])
                 ub[known] = np.minimum(ub[known], kst[n][known])
             done = np.zeros(shape, dtype=bool)
@@ -515,7 +521,7 @@ def stiffest(
                     pending = np.flatnonzero(np.isnan(kst[n]) & ~done)
                     pick = pending[np.argsort(-ub.flat[pending], kind="stable")[:_KST_BATCH]]
                     fill_kst(n, np.union1d(pick, [flat]))
-                    if stab == "B":
+                    if use_kst:
                         ub = np.where(np.isnan(kst[n]), ub, np.minimum(cheap, kst[n]))
                     continue
                 i, j = np.unravel_index(flat, shape)

@@ -140,7 +140,10 @@ def test_grid_search_with_plant_elements_matches_exhaustive_evaluation(make_devi
     # point classifies inside the region, just outside above it.
     dev = make_device(**_LAG_MODE)
     grid = SearchGrid(np.linspace(0.0, 20.0, 6), np.array([30.0, 80.0, 200.0]))
+    # A1 at B = 0 is bound by uncoupled stability (124.2 N/m below the passive 142.9):
+    # the lag is outside (13), so K_max prunes the A nodes too
     for region, binding in (
+        ("A1", "uncoupled_stability"),
         ("B1", "quantization_passivity_eq44"),
         ("B3", "uncoupled_limit_cycles_eq53"),
     ):
@@ -155,9 +158,9 @@ def test_grid_search_with_plant_elements_matches_exhaustive_evaluation(make_devi
         )
         o = res.regions[region]
         assert o.K_max == pytest.approx(best, rel=1e-8), region
-        r = classify(dev, o.K_max, o.B, o.f0, o.n, baf_convention=conv)
+        r = classify(dev, o.K_max, o.B, o.f0, o.n or 0, baf_convention=conv)
         assert (r.stability_region, r.quantization_region) == (stab, quant)
-        r = classify(dev, o.K_max * 1.001, o.B, o.f0, o.n, baf_convention=conv)
+        r = classify(dev, o.K_max * 1.001, o.B, o.f0, o.n or 0, baf_convention=conv)
         assert (r.stability_region, r.quantization_region) != (stab, quant)
 
 
