@@ -7,7 +7,9 @@
 #include <pybind11/stl.h>
 
 #include <complex>
+#include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "hapticrig/analysis/crossing_bounds.h"
@@ -100,14 +102,42 @@ py::array_t<double> PassivitySupsPy(double period, int delay_samples, int filter
   return out;
 }
 
+// The certified search's plant: rigid (b1, g0, trace_E, det_E), or factored when poles
+// are given (a plant with elements); a factored plant needs n poles, n - 1 zeros, gain > 0.
+analysis::RigidOffsetPlant BoxPlant(double period, double b1, double g0, double trace_E,
+                                    double det_E, double gain,
+                                    std::vector<std::complex<double>> zeros,
+                                    std::vector<std::complex<double>> poles) {
+  if (!poles.empty() && (zeros.size() + 1 != poles.size() || !(gain > 0.0))) {
+    std::ostringstream msg;
+    msg << "a factored plant needs gain > 0 and one zero fewer than poles, got gain " << gain
+        << " m/N, " << zeros.size() << " zero offsets and " << poles.size()
+        << " pole offsets; pass the DiscretePlant's gain, zero_offsets, pole_offsets";
+    throw py::value_error(msg.str());
+  }
+  analysis::RigidOffsetPlant plant;
+  plant.period_s = period;
+  plant.b1 = b1;
+  plant.g0 = g0;
+  plant.trace_E = trace_E;
+  plant.det_E = det_E;
+  plant.gain = gain;
+  plant.zero_offsets = std::move(zeros);
+  plant.pole_offsets = std::move(poles);
+  return plant;
+}
+
 py::array_t<double> CrossingFreeLevelsPy(double period, double b1, double g0, double trace_E,
                                          double det_E, int delay_samples, int filter_order,
                                          const Arr& B_lo, const Arr& B_hi, const Arr& a_lo,
-                                         const Arr& a_hi, double U, std::vector<double> edges) {
+                                         const Arr& a_hi, double U, std::vector<double> edges,
+                                         double gain, std::vector<std::complex<double>> zeros,
+                                         std::vector<std::complex<double>> poles) {
   const Arr bl = Flat(B_lo, "B_lo", -1);
   const py::ssize_t M = bl.shape(0);
   const Arr bh = Flat(B_hi, "B_hi", M), al = Flat(a_lo, "a_lo", M), ah = Flat(a_hi, "a_hi", M);
-  analysis::RigidOffsetPlant plant{period, b1, g0, trace_E, det_E};
+  const analysis::RigidOffsetPlant plant = BoxPlant(period, b1, g0, trace_E, det_E, gain,
+                                                    std::move(zeros), std::move(poles));
   py::array_t<double> out(M);
   double* po = out.mutable_data();
   {
@@ -122,12 +152,15 @@ py::array_t<double> StabilityUpperBoundsPy(double period, double b1, double g0, 
                                            double det_E, int delay_samples, int filter_order,
                                            const Arr& B_lo, const Arr& B_hi, const Arr& a_lo,
                                            const Arr& a_hi, const Arr& theta_c,
-                                           std::vector<double> edges) {
+                                           std::vector<double> edges, double gain,
+                                           std::vector<std::complex<double>> zeros,
+                                           std::vector<std::complex<double>> poles) {
   const Arr bl = Flat(B_lo, "B_lo", -1);
   const py::ssize_t M = bl.shape(0);
   const Arr bh = Flat(B_hi, "B_hi", M), al = Flat(a_lo, "a_lo", M), ah = Flat(a_hi, "a_hi", M);
   const Arr tc = Flat(theta_c, "theta_c", M);
-  analysis::RigidOffsetPlant plant{period, b1, g0, trace_E, det_E};
+  const analysis::RigidOffsetPlant plant = BoxPlant(period, b1, g0, trace_E, det_E, gain,
+                                                    std::move(zeros), std::move(poles));
   py::array_t<double> out(M);
   double* po = out.mutable_data();
   {
@@ -166,18 +199,24 @@ pk_grid), refined by parabolic steps; returns (value, theta) (see crossing_bound
 Per box [B_lo, B_hi] x [a_lo, a_hi]: an upper bound [N/m] of the uncoupled K_max
 over the box (inf if none is shown), from the z = -1 crossing, certified
 crossings on the fixed arcs `edges` and brackets around theta_c (the centre's
-crossing, nan if none), for the rigid plant (see crossing_bounds.h).)doc",
+crossing, nan if none), for the rigid plant, or the factored one gain prod(W - zero_offsets)/
+prod(W - pole_offsets) when pole_offsets are given (see crossing_bounds.h).)doc",
         py::arg("period"), py::arg("b1"), py::arg("g0"), py::arg("trace_E"), py::arg("det_E"),
         py::arg("delay_samples"), py::arg("filter_order"), py::arg("B_lo"), py::arg("B_hi"),
-        py::arg("a_lo"), py::arg("a_hi"), py::arg("theta_c"), py::arg("edges"));
+        py::arg("a_lo"), py::arg("a_hi"), py::arg("theta_c"), py::arg("edges"),
+        py::arg("gain") = 0.0, py::arg("zero_offsets") = std::vector<std::complex<double>>{},
+        py::arg("pole_offsets") = std::vector<std::complex<double>>{});
   m.def("crossing_free_levels", &CrossingFreeLevelsPy, R"doc(
 Per box [B_lo, B_hi] x [a_lo, a_hi]: a level L [N/m] such that no crossing K of
 the uncoupled loop lies in (L, U] anywhere in the box (inf if not shown), for
-the rigid plant (b1 W + g0)/(W^2 - trace_E W + det_E) (see crossing_bounds.h).
-edges: ascending arc edges in (0, pi].)doc",
+the rigid plant (b1 W + g0)/(W^2 - trace_E W + det_E), or the factored one
+gain prod(W - zero_offsets)/prod(W - pole_offsets) when pole_offsets are given
+(see crossing_bounds.h). edges: ascending arc edges in (0, pi].)doc",
         py::arg("period"), py::arg("b1"), py::arg("g0"), py::arg("trace_E"), py::arg("det_E"),
         py::arg("delay_samples"), py::arg("filter_order"), py::arg("B_lo"), py::arg("B_hi"),
-        py::arg("a_lo"), py::arg("a_hi"), py::arg("U"), py::arg("edges"));
+        py::arg("a_lo"), py::arg("a_hi"), py::arg("U"), py::arg("edges"),
+        py::arg("gain") = 0.0, py::arg("zero_offsets") = std::vector<std::complex<double>>{},
+        py::arg("pole_offsets") = std::vector<std::complex<double>>{});
   m.def("uncoupled_boundaries", &UncoupledBoundariesPy, R"doc(
 Uncoupled stability boundary (21) of many spring-damper configurations of one
 plant G = gain prod(W - zero_offsets)/prod(W - pole_offsets), W = z - 1, with

@@ -51,8 +51,7 @@ class Box {
     Point out;
     out.b = BoundsAt(zc, dth);
     const cd W(-2.0 * sh * sh, zc.imag());
-    const cd inv = Div(W * W - p_.trace_E * W + p_.det_E, p_.b1 * W + p_.g0);
-    out.A = Pow(zc, k_) * inv;
+    out.A = Pow(zc, k_) * Inverse(W);
     const cd D = (1.0 - Div(1.0, zc)) / T_;
     out.C = D * Pow(Div((1.0 - a) * zc, zc - a), n_);
     return out;
@@ -61,14 +60,33 @@ class Box {
   ArcBounds BoundsAt(cd zc, double dth) const {
     const cd Wc = zc - 1.0;
     const double w_s = std::abs(Wc) + dth;
-    const double tr = p_.trace_E, det = p_.det_E;
-    const double dd = 2.0 * w_s + std::abs(tr);
-    const double den_s = std::abs(Wc * Wc - tr * Wc + det) + dd * dth;
-    double nm = std::abs(p_.b1 * Wc + p_.g0) - std::abs(p_.b1) * dth;
-    if (!(nm > 0)) nm = kNaN;
     ArcBounds b{};
-    b.A_s = den_s / nm;
-    b.dA_s = k_ * b.A_s + dd / nm + den_s * std::abs(p_.b1) / (nm * nm);
+    if (p_.factored()) {
+      // |1/G| and |d(1/G)/dW| from the distances of the arc to the poles and zeros
+      double N_s = 1.0, dN_s = 0.0;
+      for (const cd& q : p_.pole_offsets) {
+        const double u = std::abs(Wc - q) + dth;
+        dN_s = dN_s * u + N_s;
+        N_s *= u;
+      }
+      double D_lo = std::abs(p_.gain), rD = 0.0;
+      for (const cd& q : p_.zero_offsets) {
+        double lo = std::abs(Wc - q) - dth;
+        if (!(lo > 0)) lo = kNaN;
+        D_lo *= lo;
+        rD += 1.0 / lo;
+      }
+      b.A_s = N_s / D_lo;
+      b.dA_s = k_ * b.A_s + dN_s / D_lo + b.A_s * rD;
+    } else {
+      const double tr = p_.trace_E, det = p_.det_E;
+      const double dd = 2.0 * w_s + std::abs(tr);
+      const double den_s = std::abs(Wc * Wc - tr * Wc + det) + dd * dth;
+      double nm = std::abs(p_.b1 * Wc + p_.g0) - std::abs(p_.b1) * dth;
+      if (!(nm > 0)) nm = kNaN;
+      b.A_s = den_s / nm;
+      b.dA_s = k_ * b.A_s + dd / nm + den_s * std::abs(p_.b1) / (nm * nm);
+    }
     const double ac = 0.5 * (alo_ + ahi_), ha = 0.5 * (ahi_ - alo_);
     double dm = std::abs(zc - ac) - dth - ha;
     if (!(dm > 0)) dm = kNaN;
@@ -88,8 +106,16 @@ class Box {
   cd A(double theta) const {
     const double sh = std::sin(0.5 * theta);
     const cd W(-2.0 * sh * sh, std::sin(theta));
-    const cd inv = Div(W * W - p_.trace_E * W + p_.det_E, p_.b1 * W + p_.g0);
-    return std::polar(1.0, k_ * theta) * inv;
+    return std::polar(1.0, k_ * theta) * Inverse(W);
+  }
+
+  // 1/G at z = 1 + W [N/m]
+  cd Inverse(cd W) const {
+    if (!p_.factored()) return Div(W * W - p_.trace_E * W + p_.det_E, p_.b1 * W + p_.g0);
+    cd out = 1.0 / p_.gain;
+    for (const cd& q : p_.pole_offsets) out *= W - q;
+    for (const cd& q : p_.zero_offsets) out = Div(out, W - q);
+    return out;
   }
 
   cd C(double theta, double a) const {

@@ -54,8 +54,8 @@ that comes within dtheta of a zero, e.g. a lightly damped anti-resonance, gets n
 bound and is never certified). With elements the A-region centre values also take
 the uncoupled K_max (with an amplifier lag, passivity (13) no longer implies
 stability) and their upper bounds fact 3's bound as well (A lies inside the stable
-set), and the compiled fact-3 kernels (rigid second-order closed forms) give
-way to the Python references.
+set). The compiled fact-3 kernels take the factored G(z) for such plants (the same
+bounds as the Python references).
 
 The box bounds of fact 3, the crossing levels of the low-K_max certificate and the
 passive top at box centres are compiled (``cpp/src/analysis/crossing_bounds.cc``:
@@ -292,12 +292,24 @@ def _stab_upper(dev: _Dev, n, Blo, Bhi, alo, ahi, theta_c) -> np.ndarray:
     from .batch import _kernel
 
     kern = _kernel() if USE_KERNEL else None
-    if kern is None or not hasattr(kern, "stability_upper_bounds") or not dev.rigid:
+    if kern is None or not hasattr(kern, "stability_upper_bounds"):
         return _stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta_c)
     p = dev.plant
     args = (np.asarray(x, dtype=float) for x in (Blo, Bhi, alo, ahi, theta_c))
     return kern.stability_upper_bounds(
-        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, *args, _CERT_EDGES
+        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, *args, _CERT_EDGES, **_factored(dev)
+    )
+
+
+def _factored(dev: _Dev) -> dict:
+    """The factored G(z) for the compiled box bounds of a plant with elements ({} rigid)."""
+    if dev.rigid:
+        return {}
+    p = dev.plant
+    return dict(
+        gain=p.gain,
+        zero_offsets=[complex(z) for z in p.zero_offsets],
+        pole_offsets=[complex(q) for q in p.pole_offsets],
     )
 
 
@@ -559,13 +571,26 @@ def _crossing_levels(dev: _Dev, n: int, Blo, Bhi, alo, ahi, U: float) -> np.ndar
     from .batch import _kernel
 
     kern = _kernel() if USE_KERNEL else None
-    if kern is None or not hasattr(kern, "crossing_free_levels") or not dev.rigid:
+    if kern is None or not hasattr(kern, "crossing_free_levels"):
         return np.array(
             [_crossing_free_above(dev, n, *x, U) for x in zip(Blo, Bhi, alo, ahi, strict=True)]
         )
     p = dev.plant
     return kern.crossing_free_levels(
-        dev.T, p.b1, p.g0, p.trace_E, p.det_E, dev.k, n, Blo, Bhi, alo, ahi, U, _CERT_EDGES
+        dev.T,
+        p.b1,
+        p.g0,
+        p.trace_E,
+        p.det_E,
+        dev.k,
+        n,
+        Blo,
+        Bhi,
+        alo,
+        ahi,
+        U,
+        _CERT_EDGES,
+        **_factored(dev),
     )
 
 

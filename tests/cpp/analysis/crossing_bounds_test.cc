@@ -24,7 +24,13 @@ Plants MassDamper(double m, double b, double T) {
   const double beta = b / m, x = beta * T;
   const double g = -std::expm1(-x) / beta, h = (T - g) / beta, e11 = std::expm1(-x);
   const double b1 = h / m, g0 = g * (g / m) - e11 * b1;
-  return {RigidOffsetPlant{T, b1, g0, e11, 0.0},
+  RigidOffsetPlant rigid;
+  rigid.period_s = T;
+  rigid.b1 = b1;
+  rigid.g0 = g0;
+  rigid.trace_E = e11;
+  rigid.det_E = 0.0;
+  return {rigid,
           OffsetPlant{T, b1, {std::complex<double>(-g0 / b1)}, {0.0, std::complex<double>(e11)}}};
 }
 

@@ -245,3 +245,41 @@ def test_box_bounds_hold_inside_boxes_with_plant_elements(name, make_device):
                 sets = region_sets(model, B, f0, n, convention="table1")
                 assert sup(sets.q_malicious_free) <= max(q2[i], 0.0) * (1 + 1e-9) + 1e-9
                 assert not passivity_k_interval(model, B, f0, n)[1] > pu[i] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("name", list(ELEMENTS))
+def test_compiled_box_bounds_take_the_factored_plant(name, make_device):
+    # With elements the compiled fact-3 kernels get G(z) as gain, zeros and poles and
+    # give the Python references' bounds and levels (to rounding, the same refusals).
+    dev = C._Dev(make_device(**EXAMPLE_KW, **ELEMENTS[name]))
+    rng = np.random.default_rng(9)
+    for n in (1, 3):
+        Blo, Bhi, flo, fhi = _boxes(rng, 30)
+        Bc, fc = 0.5 * (Blo + Bhi), np.sqrt(flo * fhi)
+        _lb, ks, theta, _p = C._centre_values(dev, "B1", n, Bc, fc)
+        alo, ahi = C._a(fhi, dev.T), C._a(flo, dev.T)
+        got = C._stab_upper(dev, n, Blo, Bhi, alo, ahi, theta)
+        ref = C._stab_upper_py(dev, n, Blo, Bhi, alo, ahi, theta)
+        assert np.array_equal(np.isinf(got), np.isinf(ref))
+        assert got[np.isfinite(ref)] == pytest.approx(ref[np.isfinite(ref)], rel=1e-12)
+        assert np.all(got >= ks * (1 - 1e-9))
+        U = 1100.0
+        lev = C._crossing_levels(dev, n, Blo[:8], Bhi[:8], alo[:8], ahi[:8], U)
+        boxes = zip(Blo[:8], Bhi[:8], alo[:8], ahi[:8], strict=True)
+        lref = np.array([C._crossing_free_above(dev, n, *x, U) for x in boxes])
+        assert np.array_equal(np.isinf(lev), np.isinf(lref))
+        assert lev[np.isfinite(lref)] == pytest.approx(lref[np.isfinite(lref)], rel=1e-12)
+
+
+def test_compiled_box_bounds_refuse_a_malformed_factored_plant():
+    from hapticrig.analysis.batch import _kernel
+
+    kern = _kernel()
+    if kern is None:
+        pytest.skip("this _core has no batch kernel")
+    one = np.array([1.0])
+    with pytest.raises(ValueError, match=r"one zero fewer than poles, got gain 1e-06 m/N, 2 zero"):
+        kern.crossing_free_levels(
+            1e-3, 0.0, 0.0, 0.0, 0.0, 1, 1, one, one, 0.5 * one, 0.6 * one, 10.0, [0.1, 1.0],
+            gain=1e-6, zero_offsets=[-1.0, -0.5], pole_offsets=[0.0, -0.1],
+        )  # fmt: skip

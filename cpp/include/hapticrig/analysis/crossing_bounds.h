@@ -19,18 +19,28 @@
 /// set L at or above 0.9 U are cut in eight, up to four times). Below theta_min,
 /// |F| <= |A| + B |C| bounds the crossing K; the crossing at z = -1 is monotone in
 /// B and a. Every bound is inflated by 1e-9 relative against rounding.
+#include <complex>
 #include <cstddef>
 #include <vector>
 
 namespace hapticrig::analysis {
 
-/// The rigid ZOH plant in offset form (the fields of analysis.plant.DiscretePlant).
+/// The ZOH plant in offset form (the fields of analysis.plant.DiscretePlant): the
+/// rigid (b1 W + g0)/(W^2 - trace_E W + det_E) or, when pole_offsets is not empty
+/// (a plant with elements), gain prod(W - zero_offsets)/prod(W - pole_offsets), whose
+/// arc bounds come from the distances of the arc to each zero and pole:
+/// |1/G| <= prod(|W_c - p| + dth)/(gain prod(|W_c - z| - dth)) and
+/// |d(1/G)/dW| <= |N'|/|D| + |1/G| sum 1/(|W_c - z| - dth), N = prod(W - p).
 struct RigidOffsetPlant {
   double period_s = 1e-3;  ///< T [s]
   double b1 = 0.0;         ///< numerator b1 W + g0 [m/N]
   double g0 = 0.0;
   double trace_E = 0.0;    ///< denominator W^2 - trace_E W + det_E
   double det_E = 0.0;
+  double gain = 0.0;                                 ///< factored form: leading coefficient [m/N]
+  std::vector<std::complex<double>> zero_offsets;  ///< factored form: zeros minus one
+  std::vector<std::complex<double>> pole_offsets;  ///< factored form: poles minus one
+  bool factored() const { return !pole_offsets.empty(); }
 };
 
 /// For each box i: a level L [N/m] such that no crossing K lies in (L, U] for
