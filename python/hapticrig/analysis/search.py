@@ -33,7 +33,8 @@ from . import _validate as v
 from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
 from .passivity import DEFAULT_N_THETA, _theta_grid
-from .quantization import baf_factor
+from .plant import plant_elements
+from .quantization import baf_attenuation, baf_factor
 from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
 
@@ -307,11 +308,14 @@ def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int
         return {1: full, 2: full, 3: full}
     g0, s1, dbaf = (x[None, :] for x in _damper_parts(np.asarray(grid.f0), n, T))
     frac, use_abs = baf_factor(convention)
+    # an amplifier lag multiplies |Q|_BAF in (52)/(53) by tanh(pi amp_bw_hz T), which
+    # divides their budgets (regions._quant_intervals)
+    att = baf_attenuation(model)
     q1 = c / delta - np.abs(Bs) * s1 - Bs * g0
     d = Bs * dbaf
     if use_abs or k % 2 == 0:
-        q2 = c / (frac * delta) - d
-        q3 = (c + b * delta / T) / (frac * delta) - d
+        q2 = c / (frac * delta * att) - d
+        q3 = (c + b * delta / T) / (frac * delta * att) - d
     else:
         q2 = np.full(q1.shape, np.inf)
         q3 = np.full(q1.shape, np.inf)
@@ -478,6 +482,7 @@ def stiffest(
             )[0]
 
     need_a = any(parse_region(r)[0] == "A" for r in regions)
+    rigid = plant_elements(model).rigid
     # a pruning bound only (any set of theta bounds the passive K from above, and
     # every node that survives it is evaluated exactly): 128 frequencies suffice
     kpas = {n: _grid_passive_hi(model, grid, n, 128) for n in orders} if need_a else {}
@@ -495,7 +500,11 @@ def stiffest(
             if quant < 4:
                 cheap = np.minimum(cheap, kq[(n, conv)][quant])
             ub = cheap.copy()
-            if stab == "B":
+            # A lies inside the stable set; for the rigid plant passivity implies
+            # stability, so K_max only prunes the B regions, but with plant elements
+            # (an amplifier lag is outside (13)) it can bind A first
+            use_kst = stab == "B" or not rigid
+            if use_kst:
                 known = ~np.isnan(kst[n])
                 ub[known] = np.minimum(ub[known], kst[n][known])
             done = np.zeros(shape, dtype=bool)
@@ -512,7 +521,7 @@ def stiffest(
                     pending = np.flatnonzero(np.isnan(kst[n]) & ~done)
                     pick = pending[np.argsort(-ub.flat[pending], kind="stable")[:_KST_BATCH]]
                     fill_kst(n, np.union1d(pick, [flat]))
-                    if stab == "B":
+                    if use_kst:
                         ub = np.where(np.isnan(kst[n]), ub, np.minimum(cheap, kst[n]))
                     continue
                 i, j = np.unravel_index(flat, shape)
