@@ -25,6 +25,19 @@ py::array_t<double> ToArray(const std::vector<double>& v) {
   return a;
 }
 
+py::dict InfoDict(const DeviceInfo& info) {
+  py::dict d;
+  d["uri"] = info.uri;
+  d["kind"] = info.kind;
+  d["name"] = info.name;
+  d["serial"] = info.serial;
+  d["firmware_version"] = info.firmware_version;
+  d["counts_per_m"] = info.counts_per_m;
+  d["max_force_N"] = info.max_force_N;
+  d["period_s"] = info.period_s;
+  return d;
+}
+
 void InitExcitation(py::module_& m) {
   py::class_<ExcitationOptions>(m, "ExcitationOptions", R"doc(
 Options of run_excitation (see hapticrig/excitation/excitation.h): kind
@@ -95,20 +108,28 @@ trials, seed, clock, log_dir.)doc")
         const DeviceInfo info = device->Info();
         device->Shutdown();
         py::gil_scoped_acquire acquire;
-        py::dict d;
-        d["uri"] = info.uri;
-        d["kind"] = info.kind;
-        d["name"] = info.name;
-        d["serial"] = info.serial;
-        d["firmware_version"] = info.firmware_version;
-        d["counts_per_m"] = info.counts_per_m;
-        d["max_force_N"] = info.max_force_N;
-        d["period_s"] = info.period_s;
-        return py::make_tuple(std::move(run), d);
+        return py::make_tuple(std::move(run), InfoDict(info));
       },
       py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
       "Open the device at uri, play options.trials excitation trials through the\n"
       "real-time loop (logged to options.log_dir) and return (ExcitationRun, device_info).");
+  // The same on a device the caller opened (and may have configured), e.g. to
+  // act between configuring it and the first tick; the caller shuts it down.
+  m.def(
+      "run_excitation",
+      [](Device& device, const ExcitationOptions& o) {
+        ExcitationRun run;
+        DeviceInfo info;
+        {
+          py::gil_scoped_release release;
+          run = RunExcitation(device, o);
+          info = device.Info();
+        }
+        return py::make_tuple(std::move(run), InfoDict(info));
+      },
+      py::arg("device"), py::arg("options"),
+      "Play options.trials excitation trials on an opened device (configured and\n"
+      "activated if needed, left inactive) and return (ExcitationRun, device_info).");
 }
 
 const Registrar kReg(45, "excitation", &InitExcitation);

@@ -31,7 +31,7 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -47,6 +47,7 @@ from ._core import (
     fit_record,
     run_excitation,
 )
+from .device import open_device
 from .jsonsafe import json_safe
 from .model import calibration_dir
 from .version import __version__
@@ -475,6 +476,8 @@ def identify(
     excitation_options: ExcitationOptions | None = None,
     fit_options: dict[str, Any] | None = None,
     log_dir: str | os.PathLike[str] | None = None,
+    before_open: Callable[[], None] | None = None,
+    after_configure: Callable[[dict[str, Any]], None] | None = None,
 ) -> IdentificationReport:
     """Excite ``device`` for ``trials`` trials and fit each with the objective(s).
 
@@ -497,6 +500,14 @@ def identify(
         trial and ``rest_NN.hrlog`` per rest; the fit then reads each trial's
         record from its log. Overrides ``excitation_options.log_dir``. Without
         one the records come from the loop's in-memory copy of the same records.
+    before_open : callable, optional
+        Called with no argument before the device is opened (e.g. "let go of
+        the handle"), as :class:`hapticrig.experiments.TrialSettings` does for
+        an experiment's trials.
+    after_configure : callable, optional
+        Called with the opened device's description (dict: uri, kind, name,
+        serial, firmware_version, counts_per_m, max_force_N, period_s) once it
+        is configured, before the first trial's first tick.
 
     Returns
     -------
@@ -517,7 +528,18 @@ def identify(
     )
     if log_dir is not None:
         eo.log_dir = os.fspath(log_dir)
-    run, info = run_excitation(device, eo, str(calibration_dir()))
+    # All trials and rests run in one session of the device, opened here so
+    # that the hooks act between configuring it and the first tick.
+    if before_open is not None:
+        before_open()
+    dev = open_device(device, calibration_dir=calibration_dir())
+    try:
+        dev.configure()
+        if after_configure is not None:
+            after_configure(_describe(dev.info()))
+        run, info = run_excitation(dev, eo)
+    finally:
+        dev.shutdown()
     if not run.summary.usable:
         raise ValueError(f"excitation failed: {run.summary.message}")
     fit_kwargs = dict(fit_options or {})
@@ -573,6 +595,15 @@ def _snap_delay(td: float, period: float) -> float:
     for the discrete analysis; an estimated fractional delay is kept as is)."""
     k = round(td / period)
     return k * period if abs(td / period - k) < 1e-6 else td
+
+
+def _describe(info: Any) -> dict[str, Any]:
+    """A :class:`DeviceInfo` as the dict the excitation reports."""
+    names = ("uri", "kind", "name", "serial", "firmware_version")
+    return {
+        **{k: str(getattr(info, k)) for k in names},
+        **{k: float(getattr(info, k)) for k in ("counts_per_m", "max_force_N", "period_s")},
+    }
 
 
 def _params(p: Any) -> dict[str, float]:

@@ -7,6 +7,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..experiments.trials import current_settings
 from ..identify import identify, make_excitation_options
 from ..jsonsafe import dumps
 from ..live import add_live_arguments, live_view
@@ -113,6 +114,8 @@ def _run(args: argparse.Namespace) -> int:
     log_dir = args.log_dir
     if log_dir is None and args.out is not None:
         log_dir = args.out.parent / "identify-logs"
+    # The operator hooks of the trials (hapticrig.experiments.trial_settings), as validate's.
+    hooks = current_settings()
     with tempfile.TemporaryDirectory(prefix="hapticrig-identify-") as tmp:
         try:
             with live_view(args, log_dir or tmp, directory=True) as logs:
@@ -122,6 +125,8 @@ def _run(args: argparse.Namespace) -> int:
                     excitation_options=eo,
                     fit_options=fit,
                     log_dir=logs,
+                    before_open=hooks.before_open,
+                    after_configure=hooks.after_configure,
                 )
         except RuntimeError as e:  # the loop stopped the run (force zeroed) or a log failed
             print(f"hapticrig identify: {e}", file=sys.stderr)

@@ -41,6 +41,9 @@ void* Create(const char* model_path, double x0_m, bool free_running, bool report
     EmulatedHidRig::Options ro;
     ro.clock = free_running ? EmulatedHidRig::Clock::kFreeRunning : EmulatedHidRig::Clock::kLockstep;
     ro.firmware = s->firmware;
+    // A session of several loops on one opened device (identify's trials and
+    // rests): the command each loop sends when it ends is not answered.
+    ro.answer_only_when_read = true;
     ro.manufacturer = s->firmware->manufacturer();
     ro.product = s->firmware->product();
     s->rig = std::make_unique<EmulatedHidRig>(ro, hapticrig::testing::EmulatedPlant{});
@@ -82,6 +85,11 @@ HR_EMU_EXPORT void hr_emu_rig_start(void* handle) { static_cast<Session*>(handle
 
 HR_EMU_EXPORT unsigned hr_emu_rig_ticks(void* handle) {
   return static_cast<Session*>(handle)->rig->stats().ticks;
+}
+
+/// Commands delivered but not answered (EmulatedHidRig::Options::answer_only_when_read).
+HR_EMU_EXPORT unsigned hr_emu_rig_commands_unanswered(void* handle) {
+  return static_cast<Session*>(handle)->rig->stats().commands_unanswered;
 }
 
 HR_EMU_EXPORT double hr_emu_rig_position_m(void* handle) {

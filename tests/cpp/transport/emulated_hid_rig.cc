@@ -317,6 +317,13 @@ void EmulatedHidRig::HandleCommandBytes(std::uint64_t now_us) {
     if (options_.firmware) {
       options_.firmware->Command(frame_, HR_REPORT_SIZE);
       if (options_.clock == Clock::kLockstep) {
+        hr_command_report c;
+        if (options_.answer_only_when_read && state_sent_ &&
+            hr_decode_command(frame_, HR_REPORT_SIZE, &c) == HR_OK &&
+            c.echoed_device_sequence != last_state_sequence_) {
+          ++stats_.commands_unanswered;
+          continue;
+        }
         // The device runs until it answers: its next STATE report.
         ++lockstep_k_;
         ++stats_.ticks;
@@ -353,6 +360,11 @@ void EmulatedHidRig::StepAndSend(std::uint64_t now_us) {
 // One STATE report the firmware made, through the fault filter. Caller holds mu_.
 void EmulatedHidRig::SendState(std::uint8_t* report) {
   const std::uint32_t k = stats_.states_sent++;
+  hr_state_report made;
+  if (hr_decode_state(report, HR_REPORT_SIZE, &made) == HR_OK) {
+    state_sent_ = true;
+    last_state_sequence_ = made.sequence;
+  }
   const ReportFate fate =
       options_.report_filter ? options_.report_filter(k, report) : ReportFate::kSend;
   switch (fate) {

@@ -164,6 +164,16 @@ class EmulatedHidRig {
     /// the plant; else this device (e.g. the compiled firmware on simavr,
     /// which owns its plant), see emulated_rig_firmware.h.
     std::shared_ptr<EmulatedRigFirmware> firmware;
+    /// Lockstep with a firmware device side: a COMMAND computed from an
+    /// older STATE than the newest one sent (its echoed_device_sequence) is
+    /// delivered to the device but not answered (Stats::commands_unanswered).
+    /// A device-clocked host reads before it writes, so such a command is one
+    /// it sent outside its loop (the zero force a loop sends when it ends,
+    /// before reading the answer to its last command); answering it would
+    /// leave a spare report in flight into the next loop, which then drains
+    /// two at once whenever the simulated MCU runs ahead of it and loses a
+    /// sample. So one report is in flight, as on the sampled loop.
+    bool answer_only_when_read = false;
   };
   /// Makes Options::firmware for rigs constructed without one (a test main
   /// that runs these tests against another device side installs it); empty:
@@ -190,6 +200,7 @@ class EmulatedHidRig {
     std::int16_t requested_units = 0;    ///< force of the newest valid COMMAND [units]
     bool command_enabled = false;        ///< ENABLE flag of the newest valid COMMAND
     std::uint32_t last_host_sequence = 0;///< host sequence of the newest valid COMMAND
+    std::uint32_t commands_unanswered = 0;  ///< see Options::answer_only_when_read
   };
 
   /// Requires umockdev_in_mock_environment(); throws std::runtime_error otherwise.
@@ -239,6 +250,8 @@ class EmulatedHidRig {
   std::uint8_t frame_[HR_REPORT_SIZE] = {};
   std::size_t frame_have_ = 0;
   std::uint64_t lockstep_k_ = 0;
+  bool state_sent_ = false;             // a STATE went to the host (answer_only_when_read)
+  std::uint32_t last_state_sequence_ = 0;  // the newest one's sequence
   std::vector<std::array<std::uint8_t, HR_REPORT_SIZE>> held_;  // kHold reports, in order
   std::atomic<bool> stop_{false};
   std::thread thread_;
