@@ -66,6 +66,9 @@ trials, seed, clock, log_dir.)doc")
       .def_readwrite("clock", &ExcitationOptions::clock,
                      "loop clock: auto (lockstep on sim, device clock otherwise), host, device, "
                      "lockstep")
+      .def_readwrite("watchdog_s", &ExcitationOptions::watchdog_s,
+                     "the loop's watchdog: stop a trial after this long without a fresh "
+                     "sample [s]")
       .def_readwrite("log_dir", &ExcitationOptions::log_dir,
                      "directory of the trial logs trial_NN.hrlog / rest_NN.hrlog (\"\": none, "
                      "records from the loop's in-memory copy)")

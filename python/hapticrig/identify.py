@@ -312,6 +312,7 @@ def make_excitation_options(
     max_force_N: float = 0.0,
     seed: int = 1,
     clock: str = "auto",
+    watchdog_s: float = 0.1,
 ) -> ExcitationOptions:
     """Build validated :class:`ExcitationOptions`.
 
@@ -342,6 +343,8 @@ def make_excitation_options(
     clock : {"auto", "host", "device", "lockstep"}
         Real-time loop clock; ``"auto"`` is lockstep on simulated devices and the
         device clock on ``hid://`` / ``usb://``.
+    watchdog_s : float
+        The loop's watchdog [s]: a trial stops after this long without a fresh sample.
     """
     o = ExcitationOptions()
     o.kind = kind
@@ -356,6 +359,7 @@ def make_excitation_options(
     o.max_force_N = float(max_force_N)
     o.seed = int(seed)
     o.clock = clock
+    o.watchdog_s = float(watchdog_s)
     o.validate()
     return o
 

@@ -38,6 +38,7 @@ ExcitationKind ExcitationKindFromString(const std::string& name) {
 
 void ExcitationOptions::Validate() const {
   CheckPositive(duration_s, "excitation duration_s", "s");
+  CheckPositive(watchdog_s, "excitation watchdog_s", "s");
   CheckPositive(amplitude_N, "excitation amplitude_N", "N");
   CheckPositive(f_start_Hz, "excitation f_start_Hz", "Hz");
   CheckPositive(f_stop_Hz, "excitation f_stop_Hz", "Hz");
@@ -248,6 +249,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   const ClockSource automatic = info.kind == "sim" ? ClockSource::kLockstep : ClockSource::kDevice;
   lo.clock = o.clock == "auto" ? automatic : ParseClockSource(o.clock);
   lo.duration_s = n * T;
+  lo.watchdog_s = o.watchdog_s;
   lo.enable_safety = true;
   lo.safety.max_force_N = limit;
   lo.safety.instability.enabled = false;  // the taper-in would read as growth

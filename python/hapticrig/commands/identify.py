@@ -80,6 +80,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="auto",
         help="loop clock (auto: lockstep on sim://, device clock on hid:// and usb://)",
     )
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.1,
+        help="stop a trial after this long without a fresh sample [s] (default 0.1)",
+    )
     p.add_argument("--name", default=None, help="model name (default: the --out directory)")
     p.add_argument("--model-objective", choices=("l2", "l1"), default="l2")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
@@ -100,6 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         max_force_N=args.max_force,
         seed=args.seed,
         clock=args.clock,
+        watchdog_s=args.watchdog,
     )
     fit = {
         "segment_length": args.segment_length,

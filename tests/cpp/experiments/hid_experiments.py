@@ -28,9 +28,9 @@ recorded malicious-touch run finds no vibration.
 
 from __future__ import annotations
 
-import ctypes
 import json
-import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,6 +48,9 @@ from hapticrig.experiments import (
     trial_settings,
 )
 from hapticrig.experiments.trials import spring_damper
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "transport"))
+from emulated_rig_ctypes import EmulatedRig as RigPerTrial  # noqa: E402
 
 NO_SAMPLE = 0b11  # log flags of a tick without a fresh sample
 
@@ -67,47 +70,6 @@ MODEL = {
 }
 B, F0, N = 0.5, 50.0, 1
 V0 = 0.2  # impulse 20 mN s: 3 samples of 6.67 N within the rig's 8 N
-
-
-class RigPerTrial:
-    """A fresh emulated rig for every trial (ctypes over hr_emulated_rig_c)."""
-
-    def __init__(self, model_path: str) -> None:
-        lib = ctypes.CDLL(os.environ["HAPTICRIG_EMULATED_RIG_LIB"])
-        lib.hr_emu_rig_create.restype = ctypes.c_void_p
-        lib.hr_emu_rig_create.argtypes = [
-            ctypes.c_char_p,
-            ctypes.c_double,
-            ctypes.c_char_p,
-            ctypes.c_size_t,
-        ]
-        for name in ("hr_emu_rig_start", "hr_emu_rig_destroy"):
-            getattr(lib, name).argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.restype = ctypes.c_uint
-        self._lib = lib
-        self._model = model_path.encode()
-        self._rig: int | None = None
-        self.descriptions: list[dict] = []
-        self.ticks: list[int] = []
-
-    def before_open(self) -> None:
-        self.close()
-        error = ctypes.create_string_buffer(512)
-        rig = self._lib.hr_emu_rig_create(self._model, 0.0, error, len(error))
-        if not rig:
-            raise RuntimeError(f"emulated rig: {error.value.decode()}")
-        self._rig = rig
-
-    def after_configure(self, description: dict) -> None:
-        self.descriptions.append(description)
-        self._lib.hr_emu_rig_start(self._rig)
-
-    def close(self) -> None:
-        if self._rig is not None:
-            self.ticks.append(int(self._lib.hr_emu_rig_ticks(self._rig)))
-            self._lib.hr_emu_rig_destroy(self._rig)
-            self._rig = None
 
 
 @pytest.fixture()

@@ -16,18 +16,29 @@ the MCU has decoded it (~0.4 ms after it arrives) instead of at the sample
 boundary, so the loop delay grows by under a sample. The measured stability
 boundary therefore lies between the sim:// boundary of the model and that of
 the model with td increased by one sample T (more delay lowers it).
+
+``hapticrig identify`` runs all its trials and rests in one session of the
+rig (opened once, the rig created before and started after the host configured
+it through the same ``trial_settings`` hooks as the validation): on a plant
+with friction, the l2 fit with the delay estimated finds m and b within 1 and
+3 % and c within 10 % of the plant's, and a delay between the plant's t_d and
+t_d + T (the firmware's under-a-sample delay is part of the device it
+identifies).
 """
 
 from __future__ import annotations
 
-import ctypes
 import json
-import os
+import sys
+from pathlib import Path
 
 import pytest
 
 from hapticrig.experiments import StabilityRampOptions, measure_uncoupled_k_max
 from hapticrig.experiments.trials import TrialSettings, trial_settings
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "transport"))
+from emulated_rig_ctypes import EmulatedRig  # noqa: E402
 
 URI = "hid://1209:4852/EMU0001"
 MODEL = {
@@ -46,51 +57,6 @@ B, F0, N = 0.5, 50.0, 1
 V0 = 0.2
 
 
-class AvrRig:
-    """The firmware on simavr behind the emulated node (ctypes over hr_emulated_avr_rig_c)."""
-
-    def __init__(self, model_path: str, create: str = "hr_emu_rig_create") -> None:
-        lib = ctypes.CDLL(os.environ["HAPTICRIG_EMULATED_RIG_LIB"])
-        for name in ("hr_emu_rig_create", "hr_emu_rig_create_answering"):
-            f = getattr(lib, name)
-            f.restype = ctypes.c_void_p
-            f.argtypes = [ctypes.c_char_p, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
-        for name in ("hr_emu_rig_start", "hr_emu_rig_destroy"):
-            getattr(lib, name).argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.restype = ctypes.c_uint
-        d = ctypes.POINTER(ctypes.c_double)
-        lib.hr_emu_rig_cycles.argtypes = [ctypes.c_void_p, d, d, d]
-        self._lib = lib
-        self._model = model_path.encode()
-        self._create = getattr(lib, create)
-        self._rig: int | None = None
-        self.descriptions: list[dict] = []
-        self.ticks: list[int] = []
-        self.cycles: list[tuple[float, float, float]] = []
-
-    def before_open(self) -> None:
-        self.close()
-        error = ctypes.create_string_buffer(512)
-        rig = self._create(self._model, 0.0, error, len(error))
-        if not rig:
-            raise RuntimeError(f"AVR rig: {error.value.decode()}")
-        self._rig = rig
-
-    def after_configure(self, description: dict) -> None:
-        self.descriptions.append(description)
-        self._lib.hr_emu_rig_start(self._rig)
-
-    def close(self) -> None:
-        if self._rig is not None:
-            self.ticks.append(int(self._lib.hr_emu_rig_ticks(self._rig)))
-            mean, peak, busy = ctypes.c_double(), ctypes.c_double(), ctypes.c_double()
-            self._lib.hr_emu_rig_cycles(self._rig, mean, peak, busy)
-            self.cycles.append((mean.value, peak.value, busy.value))
-            self._lib.hr_emu_rig_destroy(self._rig)
-            self._rig = None
-
-
 def write_model(tmp_path, **changes) -> str:
     path = tmp_path / f"avr-rig{len(list(tmp_path.glob('avr-rig*.json')))}.json"
     path.write_text(json.dumps({**MODEL, **changes}))
@@ -100,7 +66,7 @@ def write_model(tmp_path, **changes) -> str:
 @pytest.fixture()
 def rig(tmp_path):
     model_path = write_model(tmp_path)
-    r = AvrRig(model_path)
+    r = EmulatedRig(model_path)
     settings = TrialSettings(
         clock="device",
         loop=lambda o: setattr(o, "watchdog_s", 5.0),
@@ -145,3 +111,43 @@ def test_validate_stability_on_hid_through_the_firmware_lies_within_its_added_de
     # the firmware's delay can only lower the boundary, by less than one more sample
     measured = d["measured_K_max"]
     assert sim_late.measured_K_max * 0.98 <= measured <= sim.measured_K_max * 1.02
+
+
+# The plant identified through the firmware: the model above with friction.
+ID_PLANT = {"b_Ns_per_m": 0.5, "c_N": 0.02}
+
+
+def test_identify_on_hid_through_the_firmware_finds_the_plants_m_b_c(tmp_path, capsys) -> None:
+    from hapticrig.cli import main
+
+    model_path = write_model(tmp_path, **ID_PLANT)
+    r = EmulatedRig(model_path)
+    out = tmp_path / "avr-identified" / "model.json"
+    argv = ["identify", "--device", URI, "--trials", "2", "--duration", "3", "--rest", "0.2"]
+    argv += ["--objective", "l2", "--estimate-delay", "--clock", "device", "--watchdog", "5"]
+    argv += ["--out", str(out), "--json"]
+    hooks = TrialSettings(before_open=r.before_open, after_configure=r.after_configure)
+    try:
+        with trial_settings(hooks):
+            assert main(argv) == 0
+    finally:
+        r.close()
+    table = json.loads(capsys.readouterr().out)["l2"]
+    model = json.loads(out.read_text())
+    mean, peak, busy = r.cycles[0]
+    print(
+        f"\nhapticrig identify on hid:// (ATmega32u4 firmware), 2 x 3 s chirp, l2, td estimated: "
+        f"m {1e3 * model['m_kg']:.2f} g (plant 100), b {model['b_Ns_per_m']:.4f} Ns/m (0.5), "
+        f"c {model['c_N']:.4f} N (0.02), td {1e3 * table['td']['mean']:.3f} ms (plant 2); "
+        f"{r.ticks[0]} rig ticks, {r.unanswered[0]} end-of-loop commands unanswered; tick "
+        f"{mean:.0f} cycles mean, {peak:.0f} max, busy {100 * busy:.1f} %"
+    )
+    # one session: the host opened and configured the rig once for all trials and rests
+    assert len(r.descriptions) == 1 and r.descriptions[0]["kind"] == "hid"
+    assert r.ticks[0] >= 2 * 3000 + 200
+    assert model["m_kg"] == pytest.approx(0.1, rel=0.01)
+    assert model["b_Ns_per_m"] == pytest.approx(0.5, rel=0.03)
+    assert model["c_N"] == pytest.approx(0.02, rel=0.10)
+    assert model["delta_m"] == pytest.approx(2.5e-5) and model["T_s"] == pytest.approx(1e-3)
+    # the firmware adds under one sample of delay to the plant's 2 ms
+    assert 0.002 <= table["td"]["mean"] <= 0.003

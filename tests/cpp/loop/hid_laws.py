@@ -20,10 +20,9 @@ Every run is logged with the same header and safety monitor as on sim://.
 
 from __future__ import annotations
 
-import ctypes
 import io
 import json
-import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +35,9 @@ from hapticrig.experiments.trials import TrialSettings, trial_settings
 from hapticrig.loop import LoopOptions, run_law
 from hapticrig.scene import load_scene
 from hapticrig.scene_run import run_scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "transport"))
+from emulated_rig_ctypes import EmulatedRig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[3]
 URI = "hid://1209:4852/EMU0001"
@@ -56,54 +58,11 @@ X0 = 0.002  # the handle starts 2 mm in (80 counts)
 K = 400.0
 
 
-class Rig:
-    """One emulated rig per run, at rest at X0 (ctypes over hr_emulated_rig_c)."""
-
-    def __init__(self, model_path: str) -> None:
-        lib = ctypes.CDLL(os.environ["HAPTICRIG_EMULATED_RIG_LIB"])
-        lib.hr_emu_rig_create.restype = ctypes.c_void_p
-        lib.hr_emu_rig_create.argtypes = [
-            ctypes.c_char_p,
-            ctypes.c_double,
-            ctypes.c_char_p,
-            ctypes.c_size_t,
-        ]
-        for name in ("hr_emu_rig_start", "hr_emu_rig_destroy"):
-            getattr(lib, name).argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.argtypes = [ctypes.c_void_p]
-        lib.hr_emu_rig_ticks.restype = ctypes.c_uint
-        self._lib = lib
-        self._model = model_path.encode()
-        self._rig: int | None = None
-        self.ticks: list[int] = []
-        self.descriptions: list[dict] = []
-
-    def create(self) -> None:
-        self.close()
-        error = ctypes.create_string_buffer(512)
-        rig = self._lib.hr_emu_rig_create(self._model, X0, error, len(error))
-        if not rig:
-            raise RuntimeError(f"emulated rig: {error.value.decode()}")
-        self._rig = rig
-
-    def start(self, description: dict) -> dict:
-        """The before_run hook: the host has opened and configured the rig."""
-        self.descriptions.append(description)
-        self._lib.hr_emu_rig_start(self._rig)
-        return {}
-
-    def close(self) -> None:
-        if self._rig is not None:
-            self.ticks.append(int(self._lib.hr_emu_rig_ticks(self._rig)))
-            self._lib.hr_emu_rig_destroy(self._rig)
-            self._rig = None
-
-
 @pytest.fixture()
 def rig(tmp_path: Path):
     path = tmp_path / "emulated-rig.json"
     path.write_text(json.dumps(MODEL))
-    r = Rig(str(path))
+    r = EmulatedRig(str(path), X0)
     yield r, path
     r.close()
 

@@ -80,6 +80,9 @@ struct ExcitationOptions {
   /// Loop clock: "auto" (lockstep for kind "sim", else "device"), "host",
   /// "device" or "lockstep".
   std::string clock = "auto";
+  /// The loop's watchdog: a trial stops if no fresh sample came for this
+  /// long [s] (LoopOptions::watchdog_s).
+  double watchdog_s = 0.1;
   /// Directory for the trial logs (created if missing); "": no files, the
   /// records come from the loop's in-memory copy.
   std::string log_dir;
