@@ -198,3 +198,22 @@ def test_cli_reports_bad_input_as_error(capsys) -> None:
     code = main(["identify", "--trials", "0"])
     assert code == 2
     assert "trials must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_trial_hooks_run_around_one_session_and_the_watchdog_is_checked() -> None:
+    # before_open runs before the device is opened, after_configure with its
+    # description once configured; the loop's watchdog is the option's.
+    calls: list[str] = []
+    eo = make_excitation_options(duration_s=1.2, trials=2, rest_s=0.1, watchdog_s=0.5)
+    assert eo.watchdog_s == 0.5
+    rep = identify(
+        "sim://phantom",
+        objective="l2",
+        excitation_options=eo,
+        before_open=lambda: calls.append("open"),
+        after_configure=lambda d: calls.append(f"configured {d['kind']} {d['period_s']}"),
+    )
+    assert calls == ["open", "configured sim 0.001"]  # one session for both trials
+    assert len(rep.records) == 2
+    with pytest.raises(ValueError, match="excitation watchdog_s must be positive and finite, got 0"):
+        make_excitation_options(watchdog_s=0.0)

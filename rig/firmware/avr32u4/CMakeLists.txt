@@ -12,6 +12,17 @@ set(HAPTICRIG_AVR_SERIAL "AVR32U4-0001" CACHE STRING "USB serial number / DESCRI
 set(HAPTICRIG_AVR_COUNTS_PER_M "40000.0f" CACHE STRING "encoder counts per metre (x4)")
 set(HAPTICRIG_AVR_NEWTONS_PER_UNIT "0.001f" CACHE STRING "newtons per command unit")
 set(HAPTICRIG_AVR_MAX_FORCE_UNITS "8000u" CACHE STRING "force at full PWM duty [command units]")
+set(HAPTICRIG_AVR_USB_CLASS "hid" CACHE STRING
+    "hid: the HID rig 1209:4852 (hid://); vendor: the vendor-class rig 1209:4853 (usb://)")
+set_property(CACHE HAPTICRIG_AVR_USB_CLASS PROPERTY STRINGS hid vendor)
+if(HAPTICRIG_AVR_USB_CLASS STREQUAL "vendor")
+  set(HR_AVR_VENDOR 1)
+elseif(HAPTICRIG_AVR_USB_CLASS STREQUAL "hid")
+  set(HR_AVR_VENDOR 0)
+else()
+  message(FATAL_ERROR "HAPTICRIG_AVR_USB_CLASS must be hid or vendor, got "
+                      "'${HAPTICRIG_AVR_USB_CLASS}'")
+endif()
 
 get_filename_component(HR_RIG_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../.. ABSOLUTE)
 add_executable(hapticrig_avr32u4
@@ -26,7 +37,8 @@ target_compile_definitions(hapticrig_avr32u4 PRIVATE
   HR_AVR_SERIAL="${HAPTICRIG_AVR_SERIAL}"
   HR_AVR_COUNTS_PER_M=${HAPTICRIG_AVR_COUNTS_PER_M}
   HR_AVR_NEWTONS_PER_UNIT=${HAPTICRIG_AVR_NEWTONS_PER_UNIT}
-  HR_AVR_MAX_FORCE_UNITS=${HAPTICRIG_AVR_MAX_FORCE_UNITS})
+  HR_AVR_MAX_FORCE_UNITS=${HAPTICRIG_AVR_MAX_FORCE_UNITS}
+  HR_AVR_USB_VENDOR=${HR_AVR_VENDOR})
 target_compile_options(hapticrig_avr32u4 PRIVATE
   -mmcu=${HAPTICRIG_AVR_MCU} -Os -std=gnu11 -Wall -Wextra -Werror
   -ffunction-sections -fdata-sections)

@@ -8,6 +8,19 @@
 #include <string.h>
 
 /* ---- descriptors (flash) ------------------------------------------------ */
+/* HR_AVR_USB_VENDOR (CMake HAPTICRIG_AVR_USB_CLASS=vendor): the vendor-class
+ * rig of rig/protocol.md (1209:4853, libusb, usb://): one vendor interface
+ * with the same two interrupt endpoints, and the DESCRIPTION as the vendor
+ * control request GET_DESCRIPTION (bmRequestType 0xC1, bRequest 0x01)
+ * instead of the HID feature report. Everything else is shared. */
+#ifndef HR_AVR_USB_VENDOR
+#define HR_AVR_USB_VENDOR 0
+#endif
+#if HR_AVR_USB_VENDOR
+#define HR_AVR_PID HR_USB_PID_VENDOR
+#else
+#define HR_AVR_PID HR_USB_PID_HID
+#endif
 #define EP0_SIZE 64u
 #define LE16(v) (uint8_t)((v)&0xFFu), (uint8_t)((v) >> 8)
 
@@ -16,21 +29,30 @@ static const uint8_t device_descriptor[18] PROGMEM = {
     LE16(0x0200),      /* bcdUSB 2.0 */
     0, 0, 0,           /* class in the interface */
     EP0_SIZE,          /* bMaxPacketSize0 */
-    LE16(HR_USB_VID), LE16(HR_USB_PID_HID),
+    LE16(HR_USB_VID), LE16(HR_AVR_PID),
     LE16(0x0100),      /* bcdDevice 1.00 */
     1, 2, 3,           /* iManufacturer, iProduct, iSerialNumber */
     1                  /* bNumConfigurations */
 };
 
+#if HR_AVR_USB_VENDOR
+#define CONFIG_TOTAL 32u
+#else
 #define CONFIG_TOTAL 41u
+#endif
 static const uint8_t configuration_descriptor[CONFIG_TOTAL] PROGMEM = {
     9, 2, LE16(CONFIG_TOTAL), 1, 1, 0,
     0x80,              /* bus powered */
     50,                /* 100 mA: the MCU only; the motor has its own supply */
+#if HR_AVR_USB_VENDOR
+    /* interface 0: vendor class */
+    9, 4, 0, 0, 2, 0xFF, 0, 0, 0,
+#else
     /* interface 0: HID, no boot protocol */
     9, 4, 0, 0, 2, 3, 0, 0, 0,
     /* HID 1.11, one report descriptor */
     9, 0x21, LE16(0x0111), 0, 1, 0x22, LE16(HR_HID_REPORT_DESCRIPTOR_SIZE),
+#endif
     /* endpoint 0x81 interrupt IN, 64 bytes, every frame */
     7, 5, 0x80 | HR_AVR_EP_IN, 3, LE16(HR_REPORT_SIZE), 1,
     /* endpoint 0x02 interrupt OUT, 64 bytes, every frame */
@@ -38,7 +60,11 @@ static const uint8_t configuration_descriptor[CONFIG_TOTAL] PROGMEM = {
 };
 
 static const char manufacturer_string[] PROGMEM = "hapticrig";
+#if HR_AVR_USB_VENDOR
+static const char product_string[] PROGMEM = "haptic rig (ATmega32u4, vendor)";
+#else
 static const char product_string[] PROGMEM = "haptic rig (ATmega32u4)";
+#endif
 
 static const hr_usb_callbacks* g_callbacks;
 static char g_serial[HR_SERIAL_LEN + 1];
@@ -131,11 +157,13 @@ static void handle_setup(void) {
     ep0_send(d, length < n ? (uint8_t)length : n, 1);
     return;
   }
+#if !HR_AVR_USB_VENDOR
   if (bm_request_type == 0x81 && b_request == 6 && value_hi == 0x22) { /* HID report descriptor */
     const uint8_t n = HR_HID_REPORT_DESCRIPTOR_SIZE;
     ep0_send(hr_hid_report_descriptor, length < n ? (uint8_t)length : n, 0);
     return;
   }
+#endif
   if (bm_request_type == 0x00 && b_request == 5) { /* SET_ADDRESS */
     UDADDR = value_lo & 0x7Fu;
     ep0_send_zlp();
@@ -164,6 +192,17 @@ static void handle_setup(void) {
     ep0_send(status, length < 2u ? (uint8_t)length : 2u, 0);
     return;
   }
+#if HR_AVR_USB_VENDOR
+  if (bm_request_type == 0xC1 && b_request == HR_USB_REQUEST_GET_DESCRIPTION) {
+    uint8_t report[HR_REPORT_SIZE];
+    if (g_callbacks->get_feature_report(HR_REPORT_ID_DESCRIPTION, report) == 0u) {
+      ep0_stall();
+      return;
+    }
+    ep0_send(report, length < HR_REPORT_SIZE ? (uint8_t)length : (uint8_t)HR_REPORT_SIZE, 0);
+    return;
+  }
+#else
   if (bm_request_type == 0xA1 && b_request == 1 && value_hi == 3) { /* GET_REPORT feature */
     uint8_t report[HR_REPORT_SIZE];
     if (g_callbacks->get_feature_report(value_lo, report) == 0u) {
@@ -177,6 +216,7 @@ static void handle_setup(void) {
     ep0_send_zlp();
     return;
   }
+#endif
   ep0_stall();
 }
 

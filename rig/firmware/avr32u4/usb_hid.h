@@ -20,8 +20,8 @@
 
 #include "hapticrig_protocol.h"
 
-#define HR_AVR_EP_IN 1u  /* interrupt IN 0x81: STATE */
-#define HR_AVR_EP_OUT 2u /* interrupt OUT 0x02: COMMAND */
+#define HR_AVR_EP_IN (HR_USB_EP_STATE_IN & 0x0Fu)     /* interrupt IN 0x81: STATE */
+#define HR_AVR_EP_OUT (HR_USB_EP_COMMAND_OUT & 0x0Fu) /* interrupt OUT 0x02: COMMAND */
 
 /* What the stack calls back, in interrupt context. */
 typedef struct hr_usb_callbacks {

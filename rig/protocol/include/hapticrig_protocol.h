@@ -42,9 +42,11 @@ extern "C" {
 #define HR_REPORT_ID_DESCRIPTION 0x03u
 
 /* Vendor-class firmware: interrupt endpoints and the control request that
- * returns the DESCRIPTION report (bmRequestType 0xC1: IN, vendor, interface). */
+ * returns the DESCRIPTION report (bmRequestType 0xC1: IN, vendor, interface).
+ * The OUT endpoint is number 2, not 1: controllers whose endpoints have one
+ * direction each (the ATmega32u4's) cannot have both 0x81 and 0x01. */
 #define HR_USB_EP_STATE_IN 0x81u
-#define HR_USB_EP_COMMAND_OUT 0x01u
+#define HR_USB_EP_COMMAND_OUT 0x02u
 #define HR_USB_REQUEST_GET_DESCRIPTION 0x01u
 
 /* The HID report descriptor both the firmware and the emulated device present:

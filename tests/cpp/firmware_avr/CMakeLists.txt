@@ -42,6 +42,19 @@ ExternalProject_Add(hapticrig_avr32u4_firmware_emu
   INSTALL_COMMAND ""
   BUILD_BYPRODUCTS ${HR_AVR_EMU_ELF})
 
+# The vendor-class variant (1209:4853, usb://) of the same sources, with serial
+# USB0001: the serial the existing usb:// emulated-rig tests address.
+set(HR_AVR_VENDOR_ELF ${CMAKE_CURRENT_BINARY_DIR}/avr32u4_vendor/hapticrig_avr32u4.elf)
+ExternalProject_Add(hapticrig_avr32u4_firmware_vendor
+  SOURCE_DIR ${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4
+  BINARY_DIR ${CMAKE_CURRENT_BINARY_DIR}/avr32u4_vendor
+  CMAKE_ARGS -DCMAKE_TOOLCHAIN_FILE=${PROJECT_SOURCE_DIR}/rig/firmware/avr32u4/toolchain-avr.cmake
+             -DCMAKE_BUILD_TYPE=MinSizeRel -DHAPTICRIG_AVR_SERIAL=USB0001
+             -DHAPTICRIG_AVR_USB_CLASS=vendor
+  BUILD_ALWAYS ON
+  INSTALL_COMMAND ""
+  BUILD_BYPRODUCTS ${HR_AVR_VENDOR_ELF})
+
 add_library(hapticrig_avr_rig STATIC ${CMAKE_CURRENT_SOURCE_DIR}/avr_rig.cc)
 target_include_directories(hapticrig_avr_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hapticrig_avr_rig PUBLIC hapticrig_core ${HR_SIMAVR_LIBRARY})
@@ -50,7 +63,9 @@ add_dependencies(hapticrig_avr_rig hapticrig_avr32u4_firmware)
 
 add_executable(firmware_avr_mcu_emulated ${CMAKE_CURRENT_SOURCE_DIR}/avr_firmware_session.cc)
 target_link_libraries(firmware_avr_mcu_emulated PRIVATE hapticrig_avr_rig GTest::gtest GTest::gtest_main)
-target_compile_definitions(firmware_avr_mcu_emulated PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}")
+target_compile_definitions(firmware_avr_mcu_emulated PRIVATE HAPTICRIG_AVR_ELF="${HR_AVR_ELF}"
+  HAPTICRIG_AVR_VENDOR_ELF="${HR_AVR_VENDOR_ELF}")
+add_dependencies(firmware_avr_mcu_emulated hapticrig_avr32u4_firmware_vendor)
 add_test(NAME firmware_avr_mcu_emulated COMMAND firmware_avr_mcu_emulated)
 set(HR_AVR_LSAN "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_simavr.supp")
 set_tests_properties(firmware_avr_mcu_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 120
@@ -101,6 +116,30 @@ if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmwa
       --gtest_filter=-HidEmulated.ListAttachedRigsDescribesTheEmulatedRig:HidEmulated.TwoSecondSessionMatchesTheSimTransportSampleForSample:LoopOnEmulatedHid.UnplugEndsWithZeroForceAndACompleteLog)
   set_tests_properties(firmware_avr_existing_emulated PROPERTIES LABELS "firmware_avr"
     TIMEOUT 240 ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0;${HR_AVR_LSAN}")
+endif()
+
+# usb:// (libusb, the umockdev-emulated usbfs URB interface) against the
+# compiled vendor-class firmware: the existing usb:// emulated-rig tests.
+if(HR_AVR_UMOCKDEV_FOUND AND HR_AVR_UMOCKDEV_WRAPPER AND TARGET hapticrig_firmware_logic)
+  add_executable(firmware_avr_usb_emulated
+    ${CMAKE_CURRENT_SOURCE_DIR}/usb_tests_main.cc
+    ${PROJECT_SOURCE_DIR}/tests/cpp/transport/usb_emulated_session.cc
+    ${PROJECT_SOURCE_DIR}/tests/cpp/transport/emulated_usb_rig.cc
+    ${HR_EMU_RIG})
+  target_include_directories(firmware_avr_usb_emulated PRIVATE ${PROJECT_SOURCE_DIR}/tests/cpp/transport)
+  target_link_libraries(firmware_avr_usb_emulated PRIVATE hapticrig_avr_rig hapticrig_firmware_logic
+    PkgConfig::HR_AVR_UMOCKDEV PkgConfig::LIBUSB GTest::gtest)
+  target_compile_definitions(firmware_avr_usb_emulated PRIVATE
+    HAPTICRIG_AVR_VENDOR_ELF="${HR_AVR_VENDOR_ELF}")
+  add_dependencies(firmware_avr_usb_emulated hapticrig_avr32u4_firmware_vendor)
+  # Left out: sample-for-sample equality with the sim transport (the firmware
+  # adds PWM quantization and its command latency; the hid:// 2 s session in
+  # avr_hid_emulated_session.cc compares within tolerance instead).
+  add_test(NAME firmware_avr_usb_emulated
+    COMMAND ${HR_AVR_UMOCKDEV_WRAPPER} $<TARGET_FILE:firmware_avr_usb_emulated>
+      --gtest_filter=-UsbEmulated.OneSecondSessionMatchesTheSimTransportSampleForSample)
+  set_tests_properties(firmware_avr_usb_emulated PROPERTIES LABELS "firmware_avr" TIMEOUT 240
+    ENVIRONMENT "ASAN_OPTIONS=verify_asan_link_order=0;${HR_AVR_LSAN}")
 endif()
 
 # hid:// end to end from Python (hapticrig identify, validate --experiment

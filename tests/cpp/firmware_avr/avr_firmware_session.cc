@@ -3,9 +3,11 @@
 // binary does on the bus and at its pins, and what it costs in cycles.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <vector>
 
 #include "avr_rig.h"
 #include "hapticrig_protocol.h"
@@ -217,6 +219,73 @@ TEST(AvrFirmware, EncoderCountsEveryEdgeAt20kHzWhileCommandsStream) {
     rig.RunFor(static_cast<std::uint64_t>(kEdges) * 1600 / AvrRig::kCyclesPerUs + 3000, nullptr);
   }
   std::printf("fastest exact edge train: one edge every %u cycles\n", fastest_exact);
+}
+
+}  // namespace
+}  // namespace hapticrig::testing
+
+namespace hapticrig::testing {
+namespace {
+
+// The vendor-class build (HAPTICRIG_AVR_USB_CLASS=vendor) of the same
+// sources: 1209:4853 with one vendor interface (class 0xFF, no HID
+// descriptor) and the protocol's interrupt endpoints IN 0x81 / OUT 0x02 of
+// 64 bytes every frame; the DESCRIPTION is the vendor request GET_DESCRIPTION
+// (0xC1, 0x01); COMMAND and STATE are the same bytes as on the HID rig, and a
+// command reaches the PWM as fast.
+TEST(AvrFirmware, VendorClassBuildIsTheUsbRigWithTheSameProtocol) {
+  AvrRig::Options o = RigOptions();
+  o.elf_path = HAPTICRIG_AVR_VENDOR_ELF;
+  AvrRig rig(RigModel(), o);
+  const AvrRig::Identity& id = rig.identity();
+  EXPECT_EQ(id.vid, HR_USB_VID);
+  EXPECT_EQ(id.pid, HR_USB_PID_VENDOR);
+  EXPECT_TRUE(rig.vendor_class());
+  EXPECT_EQ(id.product, "haptic rig (ATmega32u4, vendor)");
+  EXPECT_EQ(id.serial, "USB0001");
+  EXPECT_TRUE(id.report_descriptor.empty());
+  const std::vector<std::uint8_t> config = {
+      9, 2, 32, 0, 1, 1, 0, 0x80, 50,                // configuration, 32 bytes in all
+      9, 4, 0, 0, 2, 0xFF, 0, 0, 0,                  // interface 0: vendor class, 2 endpoints
+      7, 5, HR_USB_EP_STATE_IN, 3, 64, 0, 1,         // interrupt IN 0x81, 64 B, 1 ms
+      7, 5, HR_USB_EP_COMMAND_OUT, 3, 64, 0, 1};     // interrupt OUT 0x02, 64 B, 1 ms
+  EXPECT_EQ(id.configuration, config);
+  std::uint8_t d[HR_REPORT_SIZE];
+  ASSERT_TRUE(rig.ReadDescription(d));
+  hr_description_report desc{};
+  ASSERT_EQ(hr_decode_description(d, sizeof d, &desc), HR_OK);
+  EXPECT_STREQ(desc.serial, "USB0001");
+  EXPECT_EQ(desc.max_force_units, 8000u);
+
+  AvrRig::Report r;
+  ASSERT_TRUE(rig.RunUntilState(&r));
+  ASSERT_TRUE(rig.RunUntilState(&r));
+  rig.ResetMetrics();
+  std::uint64_t latency_max = 0, latency_sum = 0;
+  std::uint32_t seq = 0;
+  for (const std::int16_t units : {2000, -2000, 4000, 123}) {
+    const auto c = Command(++seq, units);
+    ASSERT_TRUE(rig.WriteCommand(c.data(), c.size()));
+    const long want = std::lround(std::abs(units) * 799.0 / 8000.0);
+    const std::uint64_t cycles =
+        rig.RunUntilPins([want](const AvrRig::Pins& p) { return p.pwm_duty == want; }, 16000);
+    ASSERT_LE(cycles, 16000u) << units;
+    latency_max = std::max(latency_max, cycles);
+    latency_sum += cycles;
+    ASSERT_TRUE(rig.RunUntilState(&r));
+    const hr_state_report s = Decode(r);
+    EXPECT_EQ(s.echoed_host_sequence, seq);
+    EXPECT_TRUE(s.status & HR_STATUS_FORCE_ENABLED);
+    EXPECT_EQ(rig.pins().dir_positive, units > 0);
+  }
+  const AvrRig::Metrics& m = rig.metrics();
+  std::printf("vendor-class build: COMMAND -> new PWM duty %.0f cycles mean, %llu max (%.0f us); "
+              "tick %.0f cycles mean, %llu max of 16000; stack margin %lld B\n",
+              static_cast<double>(latency_sum) / 4, static_cast<unsigned long long>(latency_max),
+              latency_max / 16.0, m.ticks ? static_cast<double>(m.tick_cycles_sum) / m.ticks : 0.0,
+              static_cast<unsigned long long>(m.tick_cycles_max),
+              static_cast<long long>(rig.stack_margin_bytes()));
+  EXPECT_LT(m.tick_cycles_max, 16000u);
 }
 
 }  // namespace

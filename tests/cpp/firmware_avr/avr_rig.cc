@@ -237,6 +237,7 @@ void AvrRig::Enumerate() {
     throw std::runtime_error(StepError("GET_DESCRIPTOR(device) failed (got " + std::to_string(n) +
                                        " bytes)"));
   }
+  identity_.device_descriptor.assign(buf, buf + 18);
   identity_.vid = static_cast<std::uint16_t>(buf[8] | (buf[9] << 8));
   identity_.pid = static_cast<std::uint16_t>(buf[10] | (buf[11] << 8));
   const std::uint8_t max_packet0 = buf[7];
@@ -252,6 +253,7 @@ void AvrRig::Enumerate() {
   identity_.product = ReadString(2);
   identity_.serial = ReadString(3);
   if (!ControlNoData(0x00, 9, 1, 0)) throw std::runtime_error(StepError("SET_CONFIGURATION stalled"));
+  if (vendor_class()) return;  // no HID class requests: libusb claims the interface
   if (!ControlNoData(0x21, 0x0A, 0, 0)) throw std::runtime_error(StepError("SET_IDLE stalled"));
   n = ControlIn(0x81, 6, 0x2200, 0, 255, buf);
   if (n <= 0) throw std::runtime_error(StepError("GET_DESCRIPTOR(HID report) failed"));
@@ -259,6 +261,10 @@ void AvrRig::Enumerate() {
 }
 
 bool AvrRig::ReadDescription(std::uint8_t out[HR_REPORT_SIZE]) {
+  if (vendor_class()) {  // the vendor request GET_DESCRIPTION (rig/protocol.md)
+    return ControlIn(0xC1, HR_USB_REQUEST_GET_DESCRIPTION, 0, 0, HR_REPORT_SIZE, out) ==
+           static_cast<int>(HR_REPORT_SIZE);
+  }
   return ControlIn(0xA1, 1, 0x0300 | HR_REPORT_ID_DESCRIPTION, 0, HR_REPORT_SIZE, out) ==
          static_cast<int>(HR_REPORT_SIZE);
 }

@@ -68,11 +68,17 @@ class AvrRig {
     std::uint16_t vid = 0, pid = 0;
     std::string manufacturer, product, serial;
     std::vector<std::uint8_t> report_descriptor;
+    std::vector<std::uint8_t> device_descriptor;
     std::vector<std::uint8_t> configuration;
   };
   const Identity& identity() const { return identity_; }
+  /// The firmware enumerated as the vendor-class rig (1209:4853, built with
+  /// HAPTICRIG_AVR_USB_CLASS=vendor): no HID requests; the DESCRIPTION is the
+  /// vendor control request.
+  bool vendor_class() const { return identity_.pid == HR_USB_PID_VENDOR; }
 
-  /// GET_REPORT(feature, DESCRIPTION) on endpoint 0; false if stalled.
+  /// GET_REPORT(feature, DESCRIPTION) on endpoint 0 (vendor class:
+  /// GET_DESCRIPTION, bmRequestType 0xC1); false if stalled.
   bool ReadDescription(std::uint8_t out[HR_REPORT_SIZE]);
   /// Writes one report to the interrupt OUT endpoint (retried while the
   /// firmware NAKs, up to 2 ms of device time); false if never accepted.

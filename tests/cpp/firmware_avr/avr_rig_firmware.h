@@ -26,6 +26,12 @@ class AvrRigFirmware final : public EmulatedRigFirmware {
   std::string manufacturer() const override { return rig_.identity().manufacturer; }
   std::string product() const override { return rig_.identity().product; }
   bool Description(std::uint8_t out[HR_REPORT_SIZE]) override { return rig_.ReadDescription(out); }
+  std::vector<std::uint8_t> descriptors() const override {
+    std::vector<std::uint8_t> d = rig_.identity().device_descriptor;
+    const auto& c = rig_.identity().configuration;
+    d.insert(d.end(), c.begin(), c.end());
+    return d;
+  }
   /// Nothing to do: the report the firmware queued in its IN endpoint when it
   /// was configured (STATE 0) is what the host's first poll takes, as on a
   /// real board.

@@ -1,10 +1,11 @@
 #pragma once
 /// @file
-/// The device side of the emulated hidraw rig when it is not the portable
-/// firmware logic (hr_fw) on an EmulatedPlant: e.g. the compiled ATmega32u4
-/// firmware on simavr with its plant at the pins (tests/cpp/firmware_avr).
-/// EmulatedHidRig keeps the node, the ioctls, the report queue and the fault
-/// filter; this answers for the firmware and its plant.
+/// The device side of the emulated hidraw or usbfs rig when it is not the
+/// portable firmware logic (hr_fw) on an EmulatedPlant: e.g. the compiled
+/// ATmega32u4 firmware on simavr with its plant at the pins
+/// (tests/cpp/firmware_avr). EmulatedHidRig keeps the node, the ioctls, the
+/// report queue and the fault filter (EmulatedUsbRig the URBs); this answers
+/// for the firmware and its plant.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -24,6 +25,10 @@ class EmulatedRigFirmware {
   virtual std::string product() const = 0;
   /// The DESCRIPTION feature report; false if the device stalls the request.
   virtual bool Description(std::uint8_t out[HR_REPORT_SIZE]) = 0;
+  /// The device descriptor followed by the configuration descriptor, as the
+  /// device gave them when enumerated (the usbfs rig's sysfs `descriptors`,
+  /// which libusb reads); empty: the emulated rig's own.
+  virtual std::vector<std::uint8_t> descriptors() const { return {}; }
   /// The host opened the node (EmulatedHidRig::Start).
   virtual void Open() = 0;
   /// Bytes the host wrote (one output report) reach the device.

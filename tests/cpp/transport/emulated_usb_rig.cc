@@ -39,11 +39,17 @@ std::vector<std::uint8_t> Descriptors() {
       9, 4, 0, 0, 2, 0xFF, 0x00, 0x00, 0,
       // endpoint 0x81 interrupt IN, 64 bytes, 1 ms
       7, 5, HR_USB_EP_STATE_IN, 3, 64, 0, 1,
-      // endpoint 0x01 interrupt OUT, 64 bytes, 1 ms
+      // endpoint 0x02 interrupt OUT, 64 bytes, 1 ms
       7, 5, HR_USB_EP_COMMAND_OUT, 3, 64, 0, 1};
 }
 
-std::string DeviceDescription(const hr_description_report& d) {
+EmulatedUsbRig::FirmwareFactory& Factory() {
+  static EmulatedUsbRig::FirmwareFactory factory;
+  return factory;
+}
+
+std::string DeviceDescription(const hr_description_report& d,
+                              const std::vector<std::uint8_t>& descriptors) {
   char ids[32];
   std::snprintf(ids, sizeof ids, "%04x/%04x/100", HR_USB_VID, HR_USB_PID_VENDOR);
   char vid[8], pid[8];
@@ -58,7 +64,7 @@ std::string DeviceDescription(const hr_description_report& d) {
   s += "A: busnum=1\\n\nA: devnum=3\\n\nA: speed=12\\n\nA: bConfigurationValue=1\\n\n";
   s += "A: bNumConfigurations=1\\n\nA: idVendor=" + std::string(vid) + "\\n\nA: idProduct=" +
        pid + "\\n\nA: dev=189:2\\n\nA: serial=" + std::string(d.serial) + "\\n\n";
-  s += "H: descriptors=" + Hex(Descriptors()) + "\n";
+  s += "H: descriptors=" + Hex(descriptors.empty() ? Descriptors() : descriptors) + "\n";
   return s;
 }
 
@@ -80,9 +86,20 @@ std::vector<std::uint8_t> StringDescriptor(const std::string& text) {
 
 }  // namespace
 
+void EmulatedUsbRig::SetFirmwareFactory(FirmwareFactory factory) { Factory() = std::move(factory); }
+
 EmulatedUsbRig::EmulatedUsbRig(hr_description_report description, EmulatedPlant plant)
     : description_(description), plant_(std::move(plant)) {
-  if (!plant_.step) throw std::invalid_argument("emulated usb rig: the plant needs a step");
+  if (Factory()) firmware_ = Factory()(description_, plant_);
+  if (firmware_) {
+    std::uint8_t d[HR_REPORT_SIZE];
+    if (!firmware_->Description(d) ||
+        hr_decode_description(d, HR_REPORT_SIZE, &description_) != HR_OK) {
+      throw std::invalid_argument("emulated usb rig: the firmware's DESCRIPTION is invalid");
+    }
+  } else if (!plant_.step) {
+    throw std::invalid_argument("emulated usb rig: the plant needs a step");
+  }
   if (hr_fw_init(&fw_, &description_) != HR_OK) {
     throw std::invalid_argument("emulated usb rig: the description report is invalid");
   }
@@ -93,7 +110,7 @@ EmulatedUsbRig::EmulatedUsbRig(hr_description_report description, EmulatedPlant 
         "emulated usb rig: not running under umockdev-wrapper (run this test through ctest)");
   }
   GError* error = nullptr;
-  if (!umockdev_testbed_add_from_string(testbed_, DeviceDescription(description_).c_str(),
+  if (!umockdev_testbed_add_from_string(testbed_, DeviceDescription(description_, firmware_ ? firmware_->descriptors() : std::vector<std::uint8_t>{}).c_str(),
                                         &error)) {
     const std::string why = error ? error->message : "?";
     g_clear_error(&error);
@@ -132,6 +149,16 @@ EmulatedUsbRig::~EmulatedUsbRig() {
 
 void EmulatedUsbRig::Start() {
   std::lock_guard<std::mutex> lock(mu_);
+  if (firmware_) {
+    firmware_->Open();
+    EmulatedRigFirmware::Report r;
+    if (firmware_->NextState(&r)) {
+      ++stats_.states_sent;
+      states_.emplace_back(r.begin(), r.end());
+    }
+    DeliverStates();
+    return;
+  }
   hr_fw_update_output(&fw_, 0, 0);
   std::vector<std::uint8_t> report(HR_REPORT_SIZE);
   if (hr_fw_make_state(&fw_, 0, plant_.initial_counts, 0, 0, report.data()) == HR_OK) {
@@ -173,14 +200,21 @@ void EmulatedUsbRig::HandleControl(Urb u) {
   if (request_type == 0x80 && request == 6 && (value >> 8) == 3) {  // GET_DESCRIPTOR(string)
     switch (value & 0xFF) {
       case 0: reply = {4, 3, 0x09, 0x04}; break;  // English (US)
-      case 1: reply = StringDescriptor("hapticrig"); break;
-      case 2: reply = StringDescriptor("hapticrig haptic rig (emulated, vendor class)"); break;
+      case 1: reply = StringDescriptor(firmware_ ? firmware_->manufacturer() : "hapticrig"); break;
+      case 2:
+        reply = StringDescriptor(firmware_ ? firmware_->product()
+                                           : "hapticrig haptic rig (emulated, vendor class)");
+        break;
       case 3: reply = StringDescriptor(description_.serial); break;
       default: stall = true;
     }
   } else if (request_type == 0xC1 && request == HR_USB_REQUEST_GET_DESCRIPTION) {
     reply.resize(HR_REPORT_SIZE);
-    hr_fw_make_description(&fw_, reply.data());
+    if (firmware_) {
+      stall = !firmware_->Description(reply.data());
+    } else {
+      hr_fw_make_description(&fw_, reply.data());
+    }
   } else {
     stall = true;
   }
@@ -197,6 +231,18 @@ void EmulatedUsbRig::HandleControl(Urb u) {
 // Caller holds mu_. A COMMAND steps the plant one period (lockstep).
 void EmulatedUsbRig::HandleCommand(Urb u) {
   const int len = UrbOf(u.urb)->buffer_length;
+  if (firmware_) {  // the device runs until it answers: its next STATE
+    firmware_->Command(u.buffer->data, static_cast<std::size_t>(len));
+    ++lockstep_k_;
+    EmulatedRigFirmware::Report r;
+    if (firmware_->NextState(&r)) {
+      ++stats_.states_sent;
+      states_.emplace_back(r.begin(), r.end());
+    }
+    Complete(u, 0, len);
+    DeliverStates();
+    return;
+  }
   const std::uint64_t t_us = (lockstep_k_ + 1) * description_.report_period_us;
   hr_fw_on_command(&fw_, u.buffer->data, static_cast<std::size_t>(len), t_us);
   ++lockstep_k_;
@@ -322,6 +368,12 @@ void EmulatedUsbRig::Unplug() {
 EmulatedUsbRig::Stats EmulatedUsbRig::stats() const {
   std::lock_guard<std::mutex> lock(mu_);
   Stats s = stats_;
+  if (firmware_) {
+    const EmulatedRigFirmware::View v = firmware_->view();
+    s.commands = v.commands;
+    s.output_units = v.output_units;
+    return s;
+  }
   s.commands = fw_.command_rx.counters;
   s.output_units = fw_.output_units;
   return s;

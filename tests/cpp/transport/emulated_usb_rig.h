@@ -6,7 +6,7 @@
 /// Built on umockdev (run under `umockdev-wrapper`): the testbed gets a USB
 /// device whose sysfs `descriptors` attribute holds the device and
 /// configuration descriptors (one vendor interface, interrupt IN 0x81 and
-/// OUT 0x01, 64-byte packets, 1 ms interval) and the node
+/// OUT 0x02, 64-byte packets, 1 ms interval) and the node
 /// /dev/bus/usb/001/003. An ioctl handler plays the kernel's usbfs URB
 /// interface: USBDEVFS_SUBMITURB queues a URB, USBDEVFS_REAPURB[NDELAY]
 /// returns a completed one (EAGAIN if none), USBDEVFS_DISCARDURB cancels one
@@ -17,16 +17,23 @@
 /// lockstep: STATE 0 goes to the first IN URB; each COMMAND on the OUT
 /// endpoint steps the plant one period and queues the next STATE. Control
 /// transfers answer GET_DESCRIPTOR(string) and the vendor GET_DESCRIPTION
-/// request. Unplug() removes the device from sysfs, completes pending URBs
+/// request. With a device side installed by SetFirmwareFactory (the
+/// compiled vendor-class firmware on simavr, tests/cpp/firmware_avr), the
+/// sysfs descriptors and strings are the ones it enumerated with, the
+/// DESCRIPTION is its answer to the vendor request, and each COMMAND goes to
+/// its OUT endpoint and is answered by its next STATE. Unplug() removes the device from sysfs, completes pending URBs
 /// with -ESHUTDOWN and fails later submissions with ENODEV, as the kernel
 /// does on disconnect.
 #include <cstdint>
 #include <deque>
+#include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
 #include "emulated_hid_rig.h"  // EmulatedPlant
+#include "emulated_rig_firmware.h"
 #include "hapticrig_firmware.h"
 
 typedef struct _UMockdevTestbed UMockdevTestbed;
@@ -46,6 +53,14 @@ class EmulatedUsbRig {
     std::uint32_t urbs_discarded = 0;
     std::uint32_t control_requests = 0;
   };
+
+  /// Makes the device side for rigs constructed from here on (a test main
+  /// that runs these tests against another device side, e.g. the compiled
+  /// vendor-class firmware on simavr, installs it): it may change the
+  /// description (the firmware's own replaces it); empty: the portable logic.
+  using FirmwareFactory = std::function<std::shared_ptr<EmulatedRigFirmware>(
+      const hr_description_report& description, const EmulatedPlant& plant)>;
+  static void SetFirmwareFactory(FirmwareFactory factory);
 
   EmulatedUsbRig(hr_description_report description, EmulatedPlant plant);
   ~EmulatedUsbRig();
@@ -72,6 +87,7 @@ class EmulatedUsbRig {
 
   hr_description_report description_;
   EmulatedPlant plant_;
+  std::shared_ptr<EmulatedRigFirmware> firmware_;  // null: the portable logic on plant_
   UMockdevTestbed* testbed_ = nullptr;
   UMockdevIoctlBase* handler_ = nullptr;
   std::string devnode_ = "/dev/bus/usb/001/003";

@@ -4,7 +4,7 @@
 ///
 /// URI: usb://VID:PID[/SERIAL] (hex; default 1209:4853, rig/protocol.md).
 /// The device has one vendor interface (0) with an interrupt IN endpoint 0x81
-/// carrying STATE reports and an interrupt OUT endpoint 0x01 taking COMMAND
+/// carrying STATE reports and an interrupt OUT endpoint 0x02 taking COMMAND
 /// reports, each exactly the 64 bytes of the HID variant (report ID first).
 /// The DESCRIPTION report is read with the control request
 /// bmRequestType 0xC1 (IN | vendor | interface), bRequest 0x01, wIndex 0.
