@@ -215,5 +215,7 @@ def test_trial_hooks_run_around_one_session_and_the_watchdog_is_checked() -> Non
     )
     assert calls == ["open", "configured sim 0.001"]  # one session for both trials
     assert len(rep.records) == 2
-    with pytest.raises(ValueError, match="excitation watchdog_s must be positive and finite, got 0"):
+    with pytest.raises(
+        ValueError, match="excitation watchdog_s must be positive and finite, got 0"
+    ):
         make_excitation_options(watchdog_s=0.0)
