@@ -29,15 +29,15 @@ void SetError(char* error, std::size_t error_len, const std::string& text) {
   std::snprintf(error, error_len, "%s", text.c_str());
 }
 
-void* Create(const char* model_path, double x0_m, bool free_running, bool report_at_open,
-             char* error, std::size_t error_len) {
+void* Create(const char* model_path, double x0_m, bool free_running, char* error,
+             std::size_t error_len) {
   try {
     const hapticrig::DeviceModel model = hapticrig::DeviceModel::Load(model_path);
     AvrRig::Options o;
     o.elf_path = HAPTICRIG_AVR_EMU_ELF;
     o.x0_m = x0_m;
     auto s = std::make_unique<Session>();
-    s->firmware = std::make_shared<AvrRigFirmware>(model, o, report_at_open);  // checks delta against the firmware
+    s->firmware = std::make_shared<AvrRigFirmware>(model, o);  // checks delta against the firmware
     EmulatedHidRig::Options ro;
     ro.clock = free_running ? EmulatedHidRig::Clock::kFreeRunning : EmulatedHidRig::Clock::kLockstep;
     ro.firmware = s->firmware;
@@ -64,21 +64,14 @@ extern "C" {
 /// until it answers each COMMAND. Returns a handle, or null with the reason.
 HR_EMU_EXPORT void* hr_emu_rig_create(const char* model_path, double x0_m, char* error,
                                       std::size_t error_len) {
-  return Create(model_path, x0_m, false, true, error, error_len);
-}
-
-/// A lockstep rig started before the host opens the node: it sends nothing
-/// until the host's first command, which it answers with STATE 0.
-HR_EMU_EXPORT void* hr_emu_rig_create_answering(const char* model_path, double x0_m, char* error,
-                                                std::size_t error_len) {
-  return Create(model_path, x0_m, false, false, error, error_len);
+  return Create(model_path, x0_m, false, error, error_len);
 }
 
 /// A free-running rig: a thread runs the simulated MCU 1 ms per 1 ms of wall
 /// time, as a board on its own crystal.
 HR_EMU_EXPORT void* hr_emu_rig_create_free_running(const char* model_path, double x0_m,
                                                    char* error, std::size_t error_len) {
-  return Create(model_path, x0_m, true, true, error, error_len);
+  return Create(model_path, x0_m, true, error, error_len);
 }
 
 HR_EMU_EXPORT void hr_emu_rig_start(void* handle) { static_cast<Session*>(handle)->rig->Start(); }

@@ -16,11 +16,10 @@ namespace hapticrig::testing {
 
 class AvrRigFirmware final : public EmulatedRigFirmware {
  public:
-  /// report_at_open: lockstep rigs send STATE 0 when started (the host has
-  /// the node open); false: the first STATE answers the host's first command
-  /// (for a host that opens the node only after the rig was started).
-  AvrRigFirmware(const DeviceModel& model, AvrRig::Options options, bool report_at_open = true)
-      : rig_(model, std::move(options)), report_at_open_(report_at_open) {}
+  /// A lockstep rig sends STATE 0 when started: start it once the host has
+  /// the node open (a device-clocked host writes only after it has read).
+  AvrRigFirmware(const DeviceModel& model, AvrRig::Options options)
+      : rig_(model, std::move(options)) {}
   AvrRig& rig() { return rig_; }
 
   std::string manufacturer() const override { return rig_.identity().manufacturer; }
@@ -35,15 +34,9 @@ class AvrRigFirmware final : public EmulatedRigFirmware {
   /// Nothing to do: the report the firmware queued in its IN endpoint when it
   /// was configured (STATE 0) is what the host's first poll takes, as on a
   /// real board.
-  void Open() override { skip_next_state_ = !report_at_open_; }
+  void Open() override {}
   void Command(const std::uint8_t* frame, std::size_t n) override { rig_.WriteCommand(frame, n); }
-  bool NextState(Report* out) override {
-    if (skip_next_state_) {
-      skip_next_state_ = false;
-      return false;
-    }
-    return rig_.RunUntilState(out, 5000);
-  }
+  bool NextState(Report* out) override { return rig_.RunUntilState(out, 5000); }
   void RunPeriod(std::vector<Report>* out) override { rig_.RunFor(1000, out); }
   void RunUnattended(std::uint64_t duration_us) override {
     rig_.RunUntilAfterLastCommand(duration_us);
@@ -63,8 +56,6 @@ class AvrRigFirmware final : public EmulatedRigFirmware {
 
  private:
   AvrRig rig_;
-  bool report_at_open_ = true;
-  bool skip_next_state_ = false;
 };
 
 /// The device side for an EmulatedHidRig built on `plant`: the firmware ELF
