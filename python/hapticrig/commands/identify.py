@@ -7,6 +7,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..experiments.trials import current_settings
 from ..identify import identify, make_excitation_options
 from ..jsonsafe import dumps
 from ..live import add_live_arguments, live_view
@@ -79,6 +80,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="auto",
         help="loop clock (auto: lockstep on sim://, device clock on hid:// and usb://)",
     )
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.1,
+        help="stop a trial after this long without a fresh sample [s] (default 0.1)",
+    )
     p.add_argument("--name", default=None, help="model name (default: the --out directory)")
     p.add_argument("--model-objective", choices=("l2", "l1"), default="l2")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
@@ -99,6 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         max_force_N=args.max_force,
         seed=args.seed,
         clock=args.clock,
+        watchdog_s=args.watchdog,
     )
     fit = {
         "segment_length": args.segment_length,
@@ -113,6 +121,8 @@ def _run(args: argparse.Namespace) -> int:
     log_dir = args.log_dir
     if log_dir is None and args.out is not None:
         log_dir = args.out.parent / "identify-logs"
+    # The operator hooks of the trials (hapticrig.experiments.trial_settings), as validate's.
+    hooks = current_settings()
     with tempfile.TemporaryDirectory(prefix="hapticrig-identify-") as tmp:
         try:
             with live_view(args, log_dir or tmp, directory=True) as logs:
@@ -122,6 +132,8 @@ def _run(args: argparse.Namespace) -> int:
                     excitation_options=eo,
                     fit_options=fit,
                     log_dir=logs,
+                    before_open=hooks.before_open,
+                    after_configure=hooks.after_configure,
                 )
         except RuntimeError as e:  # the loop stopped the run (force zeroed) or a log failed
             print(f"hapticrig identify: {e}", file=sys.stderr)
