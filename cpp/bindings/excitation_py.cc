@@ -38,6 +38,11 @@ trials, seed, clock, log_dir.)doc")
           [](ExcitationOptions& o, const std::string& s) { o.kind = ExcitationKindFromString(s); })
       .def_readwrite("duration_s", &ExcitationOptions::duration_s)
       .def_readwrite("amplitude_N", &ExcitationOptions::amplitude_N)
+      .def_readwrite("high_band_amplitude_N", &ExcitationOptions::high_band_amplitude_N,
+                     "high-band chirp amplitude [N] added over the trial (0: none)")
+      .def_readwrite("high_band_start_Hz", &ExcitationOptions::high_band_start_Hz)
+      .def_readwrite("high_band_stop_Hz", &ExcitationOptions::high_band_stop_Hz,
+                     "high-band sweep end [Hz]; 0: 0.25 / T")
       .def_readwrite("f_start_Hz", &ExcitationOptions::f_start_Hz)
       .def_readwrite("f_stop_Hz", &ExcitationOptions::f_stop_Hz)
       .def_readwrite("logarithmic_sweep", &ExcitationOptions::logarithmic_sweep)

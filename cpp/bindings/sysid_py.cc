@@ -26,6 +26,10 @@ using sysid::IdentificationRecord;
 using sysid::Objective;
 using sysid::PhysicalParameters;
 using sysid::PredictionResult;
+using sysid::ElementParameters;
+using sysid::ModelStructure;
+using sysid::ResidualSpectrum;
+using sysid::SpectralPeak;
 
 py::array_t<double> ToArray(const std::vector<double>& v) {
   py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
@@ -57,6 +61,45 @@ void InitSysid(py::module_& m) {
         return py::str("PhysicalParameters(m={}, b={}, c={}, td={})")
             .format(p.m_kg, p.b_Ns_per_m, p.c_N, p.td_s);
       });
+
+  py::class_<ElementParameters>(m, "ElementParameters", R"doc(
+Plant-element parameters of a structured fit (SI; 0 where absent): mode_f_hz
+[Hz] (free-free), mode_zeta, mode_mass_ratio (handle / total mass),
+amp_bw_hz [Hz], c_static [N] (breakaway friction).)doc")
+      .def(py::init([](double f, double z, double r, double bw, double cs) {
+             return ElementParameters{f, z, r, bw, cs};
+           }),
+           py::kw_only(), py::arg("mode_f_hz") = 0.0, py::arg("mode_zeta") = 0.0,
+           py::arg("mode_mass_ratio") = 0.0, py::arg("amp_bw_hz") = 0.0,
+           py::arg("c_static") = 0.0)
+      .def_readwrite("mode_f_hz", &ElementParameters::mode_f_hz, "mode frequency [Hz]")
+      .def_readwrite("mode_zeta", &ElementParameters::mode_zeta, "mode damping ratio")
+      .def_readwrite("mode_mass_ratio", &ElementParameters::mode_mass_ratio,
+                     "handle mass / total mass")
+      .def_readwrite("amp_bw_hz", &ElementParameters::amp_bw_hz, "amplifier bandwidth [Hz]")
+      .def_readwrite("c_static", &ElementParameters::c_static_N, "breakaway friction [N]")
+      .def("__repr__", [](const ElementParameters& e) {
+        return py::str("ElementParameters(mode_f_hz={}, mode_zeta={}, mode_mass_ratio={}, "
+                       "amp_bw_hz={}, c_static={})")
+            .format(e.mode_f_hz, e.mode_zeta, e.mode_mass_ratio, e.amp_bw_hz, e.c_static_N);
+      });
+
+  py::class_<SpectralPeak>(m, "SpectralPeak", "A flagged residual-spectrum peak.")
+      .def_readonly("frequency_hz", &SpectralPeak::frequency_hz, "[Hz]")
+      .def_readonly("ratio", &SpectralPeak::ratio, "PSD over its local median")
+      .def_readonly("in_excited_band", &SpectralPeak::in_excited_band);
+
+  py::class_<ResidualSpectrum>(m, "ResidualSpectrum", R"doc(
+Welch spectrum of a fit's residual [counts^2/Hz] over frequency_hz [Hz], the
+flagged peaks, and the excited band [excited_low_hz, excited_high_hz] of the
+record's force.)doc")
+      .def_property_readonly("frequency_hz",
+                             [](const ResidualSpectrum& s) { return ToArray(s.frequency_hz); })
+      .def_property_readonly("psd", [](const ResidualSpectrum& s) { return ToArray(s.psd_counts2_per_hz); },
+                             "[counts^2/Hz]")
+      .def_readonly("peaks", &ResidualSpectrum::peaks)
+      .def_readonly("excited_low_hz", &ResidualSpectrum::excited_low_hz)
+      .def_readonly("excited_high_hz", &ResidualSpectrum::excited_high_hz);
 
   py::class_<IdentificationRecord>(m, "IdentificationRecord", R"doc(
 One excitation trial: per sample k, time t_k [s], quantized position y_k [m]
@@ -142,6 +185,16 @@ epsilon_margin above c h/(2m)), l1_scale_counts / l1_refine_scale_counts
       .def_readwrite("autocorrelation_lags", &FitOptions::autocorrelation_lags)
       .def_readwrite("saturation_error_fraction", &FitOptions::saturation_error_fraction)
       .def_readwrite("saturation_warn_fraction", &FitOptions::saturation_warn_fraction)
+      .def_property(
+          "structure", [](const FitOptions& o) { return o.structure.Name(); },
+          [](FitOptions& o, const std::string& s) { o.structure = ModelStructure::FromString(s); },
+          "elements fitted beyond the rigid mass: \"rigid\" or amp_lag, mode, stiction joined "
+          "by '+'")
+      .def_readwrite("element_start", &FitOptions::element_start,
+                     "starting element parameters (0 entries: warm start)")
+      .def_readwrite("stribeck_factor", &FitOptions::stribeck_factor)
+      .def_readwrite("spectrum_nfft", &FitOptions::spectrum_nfft)
+      .def_readwrite("spectrum_peak_factor", &FitOptions::spectrum_peak_factor)
       .def("validate", &FitOptions::Validate, "Raise ValueError naming a bad field.");
 
   py::class_<FitSummary>(m, "FitSummary", "Ceres-style summary: message, usable flag, one line.")
@@ -165,6 +218,12 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
       .def_property_readonly("objective",
                              [](const FitResult& r) { return std::string(sysid::ToString(r.objective)); })
       .def_readonly("estimate", &FitResult::estimate)
+      .def_property_readonly("structure", [](const FitResult& r) { return r.structure.Name(); })
+      .def_property_readonly("elements_kept",
+                             [](const FitResult& r) { return r.structure.Elements(); })
+      .def_readonly("elements", &FitResult::elements)
+      .def_readonly("elements_std_covariance", &FitResult::elements_std_covariance)
+      .def_readonly("residual_spectrum", &FitResult::residual_spectrum)
       .def_readonly("warm_start", &FitResult::warm_start)
       .def_readonly("std_covariance", &FitResult::std_covariance)
       .def_readonly("covariance_note", &FitResult::covariance_note)
@@ -210,16 +269,22 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
                                "Held-out error: residual RMS [counts], fit percent, samples.")
       .def_readonly("residual_rms_counts", &PredictionResult::residual_rms_counts)
       .def_readonly("fit_percent", &PredictionResult::fit_percent)
-      .def_readonly("num_samples", &PredictionResult::num_samples);
+      .def_readonly("num_samples", &PredictionResult::num_samples)
+      .def_readonly("residual_sum_squares_counts2",
+                    &PredictionResult::residual_sum_squares_counts2);
 
   m.def("fit_record", &sysid::FitRecord, py::arg("record"), py::arg("options") = FitOptions{},
         py::call_guard<py::gil_scoped_release>(),
         "Fit m, b, c (and td) to one record by multiple-shooting output error (Ceres).\n"
         "Raises ValueError for records that cannot give a model (NaN, never moves,\n"
         "saturated, too short, non-uniform).");
-  m.def("evaluate_on_record", &sysid::EvaluateOnRecord, py::arg("record"), py::arg("parameters"),
-        py::arg("options") = FitOptions{}, py::call_guard<py::gil_scoped_release>(),
-        "Error of fixed parameters on a record (segment states refitted): held-out check.");
+  m.def("evaluate_on_record",
+        [](const IdentificationRecord& r, const PhysicalParameters& p, const FitOptions& o,
+           const ElementParameters& e) { return sysid::EvaluateOnRecord(r, p, e, o); },
+        py::arg("record"), py::arg("parameters"), py::arg("options") = FitOptions{},
+        py::arg("elements") = ElementParameters{}, py::call_guard<py::gil_scoped_release>(),
+        "Error of fixed parameters (and, with options.structure, elements) on a record\n"
+        "(segment states refitted): held-out check.");
   m.def("check_record", &sysid::CheckRecord, py::arg("record"), py::arg("options") = FitOptions{},
         "Warnings for a record; raises ValueError if it cannot be fitted.");
 

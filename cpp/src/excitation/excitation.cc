@@ -56,6 +56,13 @@ void ExcitationOptions::Validate() const {
   CheckPositive(position_range_m, "position_range_m", "m");
   CheckNonNegative(max_force_N, "excitation max_force_N", "N");
   CheckNonNegative(force_noise_N, "force_noise_N", "N");
+  CheckNonNegative(high_band_amplitude_N, "excitation high_band_amplitude_N", "N");
+  CheckPositive(high_band_start_Hz, "excitation high_band_start_Hz", "Hz");
+  CheckNonNegative(high_band_stop_Hz, "excitation high_band_stop_Hz", "Hz");
+  if (high_band_stop_Hz > 0.0 && !(high_band_stop_Hz > high_band_start_Hz)) {
+    ThrowInvalid("excitation high band must have high_band_stop_Hz > high_band_start_Hz, got ",
+                 high_band_start_Hz, " .. ", high_band_stop_Hz, " Hz (0 picks 0.25/T)");
+  }
   if (trials < 1) ThrowInvalid("trials must be >= 1, got ", trials);
   if (clock != "auto" && clock != "host" && clock != "device" && clock != "lockstep") {
     ThrowInvalid("excitation clock must be \"auto\", \"host\", \"device\" or \"lockstep\", got \"",
@@ -125,7 +132,25 @@ std::vector<double> ExcitationSignal(const ExcitationOptions& o, double period_s
       break;
     }
   }
-  // Raised-cosine taper in and out, then amplitude.
+  for (double& v : u) v *= o.amplitude_N;
+  if (o.high_band_amplitude_N > 0.0) {
+    const double g0 = o.high_band_start_Hz;
+    const double g1 = o.high_band_stop_Hz > 0.0 ? o.high_band_stop_Hz : 0.25 / period_s;
+    if (g1 > 0.5 / period_s) {
+      ThrowInvalid("excitation high_band_stop_Hz = ", g1, " Hz is above the Nyquist frequency ",
+                   0.5 / period_s, " Hz of T = ", period_s, " s");
+    }
+    if (!(g1 > g0)) {
+      ThrowInvalid("excitation high band ", g0, " .. ", g1, " Hz is empty at T = ", period_s,
+                   " s; lower high_band_start_Hz or set high_band_amplitude_N = 0");
+    }
+    const double r = std::log(g1 / g0);
+    for (int k = 0; k < n; ++k) {
+      const double t = k * period_s;
+      u[k] += o.high_band_amplitude_N * std::sin(2.0 * kPi * g0 * D / r * (std::exp(r * t / D) - 1.0));
+    }
+  }
+  // Raised-cosine taper in and out.
   for (int k = 0; k < n; ++k) {
     const double t = k * period_s;
     double w = 1.0;
@@ -134,7 +159,7 @@ std::vector<double> ExcitationSignal(const ExcitationOptions& o, double period_s
       const double te = D - t;
       if (te < o.taper_s) w = std::min(w, 0.5 * (1.0 - std::cos(kPi * std::max(te, 0.0) / o.taper_s)));
     }
-    u[k] *= o.amplitude_N * w;
+    u[k] *= w;
   }
   return u;
 }
@@ -175,6 +200,8 @@ nlohmann::json ExcitationJson(const ExcitationOptions& o, double limit_N) {
           {"duration_s", o.duration_s},
           {"amplitude_N", o.amplitude_N},
           {"band_Hz", {o.f_start_Hz, o.f_stop_Hz}},
+          {"high_band_amplitude_N", o.high_band_amplitude_N},
+          {"high_band_Hz", {o.high_band_start_Hz, o.high_band_stop_Hz}},
           {"logarithmic_sweep", o.logarithmic_sweep},
           {"taper_s", o.taper_s},
           {"num_tones", o.num_tones},
@@ -238,7 +265,17 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
     ThrowInvalid("excitation amplitude_N = ", o.amplitude_N, " N exceeds the force limit ", limit,
                  " N; lower the amplitude");
   }
-  const std::vector<double> u = ExcitationSignal(o, T);
+  ExcitationOptions eo = o;  // the high band lowered to fit the force limit
+  std::string high_band_note;
+  if (limit > 0.0 && o.high_band_amplitude_N > 0.0 && o.amplitude_N + o.high_band_amplitude_N > limit) {
+    eo.high_band_amplitude_N = std::max(0.0, limit - o.amplitude_N);
+    std::ostringstream os;
+    os << "high-band amplitude lowered from " << o.high_band_amplitude_N << " to "
+       << eo.high_band_amplitude_N << " N to keep amplitude_N + high_band_amplitude_N within the "
+       << "force limit " << limit << " N: a structural mode or lag is harder to see";
+    high_band_note = os.str();
+  }
+  const std::vector<double> u = ExcitationSignal(eo, T);
   const int n = static_cast<int>(u.size());
   const int rest = static_cast<int>(std::lround(o.rest_s / T));
   const double delta = info.counts_per_m > 0.0 ? 1.0 / info.counts_per_m : 0.0;
@@ -259,6 +296,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   ExcitationRun run;
   run.clock = ToString(lo.clock);
   ExcitationSummary& sum = run.summary;
+  if (!high_band_note.empty()) sum.warnings.push_back(high_band_note);
   if (!o.log_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(o.log_dir, ec);
@@ -281,7 +319,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   lawo.max_force_N = limit;
   lawo.reference_from_first_sample = true;  // the first trial's first sample
   const nlohmann::json dev_json = DeviceJson(info);
-  const nlohmann::json exc_json = ExcitationJson(o, limit);
+  const nlohmann::json exc_json = ExcitationJson(eo, limit);
   std::size_t clipped = 0, total = 0;
   const auto path_for = [&](const char* stem, int index) {
     if (o.log_dir.empty()) return std::string();

@@ -14,6 +14,7 @@
 #include <Eigen/Dense>
 #include <ceres/ceres.h>
 
+#include "fit_internal.h"
 #include "hapticrig/common/check.h"
 #include "hapticrig/sysid/output_error_model.h"
 #include "hapticrig/sysid/signal_tools.h"
@@ -70,6 +71,26 @@ void FitOptions::Validate() const {
   if (!(saturation_error_fraction > 0.0 && saturation_error_fraction <= 1.0)) {
     ThrowInvalid("saturation_error_fraction must be in (0, 1], got ", saturation_error_fraction);
   }
+  if (spectrum_nfft < 64 || (spectrum_nfft & (spectrum_nfft - 1)) != 0) {
+    ThrowInvalid("spectrum_nfft must be a power of 2 >= 64 (the residual spectrum's window), got ",
+                 spectrum_nfft);
+  }
+  if (!(spectrum_peak_factor > 1.0) || !std::isfinite(spectrum_peak_factor)) {
+    ThrowInvalid("spectrum_peak_factor must be > 1 (a peak's PSD over its local median), got ",
+                 spectrum_peak_factor);
+  }
+  if (!(stribeck_factor > 0.0) || !std::isfinite(stribeck_factor)) {
+    ThrowInvalid("stribeck_factor must be positive (v_s = stribeck_factor * epsilon), got ",
+                 stribeck_factor);
+  }
+  CheckNonNegative(element_start.mode_f_hz, "element_start.mode_f_hz", "Hz");
+  CheckNonNegative(element_start.mode_zeta, "element_start.mode_zeta", "");
+  if (!(element_start.mode_mass_ratio >= 0.0 && element_start.mode_mass_ratio < 1.0)) {
+    ThrowInvalid("element_start.mode_mass_ratio must be in [0, 1) (0: warm start), got ",
+                 element_start.mode_mass_ratio);
+  }
+  CheckNonNegative(element_start.amp_bw_hz, "element_start.amp_bw_hz", "Hz");
+  CheckNonNegative(element_start.c_static_N, "element_start.c_static_N", "N");
   if (!(saturation_warn_fraction > 0.0 && saturation_warn_fraction <= saturation_error_fraction)) {
     ThrowInvalid("saturation_warn_fraction must be in (0, saturation_error_fraction], got ",
                  saturation_warn_fraction);
@@ -96,17 +117,7 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-// ---------------------------------------------------------------------------
-// Record geometry shared by FitRecord and EvaluateOnRecord.
-struct Layout {
-  double period_s = 0.0;
-  double unit_m = 0.0;         // residual unit: Δ or unquantized_scale_m
-  int length = 0;              // samples per segment
-  int first = 0;               // first fitted sample
-  int num_segments = 0;
-  int max_delay_samples = 0;   // floor of the largest τ the fit may use
-  double saturation_fraction = 0.0;
-};
+using detail::Layout;
 
 double RecordPeriod(const IdentificationRecord& r) {
   if (r.period_s > 0.0) return r.period_s;
@@ -114,8 +125,10 @@ double RecordPeriod(const IdentificationRecord& r) {
   return (r.time_s[n - 1] - r.time_s[0]) / static_cast<double>(n - 1);
 }
 
-Layout CheckAndLayout(const IdentificationRecord& r, const FitOptions& o,
-                      std::vector<std::string>* warnings) {
+}  // namespace
+
+Layout detail::CheckAndLayout(const IdentificationRecord& r, const FitOptions& o,
+                              std::vector<std::string>* warnings) {
   o.Validate();
   const std::size_t n = r.time_s.size();
   if (r.position_m.size() != n || r.force_N.size() != n) {
@@ -230,6 +243,9 @@ Layout CheckAndLayout(const IdentificationRecord& r, const FitOptions& o,
   }
   return L;
 }
+
+namespace {
+using detail::CheckAndLayout;
 
 // ---------------------------------------------------------------------------
 // Residual functor: one shooting segment.
@@ -500,14 +516,66 @@ PhysicalParameters ToPhysical(const double* theta, double tau, double T) {
   return PhysicalParameters{theta[0], theta[1], theta[2], tau * T};
 }
 
-std::string Percent(double x) {
+}  // namespace
+
+std::string detail::Percent(double x) {
   std::ostringstream os;
   os.precision(3);
   os << 100.0 * x << " %";
   return os.str();
 }
 
+namespace {
+using detail::Percent;
 }  // namespace
+
+void detail::AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& L,
+                                     const std::vector<double>& predicted, const FitOptions& o,
+                                     FitResult* out) {
+  // The fitted samples are contiguous (segments follow each other from L.first).
+  const int first = L.first, count = L.num_segments * L.length;
+  ResidualSpectrum& rs = out->residual_spectrum;
+  if (count < o.spectrum_nfft) {
+    out->summary.warnings.push_back("record shorter than spectrum_nfft = " +
+                                    std::to_string(o.spectrum_nfft) +
+                                    " samples: no residual spectrum");
+    return;
+  }
+  std::vector<double> res(count), force(count);
+  for (int i = 0; i < count; ++i) {
+    res[i] = (record.position_m[first + i] - predicted[first + i]) / L.unit_m;
+    force[i] = record.force_N[first + i];
+  }
+  const CrossSpectra sp = WelchSpectra(force, res, o.spectrum_nfft, L.period_s);
+  rs.frequency_hz = sp.frequency_hz;
+  rs.psd_counts2_per_hz = sp.syy;
+  const auto band = ExcitedBand(sp.frequency_hz, sp.sxx, 1e-3);
+  rs.excited_low_hz = band.first;
+  rs.excited_high_hz = band.second;
+  const double nyquist = 0.5 / L.period_s;
+  const double f_min = std::max(4.0 / (o.spectrum_nfft * L.period_s), 0.5 * band.first);
+  const auto peaks = SpectrumPeaks(sp.frequency_hz, sp.syy, o.spectrum_peak_factor, f_min,
+                                   0.95 * nyquist);
+  for (const auto& [i, ratio] : peaks) {
+    SpectralPeak p;
+    p.frequency_hz = sp.frequency_hz[i];
+    p.ratio = ratio;
+    p.in_excited_band = p.frequency_hz >= band.first && p.frequency_hz <= band.second;
+    rs.peaks.push_back(p);
+    std::ostringstream os;
+    os.precision(3);
+    os << "residual spectrum peak at " << p.frequency_hz << " Hz, " << 10.0 * std::log10(ratio)
+       << " dB above its neighbourhood: ";
+    if (p.in_excited_band) {
+      os << "the " << out->structure.Name()
+         << " structure leaves a resonance unexplained (a mode not in the model?)";
+    } else {
+      os << "above the excited band (" << band.first << ".." << band.second
+         << " Hz): a resonance the excitation does not reach; excite up to it";
+    }
+    out->summary.warnings.push_back(os.str());
+  }
+}
 
 std::vector<std::string> CheckRecord(const IdentificationRecord& record, const FitOptions& options) {
   std::vector<std::string> warnings;
@@ -866,19 +934,58 @@ void Judge(FitState& st, FitResult* out) {
 
 }  // namespace
 
+namespace {
+// Stages 1-7 of the rigid fit on a prepared state.
+void RunRigidStages(FitState& st, FitResult* out) {
+  StartFromEquationError(st, out);  // 1
+  ChooseFrictionSmoothing(st);      // 2
+  SolveOutputError(st, out);        // 3
+  DiagnoseResiduals(st, out);       // 4
+  detail::AnalyseResidualSpectrum(st.record, st.L, out->predicted_position_m, st.o, out);
+  EstimateCovariance(st, out);      // 5
+  BootstrapSegments(st, out);       // 6
+  Judge(st, out);                   // 7
+}
+}  // namespace
+
+detail::RigidSolution detail::FitRigid(const IdentificationRecord& record, const FitOptions& o) {
+  const auto t_start = Clock::now();
+  RigidSolution sol;
+  sol.result.objective = o.objective;
+  sol.layout = CheckAndLayout(record, o, &sol.result.summary.warnings);
+  FitState st(record, sol.layout, o);
+  RunRigidStages(st, &sol.result);
+  sol.result.summary.fit_seconds = Seconds(t_start);
+  std::copy(st.theta, st.theta + 3, sol.theta);
+  sol.tau = st.tau;
+  sol.eps = st.eps;
+  sol.states = st.seg.states;
+  return sol;
+}
+
+std::vector<double> detail::RigidSegmentStates(const IdentificationRecord& record,
+                                               const FitOptions& options, const Layout& L,
+                                               const double* theta_in, double tau, double eps) {
+  FitOptions o = options;
+  o.estimate_delay = false;
+  const WarmStart w = EquationErrorFit(record, o, L);
+  double theta[3] = {theta_in[0], theta_in[1], theta_in[2]};
+  Segments seg = InitialSegments(L, w);
+  std::vector<int> all(L.num_segments), ones(L.num_segments, 1);
+  std::iota(all.begin(), all.end(), 0);
+  SolveSetup setup{&record, &L, o.substeps, eps, 0.0, false, 0.0};
+  Solve(setup, all, ones, theta, &tau, &seg.states, true, o.max_num_iterations, o, nullptr);
+  return seg.states;
+}
+
 FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
+  if (!o.structure.rigid()) return detail::FitStructured(record, o);
   const auto t_start = Clock::now();
   FitResult out;
   out.objective = o.objective;
   const Layout L = CheckAndLayout(record, o, &out.summary.warnings);
   FitState st(record, L, o);
-  StartFromEquationError(st, &out);  // 1
-  ChooseFrictionSmoothing(st);       // 2
-  SolveOutputError(st, &out);        // 3
-  DiagnoseResiduals(st, &out);       // 4
-  EstimateCovariance(st, &out);      // 5
-  BootstrapSegments(st, &out);       // 6
-  Judge(st, &out);                   // 7
+  RunRigidStages(st, &out);
   out.summary.fit_seconds = Seconds(t_start);
   return out;
 }
@@ -907,7 +1014,14 @@ PredictionResult EvaluateOnRecord(const IdentificationRecord& record,
   Solve(setup, all, ones, theta, &tau, &seg.states, true, o.max_num_iterations, o, nullptr);
   const Prediction p = Predict(record, L, theta, tau, seg.states, o.substeps, eps);
   const ResidualStats rs = Stats(record, L, p);
-  return PredictionResult{rs.rms, rs.fit_percent, rs.count};
+  return PredictionResult{rs.rms, rs.fit_percent, rs.count, rs.rms * rs.rms * rs.count};
+}
+
+PredictionResult EvaluateOnRecord(const IdentificationRecord& record,
+                                  const PhysicalParameters& parameters,
+                                  const ElementParameters& elements, const FitOptions& options) {
+  if (options.structure.rigid()) return EvaluateOnRecord(record, parameters, options);
+  return detail::EvaluateStructured(record, parameters, elements, options);
 }
 
 }  // namespace hapticrig::sysid

@@ -39,6 +39,15 @@
 ///              scaled so max |Σ| = 1.
 ///   PRBS:      u = ±A w(t), a maximum-length 15-bit LFSR sequence clocked at
 ///              f_stop (its power is flat up to about 0.4 f_stop).
+/// High band (issue 14): a second exponential chirp sweeping
+///   high_band_start_Hz -> high_band_stop_Hz (default 0.25/T: 250 Hz at 1 kHz)
+/// with amplitude high_band_amplitude_N is added to u over the whole trial
+/// (same taper), so the record covers the band a structural mode or an
+/// amplifier lag needs while the low-band signal keeps the device moving over
+/// many encoder counts (which dithers the quantizer for the small
+/// high-frequency motion). Where the device has a force limit, A plus the
+/// high-band amplitude is kept within it (the high band is lowered and the
+/// summary warns); high_band_amplitude_N = 0 turns it off.
 /// A rest of rest_s separates the trials: zero force commanded through the
 /// loop (the position range still watched), logged, not part of any record.
 ///
@@ -76,6 +85,9 @@ struct ExcitationOptions {
   double position_range_m = 0.1;   ///< R: allowed |x̂ - x_ref| [m]
   double max_force_N = 0.0;        ///< clip [N]; 0: the device's limit (or none)
   double force_noise_N = 0.0;      ///< unrecorded actuator noise 1σ [N]
+  double high_band_amplitude_N = 2.0;  ///< high-band chirp amplitude [N]; 0: none
+  double high_band_start_Hz = 20.0;    ///< high-band sweep start [Hz]
+  double high_band_stop_Hz = 0.0;      ///< high-band sweep end [Hz]; 0: 0.25 / T
   int trials = 1;                  ///< repeated trials
   /// Loop clock: "auto" (lockstep for kind "sim", else "device"), "host",
   /// "device" or "lockstep".

@@ -38,9 +38,27 @@
 ///  6. Covariance: Ceres Covariance of θ, scaled by the residual variance
 ///     (assumes white residuals). Bootstrap: refits on segments resampled with
 ///     replacement.
+///  7. Residual spectrum (Welch, Hann windows of spectrum_nfft samples over
+///     the fitted samples, counts²/Hz) with its peaks flagged: a bin that is
+///     a local maximum and stands peak_factor above the median of the
+///     spectrum within ±1/4 octave. A peak inside the excited band (where the
+///     force's spectrum is within 1e-3 of its maximum) warns that the
+///     structure leaves a resonance unexplained; one above it that the
+///     excitation does not reach it.
+///
+/// Structures (issue 14). With options.structure beyond rigid the fit first
+/// runs the rigid fit above, then warm-starts the elements from the ratio of
+/// the measured to the rigid model's frequency response (a grid over the
+/// elements' parameters, structured_fit.cc) and refits all of θ, the
+/// elements and the segment states (now (x1, v1, d, d', F_a)) with the
+/// structured model of structured_model.h; the delay is then known
+/// (estimate_delay takes the rigid fit's estimate). The bootstrap is not run
+/// for structured fits.
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "hapticrig/sysid/structure.h"
 
 namespace hapticrig::sysid {
 
@@ -103,6 +121,17 @@ struct FitOptions {
   /// (and the lower fraction that warns).
   double saturation_error_fraction = 0.5;
   double saturation_warn_fraction = 0.05;
+  /// Elements fitted beyond the rigid mass (default: none).
+  ModelStructure structure;
+  /// Starting values of the element parameters; a 0 entry is warm-started
+  /// from the frequency-response ratio (mode, lag) or c_static = 1.3 c.
+  ElementParameters element_start;
+  /// Stiction's Stribeck velocity v_s in units of ε (structured_model.h).
+  double stribeck_factor = 3.0;
+  /// Residual spectrum: Welch window length [samples] (a power of 2, >= 64)
+  /// and the factor over the local median that flags a peak.
+  int spectrum_nfft = 1024;
+  double spectrum_peak_factor = 10.0;
 
   /// Throws std::invalid_argument naming the bad field.
   void Validate() const;
@@ -129,8 +158,27 @@ struct PhysicalParameters {
   double td_s = 0.0;
 };
 
+/// A flagged peak of the residual spectrum.
+struct SpectralPeak {
+  double frequency_hz = 0.0;
+  double ratio = 0.0;            ///< PSD over the local median
+  bool in_excited_band = false;  ///< inside [excited_low_hz, excited_high_hz]
+};
+
+/// Welch spectrum of the fit's residual y - ŷ [counts²/Hz] and its peaks.
+struct ResidualSpectrum {
+  std::vector<double> frequency_hz;
+  std::vector<double> psd_counts2_per_hz;
+  std::vector<SpectralPeak> peaks;
+  double excited_low_hz = 0.0;   ///< band where the force's PSD is within 1e-3 of its maximum
+  double excited_high_hz = 0.0;
+};
+
 struct FitResult {
   Objective objective = Objective::kL2;
+  ModelStructure structure;            ///< elements fitted
+  ElementParameters elements;          ///< their estimates (0 where absent)
+  ElementParameters elements_std_covariance;  ///< 1σ (scaled covariance), NaN when not computed
   PhysicalParameters estimate;    ///< the fit
   PhysicalParameters warm_start;  ///< the equation-error estimate it started from
   /// 1σ from the scaled Ceres covariance (assumes white residuals); NaN when
@@ -168,6 +216,7 @@ struct FitResult {
   double l1_mean_abs_residual_counts = 0.0;
 
   std::vector<double> predicted_position_m;  ///< ŷ over the record (NaN where not fitted)
+  ResidualSpectrum residual_spectrum;
   FitSummary summary;
 };
 
@@ -186,10 +235,16 @@ struct PredictionResult {
   double residual_rms_counts = 0.0;
   double fit_percent = 0.0;
   int num_samples = 0;
+  double residual_sum_squares_counts2 = 0.0;  ///< Σ r² [counts²]
 };
 PredictionResult EvaluateOnRecord(const IdentificationRecord& record,
                                   const PhysicalParameters& parameters,
                                   const FitOptions& options = {});
+/// The same for a structured model: `options.structure` says which of
+/// `elements` are used.
+PredictionResult EvaluateOnRecord(const IdentificationRecord& record,
+                                  const PhysicalParameters& parameters,
+                                  const ElementParameters& elements, const FitOptions& options);
 
 /// Checks a record as FitRecord does; returns warnings, throws on errors.
 std::vector<std::string> CheckRecord(const IdentificationRecord& record, const FitOptions& options);

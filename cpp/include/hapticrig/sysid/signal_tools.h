@@ -1,6 +1,7 @@
 #pragma once
 /// @file
 /// Small signal utilities used by the identification (not real-time code).
+#include <complex>
 #include <vector>
 
 namespace hapticrig::sysid {
@@ -22,5 +23,35 @@ double Median(std::vector<double> x);
 /// (the shooting segments: the residual is not continuous across them).
 std::vector<double> SegmentAutocorrelation(const std::vector<double>& r, int block_length,
                                            int max_lag);
+
+/// Welch estimates of the auto- and cross-spectra of x and y (equal
+/// lengths) over Hann windows of nfft samples (a power of 2) with 50 %
+/// overlap, one-sided, scaled to density [unit²/Hz] for sample period T.
+/// Bin i is at frequency i / (nfft T), i = 0 .. nfft/2.
+struct CrossSpectra {
+  std::vector<double> frequency_hz;
+  std::vector<double> sxx, syy;
+  std::vector<std::complex<double>> sxy;  ///< E[X* Y]
+  int windows = 0;
+};
+/// Throws std::invalid_argument when nfft is not a power of 2 >= 8 or the
+/// signals are shorter than nfft.
+CrossSpectra WelchSpectra(const std::vector<double>& x, const std::vector<double>& y, int nfft,
+                          double period_s);
+
+/// In-place radix-2 FFT (size a power of 2).
+void Fft(std::vector<std::complex<double>>& a);
+
+/// Peaks of a spectrum: local maxima at least `factor` above the median of
+/// the spectrum over ±1/4 octave, between f_min and f_max [Hz]; returned as
+/// (index, ratio) pairs, strongest first, at most max_peaks.
+std::vector<std::pair<int, double>> SpectrumPeaks(const std::vector<double>& frequency_hz,
+                                                  const std::vector<double>& psd, double factor,
+                                                  double f_min, double f_max, int max_peaks = 5);
+
+/// The band [lo, hi] [Hz] where psd >= rel · max(psd) over f > 0 (first and
+/// last such bins).
+std::pair<double, double> ExcitedBand(const std::vector<double>& frequency_hz,
+                                      const std::vector<double>& psd, double rel = 1e-3);
 
 }  // namespace hapticrig::sysid

@@ -1,0 +1,57 @@
+#pragma once
+// Internal interface between the rigid fit (fit.cc) and the structured fit
+// (structured_fit.cc): the record layout, the rigid solution a structured
+// fit starts from, and the residual-spectrum stage both run.
+#include <string>
+#include <vector>
+
+#include "hapticrig/sysid/fit.h"
+
+namespace hapticrig::sysid::detail {
+
+// Record geometry shared by FitRecord and EvaluateOnRecord.
+struct Layout {
+  double period_s = 0.0;
+  double unit_m = 0.0;         // residual unit: Δ or unquantized_scale_m
+  int length = 0;              // samples per segment
+  int first = 0;               // first fitted sample
+  int num_segments = 0;
+  int max_delay_samples = 0;   // floor of the largest τ the fit may use
+  double saturation_fraction = 0.0;
+};
+
+Layout CheckAndLayout(const IdentificationRecord& r, const FitOptions& o,
+                      std::vector<std::string>* warnings);
+
+// The rigid fit with its internal state: θ = (m, b, c), τ [samples], ε and
+// the segment states (x0, v0) per segment.
+struct RigidSolution {
+  Layout layout;
+  double theta[3] = {0.0, 0.0, 0.0};
+  double tau = 0.0;
+  double eps = 0.0;
+  std::vector<double> states;
+  FitResult result;
+};
+RigidSolution FitRigid(const IdentificationRecord& record, const FitOptions& o);
+
+// Segment states (x0, v0) fitted with θ and τ held (the held-out check).
+std::vector<double> RigidSegmentStates(const IdentificationRecord& record, const FitOptions& o,
+                                       const Layout& layout, const double* theta, double tau,
+                                       double eps);
+
+// Stage 7: residual spectrum and its peaks into out->residual_spectrum, with
+// warnings into out->summary.warnings.
+void AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& layout,
+                             const std::vector<double>& predicted, const FitOptions& o,
+                             FitResult* out);
+
+std::string Percent(double x);
+
+// The structured fit (structured_fit.cc); FitRecord dispatches to it.
+FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o);
+PredictionResult EvaluateStructured(const IdentificationRecord& record,
+                                    const PhysicalParameters& parameters,
+                                    const ElementParameters& elements, const FitOptions& o);
+
+}  // namespace hapticrig::sysid::detail
