@@ -12,6 +12,7 @@
 
 #include "hapticrig/sysid/record_from_log.h"
 #include "hapticrig/sysid/fit.h"
+#include "hapticrig/sysid/select_structure.h"
 #include "registry.h"
 
 namespace py = pybind11;
@@ -287,6 +288,60 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
         "(segment states refitted): held-out check.");
   m.def("check_record", &sysid::CheckRecord, py::arg("record"), py::arg("options") = FitOptions{},
         "Warnings for a record; raises ValueError if it cannot be fitted.");
+
+  py::class_<sysid::SelectionOptions>(m, "SelectionOptions", R"doc(
+Options of select_structure: which elements to try (try_amp_lag, try_mode,
+try_stiction) and the criterion's thresholds (min_bic_gain: held-out dBIC,
+min_rss_reduction: relative held-out RSS reduction).)doc")
+      .def(py::init<>())
+      .def_readwrite("try_amp_lag", &sysid::SelectionOptions::try_amp_lag)
+      .def_readwrite("try_mode", &sysid::SelectionOptions::try_mode)
+      .def_readwrite("try_stiction", &sysid::SelectionOptions::try_stiction)
+      .def_readwrite("min_bic_gain", &sysid::SelectionOptions::min_bic_gain)
+      .def_readwrite("min_rss_reduction", &sysid::SelectionOptions::min_rss_reduction)
+      .def("validate", &sysid::SelectionOptions::Validate);
+
+  py::class_<sysid::CandidateScore>(m, "CandidateScore",
+                                    "One candidate structure's fit and held-out scores.")
+      .def_property_readonly("structure",
+                             [](const sysid::CandidateScore& c) { return c.structure.Name(); })
+      .def_readonly("estimate", &sysid::CandidateScore::estimate)
+      .def_readonly("elements", &sysid::CandidateScore::elements)
+      .def_readonly("fit_rms_counts", &sysid::CandidateScore::fit_rms_counts)
+      .def_readonly("held_out_rms_counts", &sysid::CandidateScore::held_out_rms_counts)
+      .def_readonly("held_out_rss_counts2", &sysid::CandidateScore::held_out_rss_counts2)
+      .def_readonly("held_out_samples", &sysid::CandidateScore::held_out_samples)
+      .def_readonly("bic_gain", &sysid::CandidateScore::bic_gain)
+      .def_readonly("rss_reduction", &sysid::CandidateScore::rss_reduction)
+      .def_readonly("accepted", &sysid::CandidateScore::accepted)
+      .def_readonly("base", &sysid::CandidateScore::base)
+      .def_readonly("verdict", &sysid::CandidateScore::verdict)
+      .def_readonly("fit_warnings", &sysid::CandidateScore::fit_warnings);
+
+  py::class_<sysid::StructureSelection>(m, "StructureSelection", R"doc(
+Result of select_structure: structure (the name, e.g. "mode"), elements (the
+list kept), candidates (CandidateScore, in the order tried), reasons (why
+each element was kept or dropped), warnings, criterion and coverage (stated),
+the excited band [Hz] and the chosen fit's residual peaks.)doc")
+      .def_property_readonly("structure",
+                             [](const sysid::StructureSelection& s) { return s.structure.Name(); })
+      .def_property_readonly("elements",
+                             [](const sysid::StructureSelection& s) { return s.structure.Elements(); })
+      .def_readonly("candidates", &sysid::StructureSelection::candidates)
+      .def_readonly("reasons", &sysid::StructureSelection::reasons)
+      .def_readonly("warnings", &sysid::StructureSelection::warnings)
+      .def_readonly("criterion", &sysid::StructureSelection::criterion)
+      .def_readonly("coverage", &sysid::StructureSelection::coverage)
+      .def_readonly("excited_low_hz", &sysid::StructureSelection::excited_low_hz)
+      .def_readonly("excited_high_hz", &sysid::StructureSelection::excited_high_hz)
+      .def_readonly("residual_peaks", &sysid::StructureSelection::residual_peaks)
+      .def_readonly("seconds", &sysid::StructureSelection::seconds);
+
+  m.def("select_structure", &sysid::SelectStructure, py::arg("records"),
+        py::arg("options") = FitOptions{}, py::arg("selection") = sysid::SelectionOptions{},
+        py::call_guard<py::gil_scoped_release>(),
+        "Choose the plant elements the records support by forward selection on a held-out\n"
+        "trial (see hapticrig/sysid/select_structure.h). Raises ValueError for no records.");
 
   m.def("identification_record_from_log", &sysid::IdentificationRecordFromLog, py::arg("path"),
         py::call_guard<py::gil_scoped_release>(),

@@ -154,11 +154,13 @@ std::vector<std::pair<int, double>> SpectrumPeaks(const std::vector<double>& fre
                                                   double f_min, double f_max, int max_peaks) {
   std::vector<std::pair<int, double>> peaks;
   const int n = static_cast<int>(psd.size());
-  const double q = std::pow(2.0, 0.25);
+  const double q = 2.0;  // the floor: the median over ±1 octave
   for (int i = 1; i + 1 < n; ++i) {
     const double f = frequency_hz[i];
     if (f < f_min || f > f_max) continue;
-    if (!(psd[i] >= psd[i - 1] && psd[i] >= psd[i + 1])) continue;
+    bool local_max = true;  // the largest within ±3 bins
+    for (int j = std::max(1, i - 3); j <= std::min(n - 1, i + 3); ++j) local_max = local_max && psd[i] >= psd[j];
+    if (!local_max) continue;
     std::vector<double> around;
     for (int j = 1; j < n; ++j) {
       if (frequency_hz[j] >= f / q && frequency_hz[j] <= f * q) around.push_back(psd[j]);

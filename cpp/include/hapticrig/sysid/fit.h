@@ -40,8 +40,8 @@
 ///     replacement.
 ///  7. Residual spectrum (Welch, Hann windows of spectrum_nfft samples over
 ///     the fitted samples, counts²/Hz) with its peaks flagged: a bin that is
-///     a local maximum and stands peak_factor above the median of the
-///     spectrum within ±1/4 octave. A peak inside the excited band (where the
+///     the largest within ±3 bins and stands spectrum_peak_factor above the
+///     median of the spectrum within ±1 octave. A peak inside the excited band (where the
 ///     force's spectrum is within 1e-3 of its maximum) warns that the
 ///     structure leaves a resonance unexplained; one above it that the
 ///     excitation does not reach it.

@@ -42,8 +42,8 @@ CrossSpectra WelchSpectra(const std::vector<double>& x, const std::vector<double
 /// In-place radix-2 FFT (size a power of 2).
 void Fft(std::vector<std::complex<double>>& a);
 
-/// Peaks of a spectrum: local maxima at least `factor` above the median of
-/// the spectrum over ±1/4 octave, between f_min and f_max [Hz]; returned as
+/// Peaks of a spectrum: maxima over ±3 bins at least `factor` above the
+/// median of the spectrum over ±1 octave, between f_min and f_max [Hz]; returned as
 /// (index, ratio) pairs, strongest first, at most max_peaks.
 std::vector<std::pair<int, double>> SpectrumPeaks(const std::vector<double>& frequency_hz,
                                                   const std::vector<double>& psd, double factor,
