@@ -2,6 +2,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <map>
+#include <string>
+
 #include "hapticrig/model/device_model.h"
 #include "json_cast.h"
 #include "registry.h"
@@ -100,6 +103,39 @@ Construction validates; a bad field raises ValueError naming it.)doc")
           "enc_jitter_counts", [](const DeviceModel& d) { return d.elements.enc_jitter_counts; },
           [](DeviceModel& d, double v) { d.elements.enc_jitter_counts = v; },
           "encoder noise sigma before the quantizer [counts], 0 = none")
+      .def_property(
+          "element_std",
+          [](const DeviceModel& d) {
+            py::dict out;
+            const auto put = [&](const char* k, const std::optional<double>& v) {
+              if (v) out[k] = *v;
+            };
+            put("mode_f_hz", d.elements.mode_f_std_hz);
+            put("mode_zeta", d.elements.mode_zeta_std);
+            put("mode_mass_ratio", d.elements.mode_mass_ratio_std);
+            put("amp_bw_hz", d.elements.amp_bw_std_hz);
+            put("c_static", d.elements.c_static_std_N);
+            return out;
+          },
+          [](DeviceModel& d, const std::map<std::string, double>& v) {
+            auto& e = d.elements;
+            e.mode_f_std_hz = e.mode_zeta_std = e.mode_mass_ratio_std = e.amp_bw_std_hz =
+                e.c_static_std_N = std::nullopt;
+            for (const auto& [k, x] : v) {
+              if (k == "mode_f_hz") e.mode_f_std_hz = x;
+              else if (k == "mode_zeta") e.mode_zeta_std = x;
+              else if (k == "mode_mass_ratio") e.mode_mass_ratio_std = x;
+              else if (k == "amp_bw_hz") e.amp_bw_std_hz = x;
+              else if (k == "c_static") e.c_static_std_N = x;
+              else
+                throw std::invalid_argument("element_std key \"" + k +
+                                            "\" is not an element parameter; use mode_f_hz, "
+                                            "mode_zeta, mode_mass_ratio, amp_bw_hz or c_static");
+            }
+            e.Validate(d.c_N, d.delta_m);
+          },
+          "1 sigma of identified element parameters {name: sigma} (mode_f_hz [Hz], mode_zeta, "
+          "mode_mass_ratio, amp_bw_hz [Hz], c_static [N]); only those present")
       .def_property_readonly(
           "has_elements", [](const DeviceModel& d) { return d.elements.any(); },
           "True when any plant element (mode, amplifier lag, stiction, jitter) is present")

@@ -1,4 +1,4 @@
-"""Device identification: excite a device, fit m, b, c per trial, summarise as Table IV.
+"""Device identification: excite a device, pick the structure, fit it per trial, summarise.
 
 The fit itself is C++ (Ceres, :func:`hapticrig._core.fit_record`): a
 multiple-shooting output-error fit of
@@ -11,7 +11,21 @@ scale). This module runs the trials through the device interface, fits every
 trial with each objective, and reports the mean and standard deviation over
 the trials (the convention of the paper's Table IV), per-fit uncertainties and
 diagnostics, and a held-out error (each trial's model predicting the next
-trial). Every trial (and every rest between trials) is played by the
+trial).
+
+Structure (issue 14). Before the per-trial fits, :func:`identify` chooses
+which plant elements beyond the rigid mass the data supports (amplifier lag,
+structural mode, stiction) with :func:`hapticrig._core.select_structure`:
+forward selection judged on a held-out trial (trial 1 fitted, trial 2
+scored: held-out dBIC >= 10 and >= 5 % lower residual sum of squares, the
+element's parameters inside their ranges; see
+``cpp/include/hapticrig/sysid/select_structure.h``). Every trial is then
+fitted with the chosen structure, and the report gives, per objective, the
+mean and standard deviation over trials of each element parameter
+(``mode_f_hz``, ``mode_zeta``, ``mode_mass_ratio``, ``amp_bw_hz``,
+``c_static``), why each element was kept or dropped, and the residual
+spectrum's peaks (a resonance the structure leaves unexplained).
+Every trial (and every rest between trials) is played by the
 real-time loop with an open-loop excitation law; with ``log_dir`` each trial
 is logged to ``log_dir/trial_NN.hrlog`` (rests to ``rest_NN.hrlog``) and the
 fit reads the trial's record back from that log (:func:`hapticrig.logfile.load`
@@ -43,9 +57,12 @@ from ._core import (
     FitOptions,
     FitResult,
     IdentificationRecord,
+    SelectionOptions,
+    StructureSelection,
     evaluate_on_record,
     fit_record,
     run_excitation,
+    select_structure,
 )
 from .jsonsafe import json_safe
 from .model import calibration_dir
@@ -63,6 +80,15 @@ __all__ = [
 ]
 
 OBJECTIVES = ("l2", "l1")
+
+#: Element parameters reported per objective: name -> (element, FitResult.elements attribute).
+ELEMENT_PARAMETERS = {
+    "mode_f_hz": ("mode", "mode_f_hz"),
+    "mode_zeta": ("mode", "mode_zeta"),
+    "mode_mass_ratio": ("mode", "mode_mass_ratio"),
+    "amp_bw_hz": ("amp_lag", "amp_bw_hz"),
+    "c_static": ("stiction", "c_static"),
+}
 
 
 class UnusableFit(ValueError):
@@ -91,6 +117,12 @@ class ObjectiveResult:
     held_out_fit_percent, held_out_rms_counts : float
         Mean over trials of the fit % and residual RMS [counts] of trial i's
         model on trial i+1 (cyclic), which it was not fitted to.
+    structure : list of str
+        The plant elements fitted (``[]``: rigid).
+    elements : dict of str to ParameterStats
+        Mean and sigma over trials of each element parameter of
+        :data:`ELEMENT_PARAMETERS` (mode_f_hz [Hz], mode_zeta, mode_mass_ratio,
+        amp_bw_hz [Hz], c_static [N]); NaN for elements not in the structure.
     """
 
     objective: str
@@ -101,6 +133,8 @@ class ObjectiveResult:
     td: ParameterStats
     held_out_fit_percent: float
     held_out_rms_counts: float
+    structure: list[str] = field(default_factory=list)
+    elements: dict[str, ParameterStats] = field(default_factory=dict)
 
     def warnings(self) -> list[str]:
         """Distinct warnings of all trials' fits, each with the trials it occurred in."""
@@ -131,6 +165,8 @@ class IdentificationReport:
         Wall time of all fits [s] (excluding the excitation).
     log_paths : list of str
         The trial logs, one per trial (empty when the run was not logged).
+    selection : StructureSelection or None
+        How the structure was chosen (None when it was given).
     """
 
     results: dict[str, ObjectiveResult]
@@ -140,12 +176,33 @@ class IdentificationReport:
     fit_settings: dict[str, Any]
     fit_seconds: float
     log_paths: list[str] = field(default_factory=list)
+    selection: StructureSelection | None = None
     date: str = field(
         default_factory=lambda: _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     )
 
+    @property
+    def structure(self) -> list[str]:
+        """The plant elements kept (``[]``: the rigid model)."""
+        return next(iter(self.results.values())).structure if self.results else []
+
+    def structure_report(self) -> str:
+        """Which elements were kept and why, the criterion, coverage and warnings."""
+        name = "+".join(self.structure) or "rigid"
+        out = [f"structure: {name}"]
+        sel = self.selection
+        if sel is None:
+            out.append("  (given, not selected)")
+            return "\n".join(out)
+        out.append(f"  criterion: {sel.criterion}")
+        out += [f"  {r}" for r in sel.reasons]
+        out.append(f"  coverage: {sel.coverage}")
+        out += [f"  warning: {w}" for w in sel.warnings]
+        return "\n".join(out)
+
     def table(self) -> str:
-        """The Table IV layout: mean and sigma of m [g], b [Ns/m], c [N] per objective."""
+        """The Table IV layout: mean and sigma of m [g], b [Ns/m], c [N] per objective,
+        then the element parameters of the structure kept."""
         lines = [
             f"{'Obj.':<5} {'m (g)':>15} {'b (Ns/m)':>17} {'c (N)':>17}",
             f"{'':<5} {'mean':>7} {'sigma':>7} {'mean':>8} {'sigma':>8} {'mean':>8} {'sigma':>8}",
@@ -155,6 +212,11 @@ class IdentificationReport:
                 f"{name:<5} {1e3 * r.m.mean:7.2f} {1e3 * r.m.std:7.2f} "
                 f"{r.b.mean:8.4f} {r.b.std:8.4f} {r.c.mean:8.4f} {r.c.std:8.4f}"
             )
+        for name, r in self.results.items():
+            for key, (element, _) in ELEMENT_PARAMETERS.items():
+                if element in r.structure:
+                    st = r.elements[key]
+                    lines.append(f"{name:<5} {key:<16} {st.mean:10.4g} +- {st.std:.3g}")
         return "\n".join(lines)
 
     def details(self) -> str:
@@ -225,6 +287,9 @@ class IdentificationReport:
                 k: {"mean": getattr(r, k).mean, "std": getattr(r, k).std}
                 for k in ("m", "b", "c", "td")
             }
+            for key in ELEMENT_PARAMETERS:
+                st = r.elements.get(key, ParameterStats(float("nan"), float("nan")))
+                data[name][key] = {"mean": st.mean, "std": st.std}
             diag[name] = {
                 "residual_rms_counts": [f.residual_rms_counts for f in r.fits],
                 "fit_percent": [f.fit_percent for f in r.fits],
@@ -237,8 +302,21 @@ class IdentificationReport:
                 "correlation_condition_number": [f.correlation_condition_number for f in r.fits],
                 "held_out_fit_percent": r.held_out_fit_percent,
                 "held_out_rms_counts": r.held_out_rms_counts,
+                "residual_peaks": [
+                    [
+                        {
+                            "frequency_hz": p.frequency_hz,
+                            "ratio": p.ratio,
+                            "in_excited_band": p.in_excited_band,
+                        }
+                        for p in f.residual_spectrum.peaks
+                    ]
+                    for f in r.fits
+                ],
                 "warnings": r.warnings(),
             }
+        data["structure"] = list(self.structure)
+        data["structure_selection"] = _selection_json(self.selection)
         data["fit_seconds"] = self.fit_seconds
         data["diagnostics"] = diag
         return json_safe(data)
@@ -280,7 +358,18 @@ class IdentificationReport:
             "uncertainty": "m_std, b_std, c_std: standard deviation over trials (Table IV)",
         }
         provenance["table"].pop("diagnostics", None)
-        return DeviceModel(
+        provenance["structure"] = {
+            "elements": list(r.structure),
+            "selection": _selection_json(self.selection),
+        }
+        kw: dict[str, Any] = {}
+        stds: dict[str, float] = {}
+        for key, (element, _) in ELEMENT_PARAMETERS.items():
+            if element in r.structure:
+                kw[key] = r.elements[key].mean
+                if np.isfinite(r.elements[key].std):
+                    stds[key] = r.elements[key].std
+        model = DeviceModel(
             m=r.m.mean,
             b=r.b.mean,
             c=r.c.mean,
@@ -294,7 +383,10 @@ class IdentificationReport:
             name=name,
             description=desc,
             provenance=provenance,
+            **kw,
         )
+        model.element_std = stds
+        return model
 
 
 def make_excitation_options(
@@ -311,6 +403,8 @@ def make_excitation_options(
     max_force_N: float = 0.0,
     seed: int = 1,
     clock: str = "auto",
+    high_band_amplitude_N: float = 2.0,
+    high_band_Hz: tuple[float, float] = (20.0, 0.0),
 ) -> ExcitationOptions:
     """Build validated :class:`ExcitationOptions`.
 
@@ -341,6 +435,12 @@ def make_excitation_options(
     clock : {"auto", "host", "device", "lockstep"}
         Real-time loop clock; ``"auto"`` is lockstep on simulated devices and the
         device clock on ``hid://`` / ``usb://``.
+    high_band_amplitude_N : float
+        Amplitude [N] of the high-band chirp added over each trial so that the
+        record covers the band a structural mode or amplifier lag needs; 0
+        turns it off. Lowered to fit the device's force limit.
+    high_band_Hz : (float, float)
+        High-band sweep [Hz]; an end of 0 is 0.25/T (250 Hz at a 1 kHz loop).
     """
     o = ExcitationOptions()
     o.kind = kind
@@ -355,6 +455,8 @@ def make_excitation_options(
     o.max_force_N = float(max_force_N)
     o.seed = int(seed)
     o.clock = clock
+    o.high_band_amplitude_N = float(high_band_amplitude_N)
+    o.high_band_start_Hz, o.high_band_stop_Hz = (float(high_band_Hz[0]), float(high_band_Hz[1]))
     o.validate()
     return o
 
@@ -373,6 +475,7 @@ def make_fit_options(
     bootstrap: int = 0,
     covariance: bool = True,
     seed: int = 1,
+    structure: str = "rigid",
 ) -> FitOptions:
     """Build validated :class:`FitOptions`.
 
@@ -397,8 +500,12 @@ def make_fit_options(
         Compute the Ceres covariance.
     seed : int
         Bootstrap seed.
+    structure : str
+        Plant elements fitted beyond the rigid mass: ``"rigid"`` or elements
+        ``amp_lag``, ``mode``, ``stiction`` joined by ``+`` (``"mode+amp_lag"``).
     """
     o = FitOptions()
+    o.structure = structure
     o.objective = objective
     o.segment_length_s = float(segment_length)
     o.substeps = int(substeps)
@@ -443,7 +550,9 @@ def fit_trials(
     held_fit, held_rms = [], []
     if len(records) > 1:
         for i, fit in enumerate(fits):
-            pred = evaluate_on_record(records[(i + 1) % len(records)], fit.estimate, options)
+            pred = evaluate_on_record(
+                records[(i + 1) % len(records)], fit.estimate, options, fit.elements
+            )
             held_fit.append(pred.fit_percent)
             held_rms.append(pred.residual_rms_counts)
 
@@ -452,7 +561,15 @@ def fit_trials(
         std = float(np.std(arr, ddof=1)) if arr.size > 1 else float("nan")
         return ParameterStats(float(np.mean(arr)), std)
 
+    structure = [] if options.structure == "rigid" else options.structure.split("+")
+    nan = ParameterStats(float("nan"), float("nan"))
+    elements = {
+        key: stats([getattr(f.elements, attr) for f in fits]) if element in structure else nan
+        for key, (element, attr) in ELEMENT_PARAMETERS.items()
+    }
     result = ObjectiveResult(
+        structure=structure,
+        elements=elements,
         objective=options.objective,
         fits=fits,
         m=stats([f.estimate.m for f in fits]),
@@ -475,6 +592,8 @@ def identify(
     excitation_options: ExcitationOptions | None = None,
     fit_options: dict[str, Any] | None = None,
     log_dir: str | os.PathLike[str] | None = None,
+    structure: str = "auto",
+    selection: SelectionOptions | None = None,
 ) -> IdentificationReport:
     """Excite ``device`` for ``trials`` trials and fit each with the objective(s).
 
@@ -497,6 +616,12 @@ def identify(
         trial and ``rest_NN.hrlog`` per rest; the fit then reads each trial's
         record from its log. Overrides ``excitation_options.log_dir``. Without
         one the records come from the loop's in-memory copy of the same records.
+    structure : str
+        ``"auto"`` (default): choose the plant elements the data supports
+        (:func:`hapticrig._core.select_structure`, l2 fits of trials 1 and 2);
+        otherwise the structure to fit (``"rigid"``, ``"mode"``, ``"mode+amp_lag"``, ...).
+    selection : SelectionOptions, optional
+        Elements to try and the criterion's thresholds for ``structure="auto"``.
 
     Returns
     -------
@@ -521,6 +646,16 @@ def identify(
     if not run.summary.usable:
         raise ValueError(f"excitation failed: {run.summary.message}")
     fit_kwargs = dict(fit_options or {})
+    fit_kwargs.pop("structure", None)
+    chosen: StructureSelection | None = None
+    if structure == "auto":
+        chosen = select_structure(
+            list(run.records), make_fit_options("l2", **fit_kwargs), selection or SelectionOptions()
+        )
+        structure_name = chosen.structure
+    else:
+        structure_name = structure
+    fit_kwargs["structure"] = structure_name
     objectives = OBJECTIVES if objective == "both" else (objective,)
     results: dict[str, ObjectiveResult] = {}
     seconds = 0.0
@@ -541,6 +676,8 @@ def identify(
         "delay_s": settings.delay_s,
         "estimate_delay": settings.estimate_delay,
         "bootstrap_resamples": settings.bootstrap_resamples,
+        "structure": structure_name,
+        "structure_choice": "selected (held-out trial)" if chosen is not None else "given",
     }
     excitation_settings = {
         "kind": eo.kind,
@@ -553,6 +690,8 @@ def identify(
         "centring_stiffness_N_per_m": eo.centring_stiffness_N_per_m,
         "position_range_m": eo.position_range_m,
         "force_noise_N": eo.force_noise_N,
+        "high_band_amplitude_N": eo.high_band_amplitude_N,
+        "high_band_Hz": [eo.high_band_start_Hz, eo.high_band_stop_Hz],
         "loop": f"real-time loop, {run.clock} clock",
         "log_dir": eo.log_dir or None,
         "summary": run.summary.brief_report(),
@@ -563,8 +702,9 @@ def identify(
         device_info=dict(info),
         excitation=excitation_settings,
         fit_settings=fit_settings,
-        fit_seconds=seconds,
+        fit_seconds=seconds + (chosen.seconds if chosen is not None else 0.0),
         log_paths=[p for p in run.log_paths if p],
+        selection=chosen,
     )
 
 
@@ -573,6 +713,43 @@ def _snap_delay(td: float, period: float) -> float:
     for the discrete analysis; an estimated fractional delay is kept as is)."""
     k = round(td / period)
     return k * period if abs(td / period - k) < 1e-6 else td
+
+
+def _selection_json(sel: StructureSelection | None) -> dict[str, Any] | None:
+    """The structure selection as JSON: criterion, coverage, reasons, warnings, candidates."""
+    if sel is None:
+        return None
+    return {
+        "elements": list(sel.elements),
+        "criterion": sel.criterion,
+        "coverage": sel.coverage,
+        "excited_band_Hz": [sel.excited_low_hz, sel.excited_high_hz],
+        "reasons": list(sel.reasons),
+        "warnings": list(sel.warnings),
+        "residual_peaks_Hz": [p.frequency_hz for p in sel.residual_peaks],
+        "seconds": sel.seconds,
+        "candidates": [
+            {
+                "structure": c.structure,
+                "base": c.base,
+                "accepted": c.accepted,
+                "held_out_rms_counts": c.held_out_rms_counts,
+                "fit_rms_counts": c.fit_rms_counts,
+                "bic_gain": c.bic_gain,
+                "rss_reduction": c.rss_reduction,
+                "verdict": c.verdict,
+                "m": c.estimate.m,
+                "b": c.estimate.b,
+                "c": c.estimate.c,
+                "mode_f_hz": c.elements.mode_f_hz,
+                "mode_zeta": c.elements.mode_zeta,
+                "mode_mass_ratio": c.elements.mode_mass_ratio,
+                "amp_bw_hz": c.elements.amp_bw_hz,
+                "c_static": c.elements.c_static,
+            }
+            for c in sel.candidates
+        ],
+    }
 
 
 def _params(p: Any) -> dict[str, float]:

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <utility>
 
 #include "hapticrig/common/check.h"
 
@@ -72,6 +73,16 @@ void PlantElements::Validate(double c_N, double delta_m) const {
     ThrowInvalid("enc_jitter_counts (encoder noise sigma) must be non-negative and finite, got ",
                  enc_jitter_counts, " counts");
   }
+  const std::pair<const std::optional<double>*, const char*> stds[] = {
+      {&mode_f_std_hz, "mode_f_hz_std"}, {&mode_zeta_std, "mode_zeta_std"},
+      {&mode_mass_ratio_std, "mode_mass_ratio_std"}, {&amp_bw_std_hz, "amp_bw_hz_std"},
+      {&c_static_std_N, "c_static_std_N"}};
+  for (const auto& [v, key] : stds) {
+    if (*v && (!std::isfinite(**v) || **v < 0.0)) {
+      ThrowInvalid(key, " (a standard deviation) must be non-negative and finite, got ", **v,
+                   "; omit it when unknown");
+    }
+  }
   if (has_jitter() && !(delta_m > 0.0)) {
     ThrowInvalid("enc_jitter_counts = ", enc_jitter_counts,
                  " counts needs an encoder: set delta > 0 (the jitter is in counts of delta) or "
@@ -128,6 +139,12 @@ nlohmann::json DeviceModel::ToJson() const {
   if (elements.has_amp_lag()) j["amp_bw_hz"] = elements.amp_bw_hz;
   if (elements.c_static_N) j["c_static_N"] = *elements.c_static_N;
   if (elements.has_jitter()) j["enc_jitter_counts"] = elements.enc_jitter_counts;
+  // Identified elements' standard deviations (issue 14): written only when present.
+  if (elements.mode_f_std_hz) j["mode_f_hz_std"] = *elements.mode_f_std_hz;
+  if (elements.mode_zeta_std) j["mode_zeta_std"] = *elements.mode_zeta_std;
+  if (elements.mode_mass_ratio_std) j["mode_mass_ratio_std"] = *elements.mode_mass_ratio_std;
+  if (elements.amp_bw_std_hz) j["amp_bw_hz_std"] = *elements.amp_bw_std_hz;
+  if (elements.c_static_std_N) j["c_static_std_N"] = *elements.c_static_std_N;
   j["provenance"] = provenance;
   return j;
 }
@@ -154,6 +171,11 @@ DeviceModel DeviceModel::FromJson(const nlohmann::json& j, const std::string& so
   d.elements.amp_bw_hz = OptionalNumber(j, "amp_bw_hz", source).value_or(0.0);
   d.elements.c_static_N = OptionalNumber(j, "c_static_N", source);
   d.elements.enc_jitter_counts = OptionalNumber(j, "enc_jitter_counts", source).value_or(0.0);
+  d.elements.mode_f_std_hz = OptionalNumber(j, "mode_f_hz_std", source);
+  d.elements.mode_zeta_std = OptionalNumber(j, "mode_zeta_std", source);
+  d.elements.mode_mass_ratio_std = OptionalNumber(j, "mode_mass_ratio_std", source);
+  d.elements.amp_bw_std_hz = OptionalNumber(j, "amp_bw_hz_std", source);
+  d.elements.c_static_std_N = OptionalNumber(j, "c_static_std_N", source);
   if (j.contains("name") && j.at("name").is_string()) d.name = j.at("name").get<std::string>();
   if (j.contains("description") && j.at("description").is_string())
     d.description = j.at("description").get<std::string>();

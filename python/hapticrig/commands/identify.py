@@ -1,4 +1,5 @@
-"""``hapticrig identify``: excite a device, fit m, b, c, print Table IV, write the model."""
+"""``hapticrig identify``: excite a device, pick the structure, fit it, print Table IV, write
+the model."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ EPILOG = """examples:
   hapticrig identify --trials 10 --objective both
   hapticrig identify --device "sim://phantom?delta=0.0015" --out calibration/coarse/model.json
   hapticrig identify --excitation prbs --duration 5 --trials 3 --json
+  hapticrig identify --device "sim://phantom?mode_f_hz=80&mode_zeta=0.05&mode_mass_ratio=0.3"
+  hapticrig identify --structure rigid --high-band-amplitude 0
 
 Each trial is played by the real-time loop (lockstep on sim://, device clock
 on hid:// and usb://) and logged to --log-dir/trial_NN.hrlog (default
@@ -25,6 +28,18 @@ The fit is a multiple-shooting output-error fit (Ceres) of
 m x'' + b x' + c sgn(x') = F(t - td); the table gives the mean and standard
 deviation over trials of each objective (the paper's Table IV). The model file
 takes the means and the standard deviations over trials of --model-objective.
+
+Structure: with --structure auto (default) the plant elements beyond the
+rigid mass (amplifier lag, structural mode, stiction) are kept only when the
+data supports them, judged on a held-out trial: trial 1 is fitted with each
+candidate and scored on trial 2, and an element is added when the held-out
+dBIC = N ln(RSS/RSS') - k ln N >= 10, the held-out residual sum of squares
+falls by >= 5 % and its parameters are inside their ranges. The report says
+which elements were kept and why, the band the excitation covered (a mode
+above it cannot be seen) and flags residual-spectrum peaks the structure
+leaves unexplained. Each trial adds a high-band chirp (--high-band, default
+20 Hz .. 0.25/T, --high-band-amplitude 2 N) to the excitation so that a mode
+up to 0.25/T (250 Hz at 1 kHz) shows in the data.
 """
 
 
@@ -57,6 +72,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="unrecorded actuator noise 1 sigma [N] added to the written force (simulation)",
     )
     p.add_argument("--seed", type=int, default=1, help="excitation / bootstrap seed")
+    p.add_argument(
+        "--high-band-amplitude",
+        type=float,
+        default=2.0,
+        help="amplitude [N] of the high-band chirp added to each trial (0: none; default 2)",
+    )
+    p.add_argument(
+        "--high-band",
+        type=float,
+        nargs=2,
+        default=(20.0, 0.0),
+        metavar=("F0", "F1"),
+        help="high-band sweep [Hz] (F1 = 0: 0.25/T; default 20 0)",
+    )
     g = p.add_argument_group("fit")
     g.add_argument("--segment-length", type=float, default=0.0, help="segment [s] (0: auto)")
     g.add_argument("--substeps", type=int, default=2, help="integration substeps per sample")
@@ -65,6 +94,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--estimate-delay", action="store_true", help="estimate td from the data")
     g.add_argument("--max-delay", type=float, default=0.01, help="largest td estimated [s]")
     g.add_argument("--bootstrap", type=int, default=0, help="segment-bootstrap refits per fit")
+    g.add_argument(
+        "--structure",
+        default="auto",
+        help='plant elements fitted: "auto" (selected on a held-out trial, default), "rigid", '
+        'or amp_lag, mode, stiction joined by "+"',
+    )
     p.add_argument("--out", type=Path, default=None, help="write the model file here")
     p.add_argument(
         "--log-dir",
@@ -99,6 +134,8 @@ def _run(args: argparse.Namespace) -> int:
         max_force_N=args.max_force,
         seed=args.seed,
         clock=args.clock,
+        high_band_amplitude_N=args.high_band_amplitude,
+        high_band_Hz=tuple(args.high_band),
     )
     fit = {
         "segment_length": args.segment_length,
@@ -122,6 +159,7 @@ def _run(args: argparse.Namespace) -> int:
                     excitation_options=eo,
                     fit_options=fit,
                     log_dir=logs,
+                    structure=args.structure,
                 )
         except RuntimeError as e:  # the loop stopped the run (force zeroed) or a log failed
             print(f"hapticrig identify: {e}", file=sys.stderr)
@@ -142,6 +180,8 @@ def _run(args: argparse.Namespace) -> int:
             f"{args.trials} trials of {args.duration:g} s {args.excitation}: "
             f"{report.excitation['summary']}"
         )
+        print()
+        print(report.structure_report())
         print()
         print(report.table())
         print()

@@ -37,6 +37,11 @@ struct PlantElements {
   /// Encoder jitter: Gaussian noise of this σ [counts] added to x/Δ before
   /// the quantizer floor(x/Δ + κ), one draw per sample.
   double enc_jitter_counts = 0.0;  ///< σ [counts], >= 0; 0: none (needs Δ > 0 when > 0)
+  /// 1σ of identified element parameters (issue 14, the spread over trials),
+  /// written as mode_f_hz_std, mode_zeta_std, mode_mass_ratio_std,
+  /// amp_bw_hz_std, c_static_std_N when present.
+  std::optional<double> mode_f_std_hz, mode_zeta_std, mode_mass_ratio_std, amp_bw_std_hz,
+      c_static_std_N;
 
   bool has_mode() const noexcept { return mode_f_hz > 0.0; }
   bool has_amp_lag() const noexcept { return amp_bw_hz > 0.0; }
