@@ -299,6 +299,7 @@ min_rss_reduction: relative held-out RSS reduction).)doc")
       .def_readwrite("try_stiction", &sysid::SelectionOptions::try_stiction)
       .def_readwrite("min_bic_gain", &sysid::SelectionOptions::min_bic_gain)
       .def_readwrite("min_rss_reduction", &sysid::SelectionOptions::min_rss_reduction)
+      .def_readwrite("min_stiction_excess", &sysid::SelectionOptions::min_stiction_excess)
       .def("validate", &sysid::SelectionOptions::Validate);
 
   py::class_<sysid::CandidateScore>(m, "CandidateScore",

@@ -11,6 +11,7 @@ namespace hapticrig::sysid {
 
 void SelectionOptions::Validate() const {
   CheckNonNegative(min_bic_gain, "min_bic_gain", "");
+  CheckNonNegative(min_stiction_excess, "min_stiction_excess", "");
   if (!(min_rss_reduction >= 0.0 && min_rss_reduction < 1.0)) {
     ThrowInvalid("min_rss_reduction must be in [0, 1) (a relative held-out RSS reduction), got ",
                  min_rss_reduction);
@@ -85,7 +86,8 @@ StructureSelection SelectStructure(const std::vector<IdentificationRecord>& reco
       "N ln(RSS_S/RSS_S+E) - k_E ln N >= " + Num(so.min_bic_gain) +
       " and 1 - RSS_S+E/RSS_S >= " + Num(so.min_rss_reduction) +
       " (held-out residual sums of squares over N samples, k_E parameters) and its parameters "
-      "are inside their ranges";
+      "are inside their ranges (stiction: c_static >= " + Num(1.0 + so.min_stiction_excess) +
+      " c)";
   FitOptions fo = options;
   fo.compute_covariance = false;
   fo.bootstrap_resamples = 0;
@@ -133,7 +135,13 @@ StructureSelection SelectStructure(const std::vector<IdentificationRecord>& reco
       c.rss_reduction = 1.0 - c.held_out_rss_counts2 / current.held_out_rss_counts2;
       c.bic_gain = n * std::log(current.held_out_rss_counts2 / c.held_out_rss_counts2) -
                    ParametersOf(e) * std::log(n);
-      const std::string bound = AtBound(f, e);
+      std::string bound = AtBound(f, e);
+      if (bound.empty() && e == "stiction" &&
+          f.elements.c_static_N < (1.0 + so.min_stiction_excess) * f.estimate.c_N) {
+        bound = "c_static " + Num(f.elements.c_static_N) + " N is within " +
+                Num(100.0 * so.min_stiction_excess) + " % of c = " + Num(f.estimate.c_N) +
+                " N: no stiction beyond the smoothing of the stick";
+      }
       std::string why = e + " over " + c.base + ": held-out RMS " + Num(current.held_out_rms_counts) +
                         " -> " + Num(c.held_out_rms_counts) + " counts (" +
                         Num(100.0 * c.rss_reduction) + " % of RSS), dBIC " + Num(c.bic_gain, 4);

@@ -15,7 +15,8 @@
 /// (k_E = the element's number of parameters: mode 3, lag 1, stiction 1),
 /// and its fitted parameters are not at a bound of their range (a mode at
 /// the edge of the band, a lag at the largest bandwidth, stiction at c say
-/// the data does not show them). ΔBIC on held-out data penalises what an
+/// the data does not show them; stiction also needs c_static >= (1 +
+/// min_stiction_excess) c). ΔBIC on held-out data penalises what an
 /// element could only fit by overfitting the fit trial; the relative
 /// reduction keeps elements that matter (quantized records make tiny
 /// improvements "significant"). Of the elements that pass, the one with the
@@ -41,6 +42,9 @@ struct SelectionOptions {
   bool try_stiction = true;
   double min_bic_gain = 10.0;       ///< ΔBIC on the held-out trial to add an element
   double min_rss_reduction = 0.05;  ///< relative held-out RSS reduction to add an element
+  /// Stiction is kept only with c_static >= (1 + this) c: the smoothed fit's
+  /// Stribeck term also absorbs some of the error of smoothing an exact stick.
+  double min_stiction_excess = 0.15;
   void Validate() const;
 };
 

@@ -224,6 +224,14 @@ void SimulateStructuredSegment(const T* theta, const T* elements, const T* state
   Vec5 z;
   for (int i = 0; i < 5; ++i) z(i) = state0[i];
   if (!st.mode) z(2) = z(3) = T(0.0);
+  if (!st.amp_lag) z(4) = T(0.0);
+  int active[5] = {0, 1, 0, 0, 0};
+  int na = 2;
+  if (st.mode) {
+    active[na++] = 2;
+    active[na++] = 3;
+  }
+  if (st.amp_lag) active[na++] = 4;
   x_out[0] = z(0);
   if (v_out != nullptr) v_out[0] = z(1);
   for (int i = 0; i + 1 < length; ++i) {
@@ -233,11 +241,17 @@ void SimulateStructuredSegment(const T* theta, const T* elements, const T* state
     for (int j = 0; j < s.substeps; ++j) {
       const double w_raw = phi_frac * s.substeps - j;
       const double u = w_raw < 0.0 ? f_now : (w_raw >= 1.0 ? f_prev : f_now + w_raw * (f_prev - f_now));
-      const Vec5 base = phi * z + gam_u * T(u);
+      // Only the structure's states move (the others' rows and columns are zero).
+      T base[5];
+      for (int a = 0; a < na; ++a) {
+        const int ia = active[a];
+        base[ia] = gam_u(ia) * T(u);
+        for (int bb = 0; bb < na; ++bb) base[ia] += phi(ia, active[bb]) * z(active[bb]);
+      }
       const T g0 = friction(z(1));
-      const Vec5 zp = base + gam_g * g0;
-      const T g1 = friction(zp(1));
-      z = base + gam_g * ((g0 + g1) * T(0.5));
+      const T g1 = friction(base[1] + gam_g(1) * g0);
+      const T g = (g0 + g1) * T(0.5);
+      for (int a = 0; a < na; ++a) z(active[a]) = base[active[a]] + gam_g(active[a]) * g;
     }
     x_out[i + 1] = z(0);
     if (v_out != nullptr) v_out[i + 1] = z(1);
