@@ -17,7 +17,7 @@ Structure (issue 14). Before the per-trial fits, :func:`identify` chooses
 which plant elements beyond the rigid mass the data supports (amplifier lag,
 structural mode, stiction) with :func:`hapticrig._core.select_structure`:
 forward selection judged on a held-out trial (trial 1 fitted, trial 2
-scored: held-out dBIC >= 10 and >= 5 % lower residual sum of squares, the
+scored: held-out dBIC >= 10 and >= 10 % lower residual sum of squares, the
 element's parameters inside their ranges; see
 ``cpp/include/hapticrig/sysid/select_structure.h``). Every trial is then
 fitted with the chosen structure, and the report gives, per objective, the
@@ -637,6 +637,8 @@ def identify(
     """
     if objective not in ("l2", "l1", "both"):
         raise ValueError(f'objective must be "l2", "l1" or "both", got "{objective}"')
+    if structure != "auto":
+        make_fit_options("l2", structure=structure)  # a bad name fails before the trials run
     eo = excitation_options or make_excitation_options(
         kind=excitation, duration_s=duration_s, trials=trials
     )

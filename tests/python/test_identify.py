@@ -8,6 +8,13 @@ trial runs through the real-time loop and is logged; the record the fit used
 is exactly the logged x_hat_m and force_command_N (read independently by
 hapticrig.logfile.load), and leaving the position range stops the run with
 zero force.
+
+Structure (issue 14): on the rigid Phantom the selection keeps no element,
+and the JSON and model file carry the structure and, per objective, the mean
+and standard deviation of each element parameter; on a device with a
+structural mode (90 Hz, zeta 0.05, handle ratio 0.35) fitted with the mode the
+JSON gives its frequency within 5 % and mass ratio within 10 %, and the model
+file carries them with their standard deviations.
 """
 
 from __future__ import annotations
@@ -136,6 +143,51 @@ def test_model_has_trial_sigmas_and_provenance(report: IdentificationReport, tmp
     assert DeviceModel.load(str(path)).b == model.b
 
 
+def test_rigid_phantom_keeps_no_element_and_says_why(report: IdentificationReport) -> None:
+    assert report.structure == []
+    assert report.selection is not None and report.selection.structure == "rigid"
+    data = report.to_json()
+    assert data["structure"] == []
+    sel = data["structure_selection"]
+    assert "held-out" in sel["criterion"]
+    assert sel["excited_band_Hz"][1] > 200.0  # the default high band reaches 0.25/T
+    assert any(r.startswith("dropped: mode over rigid") for r in sel["reasons"])
+    for name in ("l2", "l1"):
+        for key in ("mode_f_hz", "mode_zeta", "mode_mass_ratio", "amp_bw_hz", "c_static"):
+            assert data[name][key] == {"mean": None, "std": None}
+    model = report.model("l2")
+    assert not model.has_elements and model.element_std == {}
+    assert "structure: rigid" in report.structure_report()
+
+
+def test_mode_device_json_and_model_file_carry_the_mode(tmp_path, capsys) -> None:
+    out = tmp_path / "cal" / "moded" / "model.json"
+    uri = "sim://phantom?mode_f_hz=90&mode_zeta=0.05&mode_mass_ratio=0.35"
+    args = ["identify", "--device", uri, "--trials", "2", "--duration", "4", "--rest", "0.2"]
+    code = main([*args, "--objective", "l2", "--structure", "mode", "--out", str(out), "--json"])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["structure"] == ["mode"]
+    assert data["structure_selection"] is None  # given, not selected
+    assert data["l2"]["mode_f_hz"]["mean"] == pytest.approx(90.0, rel=0.05)
+    assert data["l2"]["mode_mass_ratio"]["mean"] == pytest.approx(0.35, rel=0.10)
+    assert data["l2"]["amp_bw_hz"]["mean"] is None
+    assert data["l2"]["m"]["mean"] == pytest.approx(TRUTH["m"], rel=0.01)
+    model = DeviceModel.load(str(out))
+    assert model.mode_f_hz == data["l2"]["mode_f_hz"]["mean"]
+    assert model.mode_mass_ratio == data["l2"]["mode_mass_ratio"]["mean"]
+    assert model.element_std["mode_f_hz"] == data["l2"]["mode_f_hz"]["std"]
+    saved = json.loads(out.read_text())
+    assert saved["mode_zeta_std"] == data["l2"]["mode_zeta"]["std"]
+    assert saved["provenance"]["structure"]["elements"] == ["mode"]
+
+
+def test_bad_structure_names_the_element(capsys) -> None:
+    code = main(["identify", "--trials", "2", "--structure", "mode+bump"])
+    assert code == 2
+    assert 'unknown plant element "bump"' in capsys.readouterr().err
+
+
 def test_fit_record_refuses_nan_with_its_index() -> None:
     t = np.arange(2000) * 1e-3
     x = np.round(0.01 * np.sin(2 * math.pi * 2 * t) / 52.5e-6) * 52.5e-6
@@ -165,6 +217,8 @@ def test_cli_json_and_model_file(tmp_path, capsys) -> None:
             "l2",
             "--rest",
             "0.2",
+            "--structure",
+            "rigid",
             "--out",
             str(out),
             "--json",

@@ -8,7 +8,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..identify import identify, make_excitation_options
+from ..identify import identify, make_excitation_options, make_fit_options
 from ..jsonsafe import dumps
 from ..live import add_live_arguments, live_view
 
@@ -34,7 +34,7 @@ rigid mass (amplifier lag, structural mode, stiction) are kept only when the
 data supports them, judged on a held-out trial: trial 1 is fitted with each
 candidate and scored on trial 2, and an element is added when the held-out
 dBIC = N ln(RSS/RSS') - k ln N >= 10, the held-out residual sum of squares
-falls by >= 5 % and its parameters are inside their ranges. The report says
+falls by >= 10 % and its parameters are inside their ranges. The report says
 which elements were kept and why, the band the excitation covered (a mode
 above it cannot be seen) and flags residual-spectrum peaks the structure
 leaves unexplained. Each trial adds a high-band chirp (--high-band, default
@@ -122,6 +122,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.structure != "auto":
+        make_fit_options("l2", structure=args.structure)  # ValueError: exit 2 before any trial
     eo = make_excitation_options(
         kind=args.excitation,
         duration_s=args.duration,

@@ -21,11 +21,12 @@
 namespace hapticrig::sysid {
 namespace {
 
-std::vector<IdentificationRecord> Trials(const std::string& uri) {
+std::vector<IdentificationRecord> Trials(const std::string& uri, double high_band_N = 2.0) {
   DeviceOpenOptions open;
   open.calibration_dir = std::string(HAPTICRIG_SOURCE_DIR) + "/calibration";
   auto device = OpenDevice(uri, open);
   ExcitationOptions eo;
+  eo.high_band_amplitude_N = high_band_N;
   eo.duration_s = 6.0;
   eo.trials = 2;
   eo.force_noise_N = 0.005;
@@ -80,6 +81,22 @@ TEST(SelectStructure, RigidPhantomGetsNoElement) {
   // The band the default excitation covers, and the statement of what is beyond it.
   EXPECT_GT(s.excited_high_hz, 200.0);
   EXPECT_NE(s.coverage.find("cannot be seen"), std::string::npos) << s.coverage;
+}
+
+// Without the high band the excitation stops near 20 Hz: an 80 Hz mode is
+// not in the data, and the selection says the band is too low instead of
+// passing the rigid model off as complete.
+TEST(SelectStructure, AModeAboveTheExcitedBandIsFlagged) {
+  SelectionOptions so;
+  so.try_amp_lag = false;
+  so.try_stiction = false;
+  const StructureSelection s = SelectStructure(
+      Trials("sim://phantom?mode_f_hz=80&mode_zeta=0.05&mode_mass_ratio=0.3", 0.0), FitOptions{}, so);
+  EXPECT_LT(s.excited_high_hz, 60.0);
+  bool flagged = false;
+  for (const auto& w : s.warnings) flagged = flagged || w.find("excite higher") != std::string::npos;
+  EXPECT_TRUE(flagged) << "no warning about the excited band; coverage: " << s.coverage;
+  EXPECT_NE(s.coverage.find("cannot be seen"), std::string::npos);
 }
 
 TEST(SelectStructure, BadOptionsAndNoRecordsAreRefusedWithTheFix) {

@@ -41,7 +41,7 @@ struct SelectionOptions {
   bool try_mode = true;
   bool try_stiction = true;
   double min_bic_gain = 10.0;       ///< ΔBIC on the held-out trial to add an element
-  double min_rss_reduction = 0.05;  ///< relative held-out RSS reduction to add an element
+  double min_rss_reduction = 0.10;  ///< relative held-out RSS reduction to add an element
   /// Stiction is kept only with c_static >= (1 + this) c: the smoothed fit's
   /// Stribeck term also absorbs some of the error of smoothing an exact stick.
   double min_stiction_excess = 0.15;
