@@ -17,10 +17,11 @@ namespace {
 constexpr double kT = 0.001;
 
 // Every signal stays within ±A, starts and ends at zero (taper), and has the
-// requested length.
+// requested length (the high band off: it is checked below).
 TEST(ExcitationSignal, BoundedTaperedAndOfTheRequestedLength) {
   for (ExcitationKind kind : {ExcitationKind::kChirp, ExcitationKind::kMultisine, ExcitationKind::kPrbs}) {
     ExcitationOptions o;
+    o.high_band_amplitude_N = 0.0;
     o.kind = kind;
     o.amplitude_N = 0.3;
     const std::vector<double> u = ExcitationSignal(o, kT);
@@ -38,6 +39,7 @@ TEST(ExcitationSignal, BoundedTaperedAndOfTheRequestedLength) {
 // (f0 + f1) D sign changes; a logarithmic one (f1 - f0) D / ln(f1/f0) cycles.
 TEST(ExcitationSignal, ChirpSweepsTheBand) {
   ExcitationOptions o;
+  o.high_band_amplitude_N = 0.0;
   o.taper_s = 0.0;
   o.f_start_Hz = 2.0;
   o.f_stop_Hz = 20.0;
@@ -55,6 +57,7 @@ TEST(ExcitationSignal, ChirpSweepsTheBand) {
 // PRBS takes only the two levels ±A (away from the taper) and switches on its clock.
 TEST(ExcitationSignal, PrbsIsTwoLevel) {
   ExcitationOptions o;
+  o.high_band_amplitude_N = 0.0;
   o.kind = ExcitationKind::kPrbs;
   o.taper_s = 0.0;
   o.f_stop_Hz = 50.0;  // 20-sample bits
@@ -68,6 +71,37 @@ TEST(ExcitationSignal, PrbsIsTwoLevel) {
     }
   }
   EXPECT_GT(switches, 150);  // a maximal-length sequence switches about every other bit
+}
+
+// The default high band (issue 14) adds an exponential chirp of 2 N from
+// 20 Hz to 0.25/T = 250 Hz: the signal minus the base chirp is that sweep,
+// (f1 - f0) D / ln(f1/f0) cycles, and the sum stays within A + A_high.
+TEST(ExcitationSignal, HighBandAddsAChirpToAQuarterOfTheRate) {
+  ExcitationOptions o;
+  o.taper_s = 0.0;
+  ExcitationOptions base = o;
+  base.high_band_amplitude_N = 0.0;
+  const std::vector<double> u = ExcitationSignal(o, kT), b = ExcitationSignal(base, kT);
+  int crossings = 0;
+  double peak = 0.0, peak_hb = 0.0;
+  for (std::size_t k = 0; k < u.size(); ++k) {
+    const double hb = u[k] - b[k];
+    if (k > 0) crossings += ((u[k - 1] - b[k - 1]) < 0) != (hb < 0);
+    peak = std::max(peak, std::abs(u[k]));
+    peak_hb = std::max(peak_hb, std::abs(hb));
+  }
+  EXPECT_NEAR(crossings, 2 * 230.0 * 10.0 / std::log(12.5), 3);
+  EXPECT_NEAR(peak_hb, 2.0, 1e-3);
+  EXPECT_LE(peak, o.amplitude_N + 2.0 + 1e-12);
+  o.high_band_stop_Hz = 600.0;
+  try {
+    ExcitationSignal(o, kT);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("high_band_stop_Hz = 600 Hz is above the Nyquist"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(ExcitationSignal, BadOptionsNameTheField) {
