@@ -144,10 +144,16 @@ std::vector<double> ExcitationSignal(const ExcitationOptions& o, double period_s
       ThrowInvalid("excitation high band ", g0, " .. ", g1, " Hz is empty at T = ", period_s,
                    " s; lower high_band_start_Hz or set high_band_amplitude_N = 0");
     }
+    // The sweep runs between the tapers (at g0 during the first, g1 during the
+    // last), so the top of the band is played at full amplitude.
     const double r = std::log(g1 / g0);
+    const double ds = D - 2.0 * o.taper_s;
     for (int k = 0; k < n; ++k) {
       const double t = k * period_s;
-      u[k] += o.high_band_amplitude_N * std::sin(2.0 * kPi * g0 * D / r * (std::exp(r * t / D) - 1.0));
+      const double sw = std::clamp(t - o.taper_s, 0.0, ds);
+      const double cycles = g0 * std::min(t, o.taper_s) + g0 * ds / r * (std::exp(r * sw / ds) - 1.0) +
+                            g1 * std::max(0.0, t - o.taper_s - ds);
+      u[k] += o.high_band_amplitude_N * std::sin(2.0 * kPi * cycles);
     }
   }
   // Raised-cosine taper in and out.

@@ -42,7 +42,9 @@
 /// High band (issue 14): a second exponential chirp sweeping
 ///   high_band_start_Hz -> high_band_stop_Hz (default 0.25/T: 250 Hz at 1 kHz)
 /// with amplitude high_band_amplitude_N is added to u over the whole trial
-/// (same taper), so the record covers the band a structural mode or an
+/// (same taper; the sweep runs between the tapers, at the start frequency
+/// during the first and the stop frequency during the last, so the top of
+/// the band is played at full amplitude), so the record covers the band a structural mode or an
 /// amplifier lag needs while the low-band signal keeps the device moving over
 /// many encoder counts (which dithers the quantizer for the small
 /// high-frequency motion). Where the device has a force limit, A plus the
