@@ -963,21 +963,6 @@ detail::RigidSolution detail::FitRigid(const IdentificationRecord& record, const
   return sol;
 }
 
-std::vector<double> detail::RigidSegmentStates(const IdentificationRecord& record,
-                                               const FitOptions& options, const Layout& L,
-                                               const double* theta_in, double tau, double eps) {
-  FitOptions o = options;
-  o.estimate_delay = false;
-  const WarmStart w = EquationErrorFit(record, o, L);
-  double theta[3] = {theta_in[0], theta_in[1], theta_in[2]};
-  Segments seg = InitialSegments(L, w);
-  std::vector<int> all(L.num_segments), ones(L.num_segments, 1);
-  std::iota(all.begin(), all.end(), 0);
-  SolveSetup setup{&record, &L, o.substeps, eps, 0.0, false, 0.0};
-  Solve(setup, all, ones, theta, &tau, &seg.states, true, o.max_num_iterations, o, nullptr);
-  return seg.states;
-}
-
 FitResult FitRecord(const IdentificationRecord& record, const FitOptions& o) {
   if (!o.structure.rigid()) return detail::FitStructured(record, o);
   const auto t_start = Clock::now();

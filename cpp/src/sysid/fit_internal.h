@@ -35,11 +35,6 @@ struct RigidSolution {
 };
 RigidSolution FitRigid(const IdentificationRecord& record, const FitOptions& o);
 
-// Segment states (x0, v0) fitted with θ and τ held (the held-out check).
-std::vector<double> RigidSegmentStates(const IdentificationRecord& record, const FitOptions& o,
-                                       const Layout& layout, const double* theta, double tau,
-                                       double eps);
-
 // Stage 7: residual spectrum and its peaks into out->residual_spectrum, with
 // warnings into out->summary.warnings.
 void AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& layout,

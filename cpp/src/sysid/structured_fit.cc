@@ -584,6 +584,12 @@ PredictionResult EvaluateStructured(const IdentificationRecord& record,
   FitOptions o = options;
   o.estimate_delay = false;
   o.delay_s = parameters.td_s;
+  // The states-only solve creeps (a lightly damped mode's deflection states
+  // converge slowly): the fit's relative cost tolerance would stop it at
+  // twice the residual, so it runs to a tight tolerance.
+  o.function_tolerance = std::min(o.function_tolerance, 1e-10);
+  o.parameter_tolerance = std::min(o.parameter_tolerance, 1e-12);
+  o.max_num_iterations = std::max(o.max_num_iterations, 500);
   CheckPositive(parameters.m_kg, "mass m", "kg");
   CheckNonNegative(parameters.b_Ns_per_m, "viscous damping b", "Ns/m");
   CheckNonNegative(parameters.c_N, "Coulomb friction c", "N");
@@ -610,9 +616,19 @@ PredictionResult EvaluateStructured(const IdentificationRecord& record,
                          ? o.friction_epsilon_m_s
                          : o.epsilon_margin *
                                std::max((theta[2] + el[4]) * h / (2.0 * m1), 1e-12);
-  const std::vector<double> rigid_states =
-      RigidSegmentStates(record, o, L, theta, tau, std::max(eps, 1e-12));
-  std::vector<double> states = ExpandStates(record, L, rigid_states, tau);
+  // Segment states to start from: those of a rigid fit of this record (the
+  // states are nuisance parameters; θ and the elements stay fixed below). A
+  // rigid states-only solve with the structured θ starts too far away for
+  // a lightly damped mode.
+  FitOptions ro = o;
+  ro.structure = ModelStructure{};
+  ro.compute_covariance = false;
+  ro.bootstrap_resamples = 0;
+  ro.function_tolerance = options.function_tolerance;
+  ro.parameter_tolerance = options.parameter_tolerance;
+  ro.max_num_iterations = options.max_num_iterations;
+  const RigidSolution start = FitRigid(record, ro);
+  std::vector<double> states = ExpandStates(record, L, start.states, tau);
   StructuredSetup setup;
   setup.structure = s;
   setup.substeps = o.substeps;
