@@ -6,6 +6,9 @@
 // (and nothing else), with its frequency within 5 % and its mass ratio
 // within 10 % of the truth and m, b, c within the rigid identification's
 // bounds (m 0.5 %, b 5 %, c 2 %); on the rigid Phantom it adds no element.
+// The residual spectrum of the rigid candidate on a mode device has a peak
+// in the excited band (a resonance the rigid model leaves unexplained, so
+// it warns); that of the chosen structure has none.
 #include "hapticrig/sysid/select_structure.h"
 
 #include <gtest/gtest.h>
@@ -60,6 +63,13 @@ TEST_P(ModeDevice, KeepsTheModeWithItsFrequencyAndMassRatio) {
   EXPECT_FALSE(s.structure.amp_lag);
   EXPECT_FALSE(s.structure.stiction);
   const CandidateScore& c = Chosen(s);
+  bool rigid_warned = false;
+  for (const auto& w : s.candidates.front().fit_warnings) {
+    rigid_warned = rigid_warned || w.find("rigid structure leaves a resonance unexplained") !=
+                                       std::string::npos;
+  }
+  EXPECT_TRUE(rigid_warned) << "the rigid fit's residual spectrum shows no peak";
+  EXPECT_TRUE(s.residual_peaks.empty()) << s.residual_peaks.front().frequency_hz << " Hz";
   EXPECT_NEAR(c.elements.mode_f_hz / mc.f_hz, 1.0, 0.05);
   EXPECT_NEAR(c.elements.mode_mass_ratio / mc.ratio, 1.0, 0.10);
   EXPECT_NEAR(c.estimate.m_kg / 0.094, 1.0, 0.005);
