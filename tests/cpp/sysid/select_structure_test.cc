@@ -83,6 +83,15 @@ TEST_P(ModeDevice, KeepsTheModeWithItsFrequencyAndMassRatio) {
 INSTANTIATE_TEST_SUITE_P(Phantom, ModeDevice,
                          ::testing::Values(ModeCase{65.0, 0.03, 0.25}, ModeCase{110.0, 0.08, 0.45}));
 
+// An amplifier lag of 60 Hz (first order) is kept alone, its bandwidth within 5 %.
+TEST(SelectStructure, KeepsAnAmplifierLagWithItsBandwidth) {
+  const StructureSelection s = SelectStructure(Trials("sim://phantom?amp_bw_hz=60"), FitOptions{});
+  for (const auto& r : s.reasons) std::printf("  %s\n", r.c_str());
+  EXPECT_EQ(s.structure.Name(), "amp_lag");
+  EXPECT_NEAR(Chosen(s).elements.amp_bw_hz / 60.0, 1.0, 0.05);
+  EXPECT_NEAR(Chosen(s).estimate.m_kg / 0.094, 1.0, 0.005);
+}
+
 TEST(SelectStructure, RigidPhantomGetsNoElement) {
   const StructureSelection s = SelectStructure(Trials("sim://phantom"), FitOptions{});
   for (const auto& r : s.reasons) std::printf("  %s\n", r.c_str());
