@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace hapticrig::sysid {
@@ -50,6 +53,41 @@ TEST(SegmentAutocorrelation, AlternatingSequence) {
 TEST(Median, OddAndEmpty) {
   EXPECT_DOUBLE_EQ(Median({3.0, 1.0, 2.0}), 2.0);
   EXPECT_TRUE(std::isnan(Median({})));
+}
+
+// Welch PSD (Hann, density scaling): white noise of variance σ² has the
+// flat one-sided density 2 σ² T; a tone of amplitude 0.3 at 80 Hz on it is
+// the one flagged peak, and the cross-spectrum of y = 2 x is 2 Sxx.
+TEST(WelchSpectra, WhiteNoiseLevelToneFlaggedAndCrossSpectrum) {
+  const double T = 1e-3;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> g(0.0, 0.5);
+  const int n = 20000;
+  std::vector<double> x(n), y(n);
+  for (int k = 0; k < n; ++k) {
+    x[k] = g(rng) + 0.3 * std::sin(2.0 * M_PI * 80.0 * k * T);
+    y[k] = 2.0 * x[k];
+  }
+  const CrossSpectra s = WelchSpectra(x, y, 1024, T);
+  std::vector<double> away;
+  for (std::size_t i = 0; i < s.sxx.size(); ++i) {
+    if (s.frequency_hz[i] > 150.0 && s.frequency_hz[i] < 450.0) away.push_back(s.sxx[i]);
+  }
+  EXPECT_NEAR(Median(away) / (2.0 * 0.25 * T), 1.0, 0.1);
+  for (std::size_t i = 1; i < s.sxx.size(); ++i) {
+    EXPECT_NEAR(s.sxy[i].real(), 2.0 * s.sxx[i], 1e-9 * s.sxx[i] + 1e-15);
+  }
+  const auto peaks = SpectrumPeaks(s.frequency_hz, s.sxx, 10.0, 5.0, 480.0);
+  ASSERT_EQ(peaks.size(), 1u);
+  EXPECT_NEAR(s.frequency_hz[peaks[0].first], 80.0, 1.0);
+  const auto band = ExcitedBand(s.frequency_hz, s.sxx, 1e-3);
+  EXPECT_GT(band.second, 450.0);  // white: the whole band is excited
+  try {
+    WelchSpectra(x, y, 1000, T);
+    FAIL() << "no throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("power of 2"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace
