@@ -345,9 +345,8 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   out.objective = o.objective;
   out.structure = structure;
   out.warm_start = rigid.result.warm_start;
-  for (const auto& w : rigid.result.summary.warnings) {
-    if (w.rfind("residual spectrum peak", 0) != 0) out.summary.warnings.push_back(w);
-  }
+  // The record's own warnings (saturation); the rigid start's diagnostics are not this fit's.
+  CheckAndLayout(record, o, &out.summary.warnings);
   const double band_lo = rigid.result.residual_spectrum.excited_low_hz;
   const double band_hi = rigid.result.residual_spectrum.excited_high_hz;
   double theta[3] = {rigid.theta[0], rigid.theta[1], rigid.theta[2]};
@@ -388,8 +387,12 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   const double first_scale = o.objective == Objective::kL1 ? o.l1_scale_counts : 0.0;
   Problem p;
   int iterations = 0;
+  // The structured problem converges more slowly than the rigid one (the
+  // segments' deflection states): at least 300 iterations.
+  FitOptions so = o;
+  so.max_num_iterations = std::max(o.max_num_iterations, 300);
   for (int attempt = 0; attempt < 4; ++attempt) {
-    p = SolveStructured(record, L, setup, first_scale, theta, el, &states, false, eb, o);
+    p = SolveStructured(record, L, setup, first_scale, theta, el, &states, false, eb, so);
     if (attempt == 0) out.summary.initial_cost = p.summary.initial_cost;
     iterations += static_cast<int>(p.summary.iterations.size());
     if (!auto_eps) break;
@@ -401,7 +404,7 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
       o.l1_refine_scale_counts < o.l1_scale_counts) {
     const double before[3] = {theta[0], theta[1], theta[2]};
     p = SolveStructured(record, L, setup, o.l1_refine_scale_counts, theta, el, &states, false, eb,
-                        o);
+                        so);
     iterations += static_cast<int>(p.summary.iterations.size());
     double change = 0.0;
     for (int i = 0; i < 3; ++i) {
@@ -547,7 +550,7 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   }
   if (p.summary.termination_type == ceres::NO_CONVERGENCE) {
     s.warnings.push_back("Ceres stopped at max_num_iterations = " +
-                         std::to_string(o.max_num_iterations) + " before converging; raise it");
+                         std::to_string(so.max_num_iterations) + " before converging; raise it");
   }
   const auto at_bound = [&](int j) {
     return el[j] <= eb.lo[j] * (1.0 + 1e-6) || el[j] >= eb.hi[j] * (1.0 - 1e-6);
