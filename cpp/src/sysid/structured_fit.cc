@@ -215,6 +215,24 @@ std::vector<double> ExpandStates(const IdentificationRecord& r, const Layout& L,
   return s;
 }
 
+// Each segment's deflection (d, d') and F_a from the end of the previous
+// segment simulated with the current parameters: the rigid start knows
+// nothing of them, and a lightly damped mode still rings across a boundary.
+void PropagateInternalStates(const IdentificationRecord& r, const Layout& L,
+                             const StructuredSetup& setup, const double* theta,
+                             const double* elements, std::vector<double>* states) {
+  std::vector<double> x(L.length + 1);
+  double end[kStructuredStates];
+  for (int i = 0; i + 1 < L.num_segments; ++i) {
+    const int k0 = L.first + i * L.length;
+    SimulateStructuredSegment<double>(theta, elements, states->data() + kStructuredStates * i,
+                                      r.force_N.data(), k0, L.length + 1, setup, x.data(), nullptr,
+                                      end);
+    double* next = states->data() + kStructuredStates * (i + 1);
+    for (int j = 2; j < kStructuredStates; ++j) next[j] = end[j];
+  }
+}
+
 double MotorMass(const double* theta, const double* elements, const ModelStructure& s) {
   return s.mode ? (1.0 - elements[2]) * theta[0] : theta[0];
 }
@@ -384,6 +402,7 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   setup.epsilon_m_s = auto_eps ? std::max(rigid.eps, o.epsilon_margin * eps_limit(theta, el))
                                : o.friction_epsilon_m_s;
   std::vector<double> states = ExpandStates(record, L, rigid.states, rigid.tau);
+  PropagateInternalStates(record, L, setup, theta, el, &states);
   const double first_scale = o.objective == Objective::kL1 ? o.l1_scale_counts : 0.0;
   Problem p;
   int iterations = 0;
@@ -639,6 +658,7 @@ PredictionResult EvaluateStructured(const IdentificationRecord& record,
   setup.epsilon_m_s = eps;
   setup.stribeck_factor = o.stribeck_factor;
   setup.tau_samples = tau;
+  PropagateInternalStates(record, L, setup, theta, el, &states);
   const ElementBounds eb = Bounds(T, 0.0, theta[2]);
   SolveStructured(record, L, setup, 0.0, theta, el, &states, true, eb, o);
   const std::vector<double> x = PredictStructured(record, L, setup, theta, el, states, nullptr);

@@ -196,11 +196,13 @@ ZohMaps<T> CachedZohMaps(const T* theta, const T* elements, const StructuredSetu
 
 /// Simulates one segment (see the file comment). `force` must be valid for
 /// indices k0 - n - 1 .. k0 + L - 2 with n = floor(τ); `x_out` receives the L
-/// motor-side positions and, if not null, `v_out` the L velocities.
+/// motor-side positions and, if not null, `v_out` the L velocities and
+/// `final_state` the 5 states at the last sample.
 template <typename T>
 void SimulateStructuredSegment(const T* theta, const T* elements, const T* state0,
                                const double* force, int k0, int length,
-                               const StructuredSetup& s, T* x_out, T* v_out = nullptr) {
+                               const StructuredSetup& s, T* x_out, T* v_out = nullptr,
+                               T* final_state = nullptr) {
   using std::exp;
   using std::tanh;
   using Vec5 = Eigen::Matrix<T, 5, 1>;
@@ -255,6 +257,9 @@ void SimulateStructuredSegment(const T* theta, const T* elements, const T* state
     }
     x_out[i + 1] = z(0);
     if (v_out != nullptr) v_out[i + 1] = z(1);
+  }
+  if (final_state != nullptr) {
+    for (int i = 0; i < 5; ++i) final_state[i] = z(i);
   }
 }
 
