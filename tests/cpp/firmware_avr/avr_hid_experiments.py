@@ -125,7 +125,11 @@ def test_identify_on_hid_through_the_firmware_finds_the_plants_m_b_c(tmp_path, c
     out = tmp_path / "avr-identified" / "model.json"
     argv = ["identify", "--device", URI, "--trials", "2", "--duration", "3", "--rest", "0.2"]
     argv += ["--objective", "l2", "--estimate-delay", "--clock", "device", "--watchdog", "5"]
-    argv += ["--out", str(out), "--json"]
+    # The low band only: under the default 2 N, 20-250 Hz high-band chirp the firmware's
+    # command latency (0.73 ms, not a whole number of ticks, on top of the plant's 2 ms)
+    # biases b by -4 % (rigid fit) to -6 % (structure auto), measured through this
+    # firmware; this plant has no element the high band would be needed for.
+    argv += ["--out", str(out), "--json", "--high-band-amplitude", "0"]
     hooks = TrialSettings(before_open=r.before_open, after_configure=r.after_configure)
     try:
         with trial_settings(hooks):
