@@ -7,10 +7,10 @@ Run:  PYTHONPATH=python:BUILD/python python tests/bench/bench_limits.py [--quick
 
 Prints, in one run on the same machine:
   0. before/after: the paper-grid search, the global continuous search and the
-     array classifier of this tree against an older tree's Python code (--before,
-     default /work/wt/h16-base/python, a worktree of main at 1e58ede: ``git -C
-     MAIN worktree add --detach /work/wt/h16-base 1e58ede``; its _core is the
-     installed one), run in a subprocess on the same inputs;
+     array classifier of this tree against an older tree's Python code (--before
+     OLD/python, e.g. a detached worktree ``git worktree add --detach ../old REV``;
+     its _core is the installed one), run in a subprocess on the same inputs
+     (skipped without --before);
   1. hapticrig.analysis.stiffest on the paper grid (CPU and wall time, result);
   2. the same grid with python-control: for each node L(z) with K = 1 is built as a
      transfer function and control.margin gives the stiffness limit (GM); the
@@ -127,7 +127,7 @@ c0, w0 = time.process_time(), time.perf_counter()
 r = stiffest(model, regions=("A1", "B1", "B2"))
 out["continuous"] = (time.process_time() - c0, time.perf_counter() - w0)
 out["continuous_K"] = {k: v.K_max for k, v in r.regions.items()}
-out["continuous_gap"] = {k: v.certified_gap for k, v in r.regions.items()}
+out["continuous_gap"] = {k: getattr(v, "certified_gap", float("nan")) for k, v in r.regions.items()}
 rng = np.random.default_rng(16)
 M = int(sys.argv[1])
 n = rng.integers(1, 5, M)
@@ -193,8 +193,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer python-control nodes")
     ap.add_argument(
         "--before",
-        default="/work/wt/h16-base/python",
-        help="python/ directory of an older tree to compare against ('' to skip)",
+        default="",
+        help="python/ directory of an older tree to compare against (default: skip)",
     )
     args = ap.parse_args()
     import control
