@@ -177,8 +177,16 @@ def _gains_section(
     gm = DeviceModel.from_dict(gains["device_model"], source="gains.json")
     rec = gains.get("recommended", {})
     sec = Section("Exported gains envelope")
+    basis = gains.get("limit_basis")
+    if isinstance(basis, dict) and basis.get("method") == "confidence":
+        how = (
+            f"limits that hold with probability {basis['confidence']} over the model's "
+            f"uncertainty ({basis.get('uncertainty_method', '')}), margin {gains['margin']}"
+        )
+    else:
+        how = f"margin {gains['margin']} of the nominal model's limits"
     sec.paragraphs.append(
-        f"{len(gains['regions'])} regions, margin {gains['margin']}, criterion "
+        f"{len(gains['regions'])} regions, {how}, criterion "
         f"{gains['criterion']}, model {gains['model_hash'][:19]}."
     )
     if rec:
@@ -189,10 +197,19 @@ def _gains_section(
             rec["f0_Hz"],
             rec["n"],
             rec["stiffest_K_N_per_m"],
+            f"P = {rec['probability']}" if "probability" in rec else f"margin {gains['margin']}",
         ]
         sec.tables.append(
             Table(
-                ["region", "K [N/m]", "B [Ns/m]", "f0 [Hz]", "n", "stiffest K [N/m]"],
+                [
+                    "region",
+                    "K [N/m]",
+                    "B [Ns/m]",
+                    "f0 [Hz]",
+                    "n",
+                    "stiffest K [N/m]",
+                    "stable with",
+                ],
                 [row],
                 caption="Recommended (exported) gains",
             )

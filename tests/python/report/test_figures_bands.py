@@ -57,3 +57,41 @@ def test_region_figure_is_drawn_with_bands_and_the_gains_probability(tmp_path) -
     }
     out = plot_regions(model, env, tmp_path / "regions.png", band_draws=10)
     assert out.stat().st_size > 10_000
+
+
+def test_the_report_states_the_recommended_gains_probability_or_margin(tmp_path) -> None:
+    from hapticrig.report.demo_report import _gains_section
+
+    model = _with_sigma(1.0)
+    env = {
+        "device_model": model.to_dict(),
+        "model_hash": "sha256:" + "0" * 64,
+        "criterion": "uncoupled stability (Eq. 22)",
+        "margin": 1.0,
+        "limit_basis": {
+            "method": "confidence",
+            "confidence": 0.99,
+            "uncertainty_method": "ellipsoid",
+        },
+        "regions": [
+            {"n": 2, "f0_Hz": [60.0, 80.0], "B_Ns_per_m": [0.5, 1.5], "K_N_per_m": [0.0, 1500.0]}
+        ],
+        "recommended": {
+            "K_N_per_m": 1500.0,
+            "B_Ns_per_m": 1.05,
+            "f0_Hz": 70.0,
+            "n": 2,
+            "stiffest_K_N_per_m": 1751.0,
+            "region": "B1",
+            "probability": 0.99,
+        },
+    }
+    sec = _gains_section(env, None, tmp_path)
+    assert sec.tables[0].header[-1] == "stable with"
+    assert sec.tables[0].rows[0][-1] == "P = 0.99"
+    assert "probability 0.99" in sec.paragraphs[0] and "ellipsoid" in sec.paragraphs[0]
+    del env["recommended"]["probability"], env["limit_basis"]
+    env["margin"] = 0.8
+    sec = _gains_section(env, None, tmp_path)
+    assert sec.tables[0].rows[0][-1] == "margin 0.8"
+    assert "margin 0.8 of the nominal model's limits" in sec.paragraphs[0]
