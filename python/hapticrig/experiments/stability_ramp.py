@@ -39,6 +39,8 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from ..analysis.stability import uncoupled_k_max, uncoupled_stability
 from .detectors import detect_envelope_growth
 from .impulse_amplitude import friction_corrected_boundary
@@ -93,6 +95,19 @@ class StabilityRampOptions(NamedTuple):
         Analysed record length in boundary periods (default 30).
     skip_periods : float
         Transient discarded before analysis, in periods (default 2).
+    settle_time_constants : float
+        The transient discarded is also at least this many time constants of
+        the slowest-decaying closed-loop pole of the predicted loop at the
+        boundary other than the boundary pair (default 5; 0: ``skip_periods``
+        only). A lightly damped ring (a structural mode's low-frequency pair
+        decays with tau = 0.29 s, 18 boundary periods, on the Phantom with a
+        60 Hz, zeta = 0.02 mode) otherwise hides the slow growth above the
+        boundary in the peak envelope (measured 845 N/m for a 645 N/m boundary;
+        651 with the ring skipped). On the shipped rigid devices the other poles
+        decay within the 2 periods in 460 of 475 (B, f0, n) settings; the rest
+        (B >= 2 Ns/m with f0 <= 30 Hz: slow filter poles) skip up to 11 periods.
+    max_skip_periods : float
+        Cap on the transient discarded, in periods (default 200).
     window_periods : float
         Envelope window, in periods (default 2).
     growth_margin : float
@@ -115,6 +130,8 @@ class StabilityRampOptions(NamedTuple):
     k_start_N_per_m: float | None = None
     duration_periods: float = 30.0
     skip_periods: float = 2.0
+    settle_time_constants: float = 5.0
+    max_skip_periods: float = 200.0
     window_periods: float = 2.0
     growth_margin: float = 1e-4
     floor_counts: float = 20.0
@@ -181,14 +198,32 @@ class StabilityRampResult(NamedTuple):
         return d
 
 
-def _period_s(model, K: float, B: float, f0: float | None, n: int, extra: float) -> float:
-    w = uncoupled_stability(model, K, B, f0, n, extra_damping=extra).w_star
+def _period_s(
+    model, K: float, B: float, f0: float | None, n: int, extra: float
+) -> tuple[float, float]:
+    """(period [s] of the boundary oscillation, slowest decay time constant [s] of the
+    other closed-loop poles at the boundary, 0 if none decays slower than a sample)."""
+    r = uncoupled_stability(model, K, B, f0, n, extra_damping=extra)
+    w = r.w_star
     if not (math.isfinite(w) and w > 0):
         raise ValueError(
             f"no phase crossover at K = {K:g} N/m (B = {B:g}, f0 = {f0}, n = {n}): the loop has "
             "no oscillatory stability boundary to ramp towards"
         )
-    return 2.0 * math.pi / w
+    T = float(model.T)
+    z = np.asarray(r.poles, dtype=complex)
+    # the boundary pair: the poles nearest e^{+-j w* T}
+    crit = np.exp(1j * w * T)
+    d = np.minimum(np.abs(z - crit), np.abs(z - np.conj(crit)))
+    rest = z[np.argsort(d)[2:]]
+    rest = rest[np.abs(rest) > 0.0]
+    tau = 0.0
+    if rest.size:
+        sigma = np.log(np.abs(rest)) / T  # decay rates [1/s], < 0 for stable poles
+        slow = float(np.max(sigma))
+        if slow < 0.0:
+            tau = -1.0 / slow
+    return 2.0 * math.pi / w, tau
 
 
 def measure_uncoupled_k_max(
@@ -238,6 +273,16 @@ def measure_uncoupled_k_max(
         raise ValueError(f"rel_tol must be in (0, 0.5), got {o.rel_tol}")
     if not o.ramp_factor > 1:
         raise ValueError(f"ramp_factor must be > 1, got {o.ramp_factor}")
+    if not (math.isfinite(o.settle_time_constants) and o.settle_time_constants >= 0):
+        raise ValueError(
+            f"settle_time_constants must be >= 0 (0: skip_periods only), got "
+            f"{o.settle_time_constants}"
+        )
+    if not (math.isfinite(o.max_skip_periods) and o.max_skip_periods >= o.skip_periods):
+        raise ValueError(
+            f"max_skip_periods must be finite and >= skip_periods ({o.skip_periods}), got "
+            f"{o.max_skip_periods}"
+        )
     if o.excitation not in EXCITATIONS:
         raise ValueError(
             f"excitation {o.excitation!r} is not known; use one of {', '.join(EXCITATIONS)}"
@@ -251,8 +296,9 @@ def measure_uncoupled_k_max(
             f"(got {k_lin}); there is no boundary to measure"
         )
     fric = friction_corrected_boundary(model, B, f0, n, v0)
-    period = _period_s(model, fric.k_max_N_per_m, B, f0, n, fric.extra_damping_Ns_per_m)
-    duration = (o.skip_periods + o.duration_periods) * period
+    period, tau = _period_s(model, fric.k_max_N_per_m, B, f0, n, fric.extra_damping_Ns_per_m)
+    skip = max(o.skip_periods, min(o.settle_time_constants * tau / period, o.max_skip_periods))
+    duration = (skip + o.duration_periods) * period
     # the floor never exceeds a tenth of the expected oscillation (coarse encoders)
     amplitude = fric.velocity_amplitude_m_s * period / (2.0 * math.pi)
     floor = min(o.floor_counts * float(model.delta), 0.1 * amplitude)
@@ -280,7 +326,7 @@ def measure_uncoupled_k_max(
             instability_window_s=o.detector_window_periods * period,
         )
         simulated += float(rec.t[-1]) if rec.t.size else 0.0
-        analysable = (o.skip_periods + 2 * o.window_periods) * period
+        analysable = (skip + 2 * o.window_periods) * period
         if rec.stop_reason == "instability" and (rec.t.size == 0 or rec.t[-1] < analysable):
             # the loop's detector saw the force oscillation grow and stopped the run
             peak = float(abs(rec.x_hat).max()) if rec.x_hat.size else math.nan
@@ -290,7 +336,7 @@ def measure_uncoupled_k_max(
                 rec.t,
                 rec.x_hat,
                 period_s=period,
-                skip_s=o.skip_periods * period,
+                skip_s=skip * period,
                 window_periods=o.window_periods,
                 margin=o.growth_margin,
                 floor_m=floor,

@@ -48,3 +48,25 @@ def test_mode_model_predicts_the_measured_uncoupled_boundary_within_2_percent():
     for B, f0, n, meas, kt, kr in rows:
         assert kt == pytest.approx(meas, rel=0.02), (B, f0, n)
         assert abs(kr / meas - 1) > abs(kt / meas - 1), (B, f0, n)
+
+
+def test_a_lightly_damped_mode_ring_is_skipped_before_the_growth_is_judged():
+    """zeta = 0.02: the loop's low-frequency pair decays with tau = 0.29 s (18 boundary
+    periods); judged after the default 2 periods its ring hid the growth (845 N/m was
+    measured for a 645 N/m boundary). The ramp skips 5 tau of it and measures the
+    boundary the mode model predicts."""
+    device = "sim://phantom?mode_f_hz=60&mode_zeta=0.02&mode_mass_ratio=0.5&c=0&td=0.001"
+    model = device_model(device)
+    r = measure_uncoupled_k_max(device, 2.0, 50.0, 2)
+    assert r.measured_K_max == pytest.approx(uncoupled_k_max(model, 2.0, 50.0, 2), rel=0.02)
+
+
+def test_the_settle_options_are_checked():
+    from hapticrig.experiments import StabilityRampOptions
+
+    with pytest.raises(ValueError, match="settle_time_constants must be >= 0"):
+        measure_uncoupled_k_max(
+            DEVICE, 2.0, 50.0, 2, StabilityRampOptions(settle_time_constants=-1)
+        )
+    with pytest.raises(ValueError, match=r"max_skip_periods must be finite and >= skip_periods"):
+        measure_uncoupled_k_max(DEVICE, 2.0, 50.0, 2, StabilityRampOptions(max_skip_periods=1.0))
