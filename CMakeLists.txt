@@ -35,6 +35,13 @@ add_compile_options(-Wall -Wextra)
 if(HAPTICRIG_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # Eigen stops trusting glibc's 16-byte malloc alignment under __SANITIZE_ADDRESS__
+  # and switches to its offset "handmade" aligned malloc; Debian's Ceres (built
+  # without ASan) then frees, with plain free(), Eigen storage our instrumented code
+  # allocated (ASan: bad-free 16 bytes inside the block, in Ceres' covariance of the
+  # structured fit). ASan's malloc is 16-byte aligned too, so keep Eigen on plain
+  # malloc/free, as both sides are outside the sanitizer build.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 # Dependencies: Debian 12 packages --------------------------------------------
