@@ -32,6 +32,29 @@ using sysid::ModelStructure;
 using sysid::ResidualSpectrum;
 using sysid::SpectralPeak;
 
+// Runs fit(options) without the GIL, with options.interrupt_requested
+// checking the interpreter's pending signals (Ctrl-C, SIGTERM) after every
+// Ceres iteration: the handler's exception (KeyboardInterrupt, ...) is then
+// raised in place of the fit's result.
+template <class Fit>
+auto Interruptible(FitOptions options, Fit&& fit) {
+  std::shared_ptr<py::error_already_set> pending;
+  options.interrupt_requested = [&pending]() {
+    if (pending) return true;
+    py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() == 0) return false;
+    pending = std::make_shared<py::error_already_set>();
+    return true;
+  };
+  try {
+    py::gil_scoped_release release;
+    return fit(options);
+  } catch (const sysid::FitInterrupted&) {
+    if (pending) throw py::error_already_set(*pending);
+    throw;
+  }
+}
+
 py::array_t<double> ToArray(const std::vector<double>& v) {
   py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
   std::copy(v.begin(), v.end(), a.mutable_data());
@@ -274,16 +297,23 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
       .def_readonly("residual_sum_squares_counts2",
                     &PredictionResult::residual_sum_squares_counts2);
 
-  m.def("fit_record", &sysid::FitRecord, py::arg("record"), py::arg("options") = FitOptions{},
-        py::call_guard<py::gil_scoped_release>(),
+  m.def(
+      "fit_record",
+      [](const IdentificationRecord& r, const FitOptions& o) {
+        return Interruptible(o, [&r](const FitOptions& io) { return sysid::FitRecord(r, io); });
+      },
+      py::arg("record"), py::arg("options") = FitOptions{},
         "Fit m, b, c (and td) to one record by multiple-shooting output error (Ceres).\n"
         "Raises ValueError for records that cannot give a model (NaN, never moves,\n"
         "saturated, too short, non-uniform).");
   m.def("evaluate_on_record",
         [](const IdentificationRecord& r, const PhysicalParameters& p, const FitOptions& o,
-           const ElementParameters& e) { return sysid::EvaluateOnRecord(r, p, e, o); },
+           const ElementParameters& e) {
+          return Interruptible(
+              o, [&](const FitOptions& io) { return sysid::EvaluateOnRecord(r, p, e, io); });
+        },
         py::arg("record"), py::arg("parameters"), py::arg("options") = FitOptions{},
-        py::arg("elements") = ElementParameters{}, py::call_guard<py::gil_scoped_release>(),
+        py::arg("elements") = ElementParameters{},
         "Error of fixed parameters (and, with options.structure, elements) on a record\n"
         "(segment states refitted): held-out check.");
   m.def("check_record", &sysid::CheckRecord, py::arg("record"), py::arg("options") = FitOptions{},
@@ -338,9 +368,16 @@ the excited band [Hz] and the chosen fit's residual peaks.)doc")
       .def_readonly("residual_peaks", &sysid::StructureSelection::residual_peaks)
       .def_readonly("seconds", &sysid::StructureSelection::seconds);
 
-  m.def("select_structure", &sysid::SelectStructure, py::arg("records"),
-        py::arg("options") = FitOptions{}, py::arg("selection") = sysid::SelectionOptions{},
-        py::call_guard<py::gil_scoped_release>(),
+  m.def(
+      "select_structure",
+      [](const std::vector<IdentificationRecord>& records, const FitOptions& o,
+         const sysid::SelectionOptions& selection) {
+        return Interruptible(o, [&](const FitOptions& io) {
+          return sysid::SelectStructure(records, io, selection);
+        });
+      },
+      py::arg("records"), py::arg("options") = FitOptions{},
+      py::arg("selection") = sysid::SelectionOptions{},
         "Choose the plant elements the records support by forward selection on a held-out\n"
         "trial (see hapticrig/sysid/select_structure.h). Raises ValueError for no records.");
 

@@ -134,17 +134,20 @@ def test_ctrl_c_keeps_partial_results_and_names_the_step(tmp_path) -> None:
     out = tmp_path / "interrupted"
     env = dict(os.environ)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hapticrig.cli", "demo", "--quiet", "--out", str(out)],
+        [sys.executable, "-m", "hapticrig.cli", "demo", "--quick", "--quiet", "--out", str(out)],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 60
+    # Interrupt once the identification is recorded and the Fig. 20 step runs
+    # (seconds here, minutes on the sanitizer build: the wait is generous, the
+    # interrupt itself must be prompt, within a Ceres iteration or a tick).
+    deadline = time.monotonic() + 600
     results = out / "results.json"
-    while time.monotonic() < deadline:
-        if results.is_file() and "validate fig20" in results.read_text():
-            break
+    while "validate fig20" not in (results.read_text() if results.is_file() else ""):
+        assert proc.poll() is None, f"demo ended before Fig. 20: {proc.communicate()[1]}"
+        assert time.monotonic() < deadline, "demo did not reach Fig. 20 in 600 s"
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

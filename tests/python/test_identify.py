@@ -294,3 +294,27 @@ def test_trial_hooks_run_around_one_session_and_the_watchdog_is_checked() -> Non
         ValueError, match="excitation watchdog_s must be positive and finite, got 0"
     ):
         make_excitation_options(watchdog_s=0.0)
+
+
+def test_ctrl_c_during_a_fit_raises_keyboard_interrupt(report: IdentificationReport) -> None:
+    # The fit runs in C++ without the GIL for seconds (minutes on a sanitizer
+    # build); Ctrl-C must end it, not wait for it: the binding polls the
+    # interpreter's signals after every Ceres iteration. Here SIGINT arrives
+    # 50 ms into a structure selection that takes seconds.
+    import os
+    import signal
+    import threading
+
+    from hapticrig._core import select_structure
+
+    from hapticrig.identify import make_fit_options
+
+    timer = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            select_structure(list(report.records), make_fit_options("l2"))
+    finally:
+        timer.cancel()
+    # The binding is usable afterwards: the interrupt left no state behind.
+    assert fit_record(report.records[0], make_fit_options("l2")).summary.usable

@@ -117,6 +117,7 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
+using detail::InterruptCallback;
 using detail::Layout;
 
 double RecordPeriod(const IdentificationRecord& r) {
@@ -459,8 +460,11 @@ ceres::Solver::Summary Solve(const SolveSetup& s, const std::vector<int>& seg_in
   so.num_threads = o.num_threads;
   so.logging_type = ceres::SILENT;
   so.minimizer_progress_to_stdout = false;
+  InterruptCallback interrupt(o);
+  interrupt.Install(&so);
   ceres::Solver::Summary summary;
   ceres::Solve(so, problem.get(), &summary);
+  interrupt.ThrowIfAborted();
   if (keep != nullptr) *keep = std::move(problem);
   return summary;
 }
@@ -523,6 +527,19 @@ std::string detail::Percent(double x) {
   os.precision(3);
   os << 100.0 * x << " %";
   return os.str();
+}
+
+ceres::CallbackReturnType detail::InterruptCallback::operator()(const ceres::IterationSummary&) {
+  aborted_ = aborted_ || options_.interrupt_requested();
+  return aborted_ ? ceres::SOLVER_ABORT : ceres::SOLVER_CONTINUE;
+}
+
+void detail::InterruptCallback::Install(ceres::Solver::Options* so) {
+  if (options_.interrupt_requested) so->callbacks.push_back(this);
+}
+
+void detail::InterruptCallback::ThrowIfAborted() const {
+  if (aborted_) throw FitInterrupted();
 }
 
 namespace {

@@ -5,6 +5,9 @@
 #include <string>
 #include <vector>
 
+#include <ceres/iteration_callback.h>
+#include <ceres/solver.h>
+
 #include "hapticrig/sysid/fit.h"
 
 namespace hapticrig::sysid::detail {
@@ -42,6 +45,22 @@ void AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& l
                              FitResult* out);
 
 std::string Percent(double x);
+
+// Ends a Ceres solve (SOLVER_ABORT) when options.interrupt_requested says
+// so; after the solve, ThrowIfAborted turns that into FitInterrupted (the
+// hook is not asked again: a signal check consumes the signal).
+class InterruptCallback : public ceres::IterationCallback {
+ public:
+  explicit InterruptCallback(const FitOptions& o) : options_(o) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override;
+  // Adds this callback to `so` if the options have an interrupt hook.
+  void Install(ceres::Solver::Options* so);
+  void ThrowIfAborted() const;
+
+ private:
+  const FitOptions& options_;
+  bool aborted_ = false;
+};
 
 // The structured fit (structured_fit.cc); FitRecord dispatches to it.
 FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o);

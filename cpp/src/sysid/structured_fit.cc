@@ -181,7 +181,10 @@ Problem SolveStructured(const IdentificationRecord& record, const Layout& L,
   so.gradient_tolerance = 1e-12;
   so.num_threads = o.num_threads;
   so.logging_type = ceres::SILENT;
+  InterruptCallback interrupt(o);
+  interrupt.Install(&so);
   ceres::Solve(so, p.problem.get(), &p.summary);
+  interrupt.ThrowIfAborted();
   return p;
 }
 

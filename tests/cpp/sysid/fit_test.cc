@@ -237,5 +237,27 @@ TEST(EvaluateOnRecord, TrueParametersPredictAHeldOutRecord) {
   EXPECT_GT(good.fit_percent, bad.fit_percent);
 }
 
+// An operator's interrupt ends the fit within one Ceres iteration: the hook is
+// asked after every iteration, the solve is abandoned the first time it says
+// yes, and the fit throws instead of returning a half-converged model (rigid
+// and structured fits alike).
+TEST(FitRecord, InterruptEndsTheFitWithinOneIteration) {
+  const IdentificationRecord r = Record(ReferenceMassParameters{});
+  for (const char* structure : {"rigid", "amp_lag"}) {
+    int polls = 0;
+    FitOptions o;
+    o.structure = ModelStructure::FromString(structure);
+    o.interrupt_requested = [&polls]() { return ++polls >= 3; };
+    EXPECT_THROW(FitRecord(r, o), FitInterrupted) << structure;
+    EXPECT_EQ(polls, 3) << structure << ": asked again after it said yes";
+  }
+  FitOptions never;
+  int polls = 0;
+  never.interrupt_requested = [&polls]() { return ++polls < 0; };
+  const FitResult f = FitRecord(r, never);
+  EXPECT_TRUE(f.summary.usable);
+  EXPECT_GE(polls, f.summary.iterations);
+}
+
 }  // namespace
 }  // namespace hapticrig::sysid

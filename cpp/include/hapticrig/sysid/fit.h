@@ -55,6 +55,8 @@
 /// (estimate_delay takes the rigid fit's estimate). The bootstrap is not run
 /// for structured fits.
 #include <cstdint>
+#include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -132,9 +134,22 @@ struct FitOptions {
   /// and the factor over the local median that flags a peak.
   int spectrum_nfft = 1024;
   double spectrum_peak_factor = 10.0;
+  /// Polled after every Ceres iteration (empty: never). When it returns true
+  /// the solve is abandoned and the fit throws FitInterrupted; a caller
+  /// maps an operator's Ctrl-C onto it (the Python binding checks the
+  /// interpreter's pending signals). A fit takes seconds, longer on a slow
+  /// or instrumented build, so it must not block an interrupt to the end.
+  std::function<bool()> interrupt_requested;
 
   /// Throws std::invalid_argument naming the bad field.
   void Validate() const;
+};
+
+/// Thrown by FitRecord, EvaluateOnRecord and SelectStructure when
+/// FitOptions::interrupt_requested returned true; nothing is returned.
+class FitInterrupted : public std::runtime_error {
+ public:
+  FitInterrupted() : std::runtime_error("system identification interrupted") {}
 };
 
 /// Ceres solver.h style: a message, a usable flag, one line for logs.
