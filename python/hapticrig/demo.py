@@ -9,11 +9,10 @@ so an interrupted run keeps what it measured (``status`` says where it stopped).
    little actuator noise (l2 objective; :mod:`hapticrig.identify`).
 2. **Predict** from the *identified* model with the 5 ms software delay: the
    stiffest A1, B1, B2 gains on the Table I grid (:func:`hapticrig.analysis.stiffest`).
-3. **Validate** on the simulated device: the Fig. 20 stability ramps (f0 in
-   {20, 30, 50, 100} Hz, n in {1, 2, 3}, B in {0, 0.5, 1} Ns/m; B = 0 has no filter
-   and is measured once) and the Fig. 21 checks with a 1.5 mm quantizer, each
-   experiment and its prediction taken from the registry
-   (:func:`hapticrig.experiments.registry.experiment`).
+3. **Validate** on the simulated device: the Fig. 20 stability ramps and the
+   Fig. 21 checks with a 1.5 mm quantizer, as planned in
+   :mod:`hapticrig.experiments.paper_checks` (each experiment and its prediction
+   from the registry).
 4. **Export** the B1 envelope (:func:`hapticrig.envelope_export.export_region_envelope`),
    check that 1.3 x the predicted stability boundary is refused, run the
    recommended gains for 10 s under impulses (the ``impulse-run`` experiment) and
@@ -21,7 +20,7 @@ so an interrupted run keeps what it measured (``status`` says where it stopped).
    (:func:`hapticrig.loop.run_law`: safety monitor on, every tick logged).
 5. **Report**: the HTML page (:func:`hapticrig.report.write_report`).
 
-``quick=True`` runs a documented subset (n = 2, f0 in {30, 100} Hz) for tests.
+``quick=True`` runs the plans' documented subsets for tests.
 """
 
 from __future__ import annotations
@@ -40,6 +39,8 @@ from .device import DeviceSpec
 from .envelope import load_envelope, save_envelope
 from .envelope_export import export_region_envelope
 from .experiments.paper_checks import (
+    Fig20Plan,
+    Fig21Plan,
     device_serial,
     fig20_ramps,
     fig20_settings,
@@ -52,23 +53,13 @@ from .jsonsafe import dumps
 from .progress import Progress
 from .version import __version__
 
-__all__ = ["DEMO_DEVICE", "FIG20", "FIG20_QUICK", "DemoResult", "run_demo"]
+__all__ = ["DEMO_DEVICE", "DemoResult", "run_demo"]
 
 DEMO_DEVICE = DeviceSpec.parse("sim://phantom")
-FIG20_TD_S = 0.005
-FIG20 = {"B": (0.0, 0.5, 1.0), "f0": (20.0, 30.0, 50.0, 100.0), "n": (1, 2, 3)}
-FIG20_QUICK = {"B": (0.0, 0.5, 1.0), "f0": (30.0, 100.0), "n": (2,)}
-FIG20_IMPULSE_M_S = 1.0
-FIG21_DELTA_M = 0.0015
-FIG21 = {"f0": 30.0, "n": 1, "B": (0.0, 0.1, 0.2, 0.4), "B_quick": (0.0, 0.2)}
-FIG21_TRIAL_B = 0.2
-FIG21_UNCOUPLED_K = (150.0, 350.0)
-FIG21_MALICIOUS_K = (30.0, 150.0)
-HISTORY_S = 0.2
+HISTORY_S = 0.2  # force history kept per Fig. 21 trial [s]
 LOOP_RUN_S = 10.0
 LOOP_IMPULSE_M_S = 0.3
 LOOP_LOG = "b1-gains-loop.hrlog"
-FIG20_NOTE = "B = 0: no velocity estimate or filter, measured once for every (f0, n)"
 
 
 @dataclass(frozen=True)
@@ -103,7 +94,7 @@ def run_demo(
     out_dir : path-like
         Output directory (created): results.json, model.json, gains.json, report/.
     quick : bool
-        Fig. 20 subset n = 2, f0 in {30, 100} Hz and 2-trial identification.
+        The Fig. 20/21 plans' quick subsets and 2-trial identification.
     identify_trials : int
         Identification trials (>= 2).
     progress : bool
@@ -114,13 +105,13 @@ def run_demo(
     t_start = time.monotonic()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    grid = FIG20_QUICK if quick else FIG20
+    plan20, plan21 = (Fig20Plan.quick(), Fig21Plan.quick()) if quick else (Fig20Plan(), Fig21Plan())
     res = rp.DemoResults(
         device=DEMO_DEVICE.text,
         quick=quick,
         started_utc=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         version=__version__,
-        fig20_settings={k: list(v) for k, v in grid.items()} | {"td_s": FIG20_TD_S},
+        fig20_settings={k: list(v) for k, v in plan20.grid().items()} | {"td_s": plan20.td_s},
     )
     path = out / "results.json"
 
@@ -144,40 +135,30 @@ def run_demo(
         res.identification = rp.Identification(ident.to_dict(), truth, rep.to_json())
 
         step("predict")
-        pred_model = _with(ident, td_s=FIG20_TD_S)
+        pred_model = _with(ident, td_s=plan20.td_s)
         with Progress("predict: stiffest A1, B1, B2", total=1, enabled=progress) as bar:
             best = stiffest(pred_model, regions=("A1", "B1", "B2"), orders=(1, 2, 3), grid="paper")
             bar.advance()
         regions = {k: rp.RegionGains.from_optimum(v) for k, v in best.regions.items()}
-        res.prediction = rp.Prediction(FIG20_TD_S, regions, best.elapsed_s)
+        res.prediction = rp.Prediction(plan20.td_s, regions, best.elapsed_s)
 
         step("validate fig20")
-        dev20 = DEMO_DEVICE.with_keys({"td": FIG20_TD_S})
-        res.fig20 = rp.Fig20(dev20.text, FIG20_IMPULSE_M_S, FIG20_NOTE)
-        ramps = fig20_ramps(
-            dev20, pred_model, grid, impulse_velocity_m_s=FIG20_IMPULSE_M_S, rel_tol=2e-3
-        )
-        with Progress(
-            "validate: Fig. 20 stability ramps", len(fig20_settings(grid)), enabled=progress
-        ) as bar:
-            for m in ramps:
+        dev20 = DEMO_DEVICE.with_keys({"td": plan20.td_s})
+        res.fig20 = rp.Fig20(dev20.text, plan20.impulse_velocity_m_s, plan20.note)
+        total = len(fig20_settings(plan20.grid()))
+        with Progress("validate: Fig. 20 stability ramps", total, enabled=progress) as bar:
+            for m in fig20_ramps(dev20, pred_model, plan20):
                 res.fig20.add(m)
                 res.save(path)
                 bar.advance(note=m.setting.describe())
 
         step("validate fig21")
-        dev21 = DEMO_DEVICE.with_keys({"delta": FIG21_DELTA_M, "td": 0.0})
-        model21 = _with(ident, delta_m=FIG21_DELTA_M, td_s=0.0)
-        res.fig21 = fig21 = rp.Fig21(dev21.text, FIG21["f0"], FIG21["n"], FIG21_DELTA_M, 0.0)
-        Bs21 = FIG21["B_quick"] if quick else FIG21["B"]
-        total = len(Bs21) + len(FIG21_UNCOUPLED_K) + len(FIG21_MALICIOUS_K)
-        checks = fig21_checks(
-            dev21, model21, f0=FIG21["f0"], n=FIG21["n"], onset_B=Bs21, trial_B=FIG21_TRIAL_B,
-            uncoupled_K=FIG21_UNCOUPLED_K, malicious_K=FIG21_MALICIOUS_K,
-        )  # fmt: skip
-        with Progress("validate: Fig. 21 limit cycles", total, enabled=progress) as bar:
-            for c in checks:
-                fig21.add(c, keep_s=HISTORY_S)
+        dev21 = DEMO_DEVICE.with_keys({"delta": plan21.delta_m, "td": 0.0})
+        model21 = _with(ident, delta_m=plan21.delta_m, td_s=0.0)
+        res.fig21 = rp.Fig21(dev21.text, plan21.f0, plan21.n, plan21.delta_m, 0.0)
+        with Progress("validate: Fig. 21 limit cycles", plan21.count, enabled=progress) as bar:
+            for c in fig21_checks(dev21, model21, plan21):
+                res.fig21.add(c, keep_s=HISTORY_S)
                 res.save(path)
                 bar.advance(note=f"{c.kind} {c.setting.describe()}")
 
@@ -235,11 +216,6 @@ def run_demo(
             index = rp.write_report(out / "report", results=res)
             bar.advance()
     return DemoResult(
-        out,
-        index,
-        path,
-        out / "gains.json",
-        out / "model.json",
-        time.monotonic() - t_start,
-        res.fig20.max_abs_error,
-    )
+        out, index, path, out / "gains.json", out / "model.json",
+        time.monotonic() - t_start, res.fig20.max_abs_error,
+    )  # fmt: skip
