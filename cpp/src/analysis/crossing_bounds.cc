@@ -1,5 +1,6 @@
 #include "hapticrig/analysis/crossing_bounds.h"
 
+#include "parabolic_bracket.h"
 #include "parallel_for.h"
 
 #include <algorithm>
@@ -394,33 +395,14 @@ void PassiveKHighs(double period_s, int delay_samples, int filter_order, double 
       const double pk = 0.5 * T * d;
       return (b - B * piB(std::polar(1.0, -(k + 1) * t), std::polar(1.0, -t), av)) / pk;
     };
+    // the minimum of f is the maximum of -f (negation is exact: the same steps)
     const int j = std::clamp(imin, 1, G - 2);
-    double x0 = theta_grid[j - 1], x1 = theta_grid[j], x2 = theta_grid[j + 1];
-    double f0 = vals[j - 1], f1 = vals[j], f2 = vals[j + 1];
-    for (int it = 0; it < 10; ++it) {
-      const double d0 = x1 - x0, d2 = x1 - x2;
-      const double num = d0 * d0 * (f1 - f2) - d2 * d2 * (f1 - f0);
-      const double den = d0 * (f1 - f2) - d2 * (f1 - f0);
-      double u = x1 - 0.5 * num / den;
-      if (!std::isfinite(u) || u <= x0 || u >= x2 || u == x1)
-        u = (x2 - x1 > x1 - x0) ? 0.5 * (x1 + x2) : 0.5 * (x0 + x1);
-      const double fu = f(u);
-      const bool left = u < x1, down = fu <= f1;
-      const double nx0 = left ? (down ? x0 : u) : (down ? x1 : x0);
-      const double nx2 = left ? (down ? x1 : x2) : (down ? x2 : u);
-      const double nf0 = left ? (down ? f0 : fu) : (down ? f1 : f0);
-      const double nf2 = left ? (down ? f1 : f2) : (down ? f2 : fu);
-      if (down) {
-        x1 = u;
-        f1 = fu;
-      }
-      x0 = nx0;
-      x2 = nx2;
-      f0 = nf0;
-      f2 = nf2;
-    }
+    detail::ParabolicBracket br{theta_grid[j - 1], theta_grid[j], theta_grid[j + 1],
+                                -vals[j - 1],      -vals[j],      -vals[j + 1]};
+    detail::RefineParabolicMaximum(br, [&](double t) { return -f(t); }, 10, false);
+    const double f1 = -br.f1;
     value_N_per_m[r] = std::min(vals[imin], f1);
-    theta_rad[r] = f1 <= vals[imin] ? x1 : theta_grid[imin];
+    theta_rad[r] = f1 <= vals[imin] ? br.x1 : theta_grid[imin];
   }
 }
 

@@ -1,5 +1,6 @@
 #include "hapticrig/analysis/spring_damper_batch.h"
 
+#include "parabolic_bracket.h"
 #include "parallel_for.h"
 
 #include <algorithm>
@@ -589,33 +590,10 @@ void PassivitySups(double period_s, int delay_samples, int filter_order,
       if (!std::isfinite(score[idx])) break;
       score[idx] = -kInf;
       const int mid = std::clamp(idx, 1, G - 2);
-      double x0 = theta_grid[mid - 1], x1 = theta_grid[mid], x2 = theta_grid[mid + 1];
-      double f0 = vals[mid - 1], f1 = vals[mid], f2 = vals[mid + 1];
-      // safeguarded successive parabolic interpolation, x1 the best of the three
-      for (int it = 0; it < kParabolaSteps; ++it) {
-        if (!(x2 - x0 > 1e-15 * x1)) break;  // the bracket is at rounding: nothing changes
-        const double d0 = x1 - x0, d2 = x1 - x2;
-        const double num = d0 * d0 * (f1 - f2) - d2 * d2 * (f1 - f0);
-        const double den = d0 * (f1 - f2) - d2 * (f1 - f0);
-        double u = x1 - 0.5 * num / den;
-        if (!std::isfinite(u) || u <= x0 || u >= x2 || u == x1)
-          u = (x2 - x1 > x1 - x0) ? 0.5 * (x1 + x2) : 0.5 * (x0 + x1);
-        const double fu = f(u);
-        const bool is_left = u < x1, up = fu >= f1;
-        const double nx0 = is_left ? (up ? x0 : u) : (up ? x1 : x0);
-        const double nx2 = is_left ? (up ? x1 : x2) : (up ? x2 : u);
-        const double nf0 = is_left ? (up ? f0 : fu) : (up ? f1 : f0);
-        const double nf2 = is_left ? (up ? f1 : f2) : (up ? f2 : fu);
-        if (up) {
-          x1 = u;
-          f1 = fu;
-        }
-        x0 = nx0;
-        x2 = nx2;
-        f0 = nf0;
-        f2 = nf2;
-      }
-      refined = std::max(refined, std::max(std::max(f0, f1), f2));
+      detail::ParabolicBracket br{theta_grid[mid - 1], theta_grid[mid], theta_grid[mid + 1],
+                                  vals[mid - 1],       vals[mid],       vals[mid + 1]};
+      detail::RefineParabolicMaximum(br, f, kParabolaSteps, true);
+      refined = std::max(refined, std::max(std::max(br.f0, br.f1), br.f2));
     }
     sup_Ns_per_m[r] = std::max(best, refined);
   }
