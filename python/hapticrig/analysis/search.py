@@ -491,6 +491,7 @@ def stiffest(
 
     n_exact = 0
     out: dict[str, RegionOptimum] = {}
+    found: list[tuple[str, RegionOptimum, float, int]] = []
     for region in regions:
         stab, quant, conv = parse_region(region)
         per_n: dict[int, tuple[float, int, int]] = {}
@@ -569,12 +570,15 @@ def stiffest(
                 refined.append((rv, rb, rf, n) if rv > cv else (cv, B0, f00, n))
             val, B_opt, f_opt, n_opt = max(refined or cand, key=lambda c: c[0])
         res = _finish(model, region, val, B_opt, f_opt, n_opt, options)
+        found.append((region, res, float(f_opt), int(n_opt)))
         if continuous:
             gap = None
             if gap_ub is not None and res.K_max > 0 and math.isfinite(res.K_max):
                 gap = max(gap_ub / res.K_max - 1.0, 0.0)
             res = res._replace(certified_gap=gap)
         out[region] = res
+    # every returned point re-classified, all regions together
+    _recheck(model, found, options)
     return StiffestResult(
         out, time.perf_counter() - t0, "continuous" if continuous else "grid", n_exact
     )
@@ -624,7 +628,56 @@ def _refine(model, region, n, B0, f00, Bs, fs, opts: SearchOptions):
     return seen[f_best][0], seen[f_best][1], f_best, count[0]
 
 
+def _recheck(model, found: Sequence[tuple[str, RegionOptimum, float, int]], opts) -> None:
+    """Re-classify every returned optimum; BoundaryPrecisionError where one falls outside.
+
+    ``found`` holds (region, optimum, f0 [Hz], n) with the f0 and n of the search
+    (kept when B = 0 makes them irrelevant). At the default passivity grid all points
+    are classified in one call of the array classifier
+    (:func:`hapticrig.analysis.batch.classify_many`, tested to give the
+    per-configuration answers; its rows that need more than double precision go to
+    the per-configuration path inside it), one call per (52)/(53) convention; at
+    another ``n_theta`` each point goes to the per-configuration path with that grid.
+    """
+    todo = [x for x in found if math.isfinite(x[1].K_max)]
+    by_conv: dict[str, list[tuple[str, RegionOptimum, float, int]]] = {}
+    for x in todo:
+        by_conv.setdefault(parse_region(x[0])[2], []).append(x)
+    for conv, rows in by_conv.items():
+        if opts.n_theta == DEFAULT_N_THETA:
+            from .batch import classify_many
+
+            got = classify_many(
+                model,
+                np.array([o.K_max for _r, o, _f, _n in rows]),
+                np.array([o.B for _r, o, _f, _n in rows]),
+                np.array([f for _r, _o, f, _n in rows], dtype=float),
+                np.array([nn for _r, _o, _f, nn in rows]),
+                baf_convention=conv,
+                labels=[r for r, _o, _f, _n in rows],
+            )
+            regions = [
+                (str(s), int(q))
+                for s, q in zip(got.stability_region, got.quantization_region, strict=True)
+            ]
+        else:
+            regions = []
+            for _r, o, f, nn in rows:
+                c = classify(model, o.K_max, o.B, f, nn, baf_convention=conv, n_theta=opts.n_theta)
+                regions.append((c.stability_region, c.quantization_region))
+        for (region, o, f, nn), (s_got, q_got) in zip(rows, regions, strict=True):
+            stab, quant, _conv = parse_region(region)
+            if s_got != stab or q_got != quant:
+                raise BoundaryPrecisionError(
+                    f"region {region}: K = {o.K_max:.10g} N/m at B = {o.B:g} Ns/m, "
+                    f"f0 = {f:g} Hz, n = {nn} classifies as {s_got}{q_got}; the "
+                    "boundary is not resolved in double precision"
+                )
+
+
 def _finish(model, region, val, B, f0, n, opts: SearchOptions) -> RegionOptimum:
+    """The exact optimum at (B, f0, n), inside the region by ``safety_rel`` (re-checked
+    by :func:`_recheck`)."""
     stab, quant, conv = parse_region(region)
     ks = _k_max_of(_loop(model, B, f0, n), opts.stability, verify=True)[0]
     exact, sets = _node_value(model, region, B, f0, n, ks, opts, n_theta=opts.n_theta)
@@ -634,13 +687,6 @@ def _finish(model, region, val, B, f0, n, opts: SearchOptions) -> RegionOptimum:
             region, math.inf, float(B), f0, 2 * math.pi * f0, n, "unbounded", bounds
         )
     K = exact * (1.0 - opts.safety_rel)
-    check = classify(model, K, B, f0, n, baf_convention=conv, n_theta=opts.n_theta)
-    if check.stability_region != stab or check.quantization_region != quant:
-        raise BoundaryPrecisionError(
-            f"region {region}: K = {K:.10g} N/m at B = {B:g} Ns/m, f0 = {f0:g} Hz, n = {n} "
-            f"classifies as {check.stability_region}{check.quantization_region}; the "
-            "boundary is not resolved in double precision"
-        )
     binding, bounds = _binding(sets, region, exact)
     irrelevant = float(B) == 0.0
     return RegionOptimum(
