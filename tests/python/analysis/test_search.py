@@ -225,3 +225,23 @@ def test_continuous_a1_with_an_amplifier_lag_is_bounded_by_stability_too(make_de
     for B, f0 in zip(rng.uniform(0.0, 1.0, 6), rng.uniform(200.0, 500.0, 6), strict=True):
         k = sup(region_sets(dev, B, f0, 1, convention="table1").region("A", 1))
         assert k <= a1.K_max * (1.0 + a1.certified_gap) * (1 + 1e-9)
+
+
+def test_recheck_refuses_a_returned_point_outside_its_region(example, table1):
+    """Every returned optimum is re-classified: B1 is bound by uncoupled stability,
+    so 1 % above its K_max the loop is unstable (C) and the re-check refuses the
+    point naming the region and the configuration, through the array classifier
+    (default passivity grid) and through the per-configuration path (another grid)."""
+    from hapticrig.analysis.errors import BoundaryPrecisionError
+    from hapticrig.analysis.search import DEFAULT_OPTIONS, SearchOptions, _recheck
+
+    o = table1.regions["B1"]
+    _recheck(example, [("B1", o, o.f0, o.n)], DEFAULT_OPTIONS)  # the optimum passes
+    bad = o._replace(K_max=o.K_max * 1.01)
+    for opts in (DEFAULT_OPTIONS, SearchOptions(n_theta=1024)):
+        with pytest.raises(
+            BoundaryPrecisionError,
+            match=r"region B1: K = 10[0-9.]+ N/m at B = 5\.26316 Ns/m, f0 = 50 Hz, n = 3 "
+            r"classifies as C1",
+        ):
+            _recheck(example, [("B1", bad, o.f0, o.n)], opts)
