@@ -46,21 +46,48 @@ class Box {
     ArcBounds b;
     cd A, C;
   };
-  Point At(double t, double dth, double a) const {
+  Point At(double t, double dth, double a) const { return AtArc(Arc(t, dth), a); }
+
+  // The box-independent part of At: the arc's point, the plant's A = z^k/G there and
+  // the bounds of |A|, |dA/dtheta| on the arc (one table serves every box of a call)
+  struct ArcPlant {
+    cd zc, A, D;
+    double dth, w_s, A_s, dA_s;
+  };
+  ArcPlant Arc(double t, double dth) const {
     const double sh = std::sin(0.5 * t);
-    const cd zc(std::cos(t), std::sin(t));
+    ArcPlant g;
+    g.zc = cd(std::cos(t), std::sin(t));
+    g.dth = dth;
+    PlantBounds(g.zc, dth, g.w_s, g.A_s, g.dA_s);
+    const cd W(-2.0 * sh * sh, g.zc.imag());
+    g.A = Pow(g.zc, k_) * Inverse(W);
+    g.D = (1.0 - Div(1.0, g.zc)) / T_;
+    return g;
+  }
+  Point AtArc(const ArcPlant& g, double a) const {
     Point out;
-    out.b = BoundsAt(zc, dth);
-    const cd W(-2.0 * sh * sh, zc.imag());
-    out.A = Pow(zc, k_) * Inverse(W);
-    const cd D = (1.0 - Div(1.0, zc)) / T_;
-    out.C = D * Pow(Div((1.0 - a) * zc, zc - a), n_);
+    out.b.A_s = g.A_s;
+    out.b.dA_s = g.dA_s;
+    FilterBounds(g.zc, g.dth, g.w_s, out.b);
+    out.A = g.A;
+    out.C = g.D * Pow(Div((1.0 - a) * g.zc, g.zc - a), n_);
     return out;
   }
 
   ArcBounds BoundsAt(cd zc, double dth) const {
+    ArcBounds b{};
+    double w_s;
+    PlantBounds(zc, dth, w_s, b.A_s, b.dA_s);
+    FilterBounds(zc, dth, w_s, b);
+    return b;
+  }
+
+  // |W| + dth and the bounds of |A|, |dA/dtheta| on the arc (plant only)
+  void PlantBounds(cd zc, double dth, double& w_s_out, double& A_s, double& dA_s) const {
     const cd Wc = zc - 1.0;
     const double w_s = std::abs(Wc) + dth;
+    w_s_out = w_s;
     ArcBounds b{};
     if (p_.factored()) {
       // |1/G| and |d(1/G)/dW| from the distances of the arc to the poles and zeros
@@ -88,6 +115,12 @@ class Box {
       b.A_s = den_s / nm;
       b.dA_s = k_ * b.A_s + dd / nm + den_s * std::abs(p_.b1) / (nm * nm);
     }
+    A_s = b.A_s;
+    dA_s = b.dA_s;
+  }
+
+  // the bounds of |C|, |dC/dtheta|, |dC/da| on the arc, a in the box (filter only)
+  void FilterBounds(cd zc, double dth, double w_s, ArcBounds& b) const {
     const double ac = 0.5 * (alo_ + ahi_), ha = 0.5 * (ahi_ - alo_);
     double dm = std::abs(zc - ac) - dth - ha;
     if (!(dm > 0)) dm = kNaN;
@@ -101,7 +134,6 @@ class Box {
     b.C_s = D_s * Hn;
     b.dC_th = Hn / T_ + D_s * n_ * Hn1 * dHdth;
     b.dC_a = D_s * n_ * Hn1 * dHda;
-    return b;
   }
 
   cd A(double theta) const {
@@ -131,8 +163,20 @@ class Box {
   double T_, alo_, ahi_;
 };
 
+// The arcs between the fixed edges, box-independent (Box::Arc), for Level's first pass.
+std::vector<Box::ArcPlant> BaseArcs(const RigidOffsetPlant& p, int k,
+                                    const std::vector<double>& edges) {
+  const Box box(p, k, 1, 0.0, 0.0);
+  std::vector<Box::ArcPlant> out;
+  out.reserve(edges.size() - 1);
+  for (std::size_t i = 0; i + 1 < edges.size(); ++i)
+    out.push_back(box.Arc(0.5 * (edges[i] + edges[i + 1]), 0.5 * (edges[i + 1] - edges[i])));
+  return out;
+}
+
 double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, double alo,
-             double ahi, double U, const std::vector<double>& edges) {
+             double ahi, double U, const std::vector<double>& edges,
+             const std::vector<Box::ArcPlant>& base) {
   const double Bc = 0.5 * (Blo + Bhi), hB = 0.5 * (Bhi - Blo);
   const double ac = 0.5 * (alo + ahi), ha = 0.5 * (ahi - alo);
   const double T = p.period_s;
@@ -159,7 +203,7 @@ double Level(const RigidOffsetPlant& p, int k, int n, double Blo, double Bhi, do
     bool stuck = false;
     for (std::size_t i = 0; i < lo.size(); ++i) {
       const double tc = 0.5 * (lo[i] + hi[i]), dth = 0.5 * (hi[i] - lo[i]);
-      const Box::Point q = box.At(tc, dth, ac);
+      const Box::Point q = depth == 0 ? box.AtArc(base[i], ac) : box.At(tc, dth, ac);
       const ArcBounds& b = q.b;
       const cd Fc = -(q.A + Bc * q.C);
       const double r_box = (hB * b.C_s + Bc * b.dC_a * ha) * (1 + kInflate);
@@ -228,12 +272,20 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
   // fixed arcs
   const std::size_t G = edges.size();
   std::vector<double> imF(G);
-  std::vector<char> sure(G);
+  std::vector<double> ce_imag(G);
   for (std::size_t g = 0; g < G; ++g) {
-    // C = D H^n at the centre and the sup of |dC/da| over the box (Box::Bounds at dth = 0)
+    // C = D H^n at the centre
     const cd zc = tab.z[g];
     cd Hc = Div((1.0 - ac) * zc, zc - ac), Ce = tab.D[g];
     for (int i = 0; i < n; ++i) Ce *= Hc;
+    imF[g] = -(tab.A[g] + Bc * Ce).imag();
+    ce_imag[g] = Ce.imag();
+  }
+  // Im F keeps its sign over the box at edge g: |Im F| beats the radius from the sup
+  // of |dC/da| over the box (Box::Bounds at dth = 0); only the edges of a sign change
+  // at the centre need it
+  auto sure = [&](std::size_t g) {
+    const cd zc = tab.z[g];
     double dm = std::abs(zc - ac) - ha;
     if (!(dm > 0)) dm = kNaN;
     const double Hs = (1.0 - alo) / dm;
@@ -241,12 +293,11 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
     for (int i = 1; i < n; ++i) Hn1 *= Hs;
     const double w_s = tab.absW[g];
     const double dC_a = (w_s / T) * n * Hn1 * (w_s / (dm * dm));
-    imF[g] = -(tab.A[g] + Bc * Ce).imag();
-    const double rad = (hB * std::abs(Ce.imag()) + Bhi * dC_a * ha) * (1 + kInflate);
-    sure[g] = std::abs(imF[g]) > rad && std::isfinite(rad);
-  }
+    const double rad = (hB * std::abs(ce_imag[g]) + Bhi * dC_a * ha) * (1 + kInflate);
+    return std::abs(imF[g]) > rad && std::isfinite(rad);
+  };
   for (std::size_t g = 0; g + 1 < G; ++g) {
-    if (!(sure[g] && sure[g + 1]) || (imF[g] > 0) == (imF[g + 1] > 0)) continue;
+    if ((imF[g] > 0) == (imF[g + 1] > 0) || !(sure(g) && sure(g + 1))) continue;
     const double tc = 0.5 * (edges[g] + edges[g + 1]), dth = 0.5 * (edges[g + 1] - edges[g]);
     const Box::Point q = box.At(tc, dth, ac);
     const ArcBounds& b = q.b;
@@ -267,7 +318,10 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
     w2[14 + i] = a2[i % 4];
   }
   const double b_top = Bc + hB;
-  for (int w = 0; w < 26; ++w) {
+  // the bound is the least over the certain brackets, whatever their order; the
+  // narrowest symmetric ones first give it soonest, so the wider ones stop early
+  for (int step = 0; step < 26; ++step) {
+    const int w = step < 14 ? 13 - step : step;
     const double t1 = std::max(theta_c * (1 - w1[w]), 1e-12);
     const double t2 = std::min(theta_c * (1 + w2[w]), kPi - 1e-12);
     const Box::Point e1 = box.At(t1, 0.0, ac), e2 = box.At(t2, 0.0, ac);
@@ -319,10 +373,11 @@ void CrossingFreeLevels(const RigidOffsetPlant& plant, int delay_samples, int fi
   if (edges.size() < 2 || !(edges.front() > 0.0)) {
     throw std::invalid_argument("the arc edges need at least 2 ascending values in (0, pi]");
   }
+  const std::vector<Box::ArcPlant> base = BaseArcs(plant, delay_samples, edges);
   detail::ParallelFor(boxes, 0, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       level_N_per_m[i] = Level(plant, delay_samples, filter_order, B_lo[i], B_hi[i], a_lo[i],
-                               a_hi[i], U_N_per_m, edges);
+                               a_hi[i], U_N_per_m, edges, base);
     }
   }, /*min_rows_per_thread=*/8);
 }
