@@ -81,7 +81,7 @@ __all__ = ["CertifiedOptimum", "certified_optimum"]
 
 _INFLATE = 1e-9
 _N_INIT_B, _N_INIT_F = 4, 8
-_SPLIT_BATCH = 48
+_SPLIT_BATCH = 128
 _SUB_ARCS = 8
 
 
