@@ -116,7 +116,7 @@ model = hr.load_model("example")
 out = {"tree": hr.__path__[0]}
 stiffest(model, grid="paper")
 best = None
-for _ in range(5):
+for _ in range(10):
     c0, w0 = time.process_time(), time.perf_counter()
     r = stiffest(model, grid="paper")
     t = (time.process_time() - c0, time.perf_counter() - w0)
@@ -132,10 +132,19 @@ rng = np.random.default_rng(16)
 M = int(sys.argv[1])
 n = rng.integers(1, 5, M)
 K, B, f0 = rng.uniform(1, 3000, M), rng.uniform(0, 20, M), rng.uniform(5, 500, M)
-classify(model, K[:100], B[:100], f0[:100], n[:100])
+try:
+    classify(model, K[:100], B[:100], f0[:100], n[:100])
+    rows, how = M, "arrays"
+except (TypeError, ValueError):
+    # a tree without the array classifier: its per-configuration loop on a subset
+    rows, how = min(M, 2000), "per-configuration loop"
 c0, w0 = time.process_time(), time.perf_counter()
-classify(model, K, B, f0, n)
-out["classify"] = (M, time.process_time() - c0, time.perf_counter() - w0)
+if how == "arrays":
+    classify(model, K, B, f0, n)
+else:
+    for i in range(rows):
+        classify(model, float(K[i]), float(B[i]), float(f0[i]), int(n[i]))
+out["classify"] = (rows, time.process_time() - c0, time.perf_counter() - w0, how)
 print("JSON" + json.dumps(out))
 """
 
@@ -164,25 +173,27 @@ def side_by_side(before: str | None, M: int) -> None:
             continue
         runs[label] = json.loads(line[4:])
     for label, r in runs.items():
-        g, c, (m, cc, cw) = r["grid"], r["continuous"], r["classify"]
+        g, c, (m, cc, cw, how) = r["grid"], r["continuous"], r["classify"]
         gaps = ", ".join(f"{k} {v:.1e}" for k, v in r["continuous_gap"].items() if v is not None)
         print(f"   {label} ({r['tree']}):")
-        print(f"     grid paper, 3 regions: {g[0]:.3f} s CPU {g[1]:.3f} s wall (best of 5)")
+        print(f"     grid paper, 3 regions: {g[0]:.3f} s CPU {g[1]:.3f} s wall (best of 10)")
         print(f"     continuous global A1, B1, B2: {c[0]:.2f} s CPU {c[1]:.2f} s wall; gaps {gaps}")
         ks = ", ".join(f"{k} {v:.2f}" for k, v in r["continuous_K"].items())
         print(f"       K_max {ks}")
         print(
-            f"     classify on arrays: {m} in {cw:.2f} s wall = {m / cw:,.0f}/s "
-            f"({m / cc:,.0f}/s CPU)"
+            f"     classify ({how}): {m} in {cw:.2f} s wall = {m / cw:,.0f}/s ({m / cc:,.0f}/s CPU)"
         )
     if len(runs) == 2:
         b, a = runs["before"], runs["after"]
         same = all(abs(a["grid_K"][k] / b["grid_K"][k] - 1) < 1e-9 for k in a["grid_K"])
+        rate = {x: r["classify"][0] / r["classify"][1] for x, r in runs.items()}
+        wrate = {x: r["classify"][0] / r["classify"][2] for x, r in runs.items()}
         print(
-            f"   after/before speed-up (CPU): grid {b['grid'][0] / a['grid'][0]:.1f}x "
-            f"(same grid K_max: {same}), continuous "
-            f"{b['continuous'][0] / a['continuous'][0]:.1f}x, classify "
-            f"{b['classify'][1] / a['classify'][1]:.1f}x"
+            f"   after/before speed-up, CPU (wall): grid {b['grid'][0] / a['grid'][0]:.1f}x "
+            f"({b['grid'][1] / a['grid'][1]:.1f}x; same grid K_max: {same}), continuous "
+            f"{b['continuous'][0] / a['continuous'][0]:.1f}x "
+            f"({b['continuous'][1] / a['continuous'][1]:.1f}x), classify per configuration "
+            f"{rate['after'] / rate['before']:.1f}x ({wrate['after'] / wrate['before']:.1f}x)"
         )
 
 
