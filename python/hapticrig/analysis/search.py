@@ -22,6 +22,7 @@ Structure used instead of brute-force gridding in K:
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -287,15 +288,26 @@ def _spring_pi(th: np.ndarray, k: int, T: float) -> np.ndarray:
     return 0.5 * T * d
 
 
-def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarray:
-    """Upper bounds of the passive K range on the grid (grid minimum over theta)."""
-    _m, b, _c, _d, T, k = v.model_params(model)
+@functools.lru_cache(maxsize=32)
+def _spring_table(n_theta: int, k: int, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, Pi_K(theta)) on the passivity grid where Pi_K > 0 (read-only, cached:
+    the pruning bounds take them once per grid size, delay and period)."""
     th = _theta_grid(n_theta)
     pk = _spring_pi(th, k, T)
     pos = pk > 1e-14 * T
-    pb = _damper_pi(th[pos], np.asarray(grid.f0, dtype=float), n, k, T)  # (f0, theta)
+    th, pk = th[pos], pk[pos]
+    th.flags.writeable = False
+    pk.flags.writeable = False
+    return th, pk
+
+
+def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarray:
+    """Upper bounds of the passive K range on the grid (grid minimum over theta)."""
+    _m, b, _c, _d, T, k = v.model_params(model)
+    th, pk = _spring_table(n_theta, k, T)
+    pb = _damper_pi(th, np.asarray(grid.f0, dtype=float), n, k, T)  # (f0, theta)
     Bs = np.asarray(grid.B, dtype=float)
-    bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[pos][None, None, :]
+    bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[None, None, :]
     return np.min(bounds, axis=2)
 
 
@@ -351,14 +363,12 @@ def _node_value(
 def _passive_hi_bound(model, B, f0, n, n_theta: int = 256) -> float:
     """An upper bound of the passive K range: the minimum over a coarse theta grid."""
     _m, b, _c, _d, T, k = v.model_params(model)
-    th = _theta_grid(n_theta)
-    pk = _spring_pi(th, k, T)
-    pos = pk > 1e-14 * T
+    th, pk = _spring_table(n_theta, k, T)
     if B == 0.0 or n == 0 or f0 is None:
-        pb = np.full(int(np.count_nonzero(pos)), -1.0)
+        pb = np.full(th.size, -1.0)
     else:
-        pb = _damper_pi(th[pos], np.array([f0]), n, k, T)[0]
-    return float(np.min((b - B * pb) / pk[pos]))
+        pb = _damper_pi(th, np.array([f0]), n, k, T)[0]
+    return float(np.min((b - B * pb) / pk))
 
 
 def _quant_set(sets, quant: int):
