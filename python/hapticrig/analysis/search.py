@@ -33,10 +33,10 @@ import numpy as np
 from . import _validate as v
 from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
-from .passivity import DEFAULT_N_THETA, _theta_grid
+from .passivity import DEFAULT_N_THETA, _theta_grid, passivity_k_interval
 from .plant import plant_elements
 from .quantization import baf_attenuation, baf_factor
-from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
+from .regions import _intersect, _iv, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
 
 __all__ = [
@@ -336,27 +336,40 @@ def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int
 
 # -- exact evaluation at one node ---------------------------------------------------------
 def _node_value(
-    model, region, B, f0, n, k_stab, opts: SearchOptions, n_theta: int | None = None
+    model,
+    region,
+    B,
+    f0,
+    n,
+    k_stab,
+    opts: SearchOptions,
+    n_theta: int | None = None,
+    passive_cache: dict | None = None,
 ) -> tuple[float, Any]:
-    """Exact supremum of the region's K-set at one node (passivity only when it matters)."""
+    """Exact supremum of the region's K-set at one node (passivity only when it matters).
+
+    ``passive_cache`` keeps the passive K-intervals of one search: at B = 0 the law is
+    the spring alone, so the interval is the same at every (f0, n) and is computed once.
+    """
     stab, quant, conv = parse_region(region)
+    sets = region_sets(model, B, f0, n, convention=conv, k_stab=k_stab, need_passive=False)
     if stab == "B":
-        lazy = region_sets(model, B, f0, n, convention=conv, k_stab=k_stab, need_passive=False)
-        cand = sup(_intersect(lazy.stable, _quant_set(lazy, quant)))
+        cand = sup(_intersect(sets.stable, _quant_set(sets, quant)))
         # Passive implies uncoupled stable, and a coarse frequency grid bounds the
         # passive range from above: when it stays below cand, passivity cannot cut it.
         if cand <= 0.0 or cand > _passive_hi_bound(model, B, f0, n):
-            return cand, lazy
-    sets = region_sets(
-        model,
-        B,
-        f0,
-        n,
-        convention=conv,
-        k_stab=k_stab,
-        need_passive=stab in "AB",
-        n_theta=opts.search_n_theta if n_theta is None else n_theta,
-    )
+            return cand, sets
+    if stab in "AB":
+        nt = opts.search_n_theta if n_theta is None else n_theta
+        key = (0.0, None, 0, nt) if B == 0.0 else (float(B), f0, n, nt)
+        if passive_cache is not None and key in passive_cache:
+            lo, hi = passive_cache[key]
+        else:
+            lo, hi = passivity_k_interval(model, B, f0, n, nt)
+            if passive_cache is not None:
+                passive_cache[key] = (lo, hi)
+        # as region_sets(need_passive=True) builds it
+        sets = sets._replace(passive=_iv(lo, hi) if math.isfinite(hi) else [])
     return sup(sets.region(stab, quant)), sets
 
 
@@ -502,6 +515,7 @@ def stiffest(
     n_exact = 0
     out: dict[str, RegionOptimum] = {}
     found: list[tuple[str, RegionOptimum, float, int]] = []
+    pcache: dict = {}
     for region in regions:
         stab, quant, conv = parse_region(region)
         per_n: dict[int, tuple[float, int, int]] = {}
@@ -537,7 +551,9 @@ def stiffest(
                     continue
                 i, j = np.unravel_index(flat, shape)
                 done[i, j] = True
-                val, _ = _node_value(model, region, Bs[i], fs[j], n, kst[n][i, j], options)
+                val, _ = _node_value(
+                    model, region, Bs[i], fs[j], n, kst[n][i, j], options, passive_cache=pcache
+                )
                 n_exact += 1
                 if val > nbest:
                     nbest = val
