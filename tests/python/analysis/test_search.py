@@ -245,3 +245,15 @@ def test_recheck_refuses_a_returned_point_outside_its_region(example, table1):
             r"classifies as C1",
         ):
             _recheck(example, [("B1", bad, o.f0, o.n)], opts)
+
+
+def test_spring_alone_has_one_passive_interval_at_every_filter(example):
+    """At B = 0 the law is K alone, so its passive K-interval cannot depend on the
+    damper's filter: bit-identical at every (f0, n), which is what lets the search
+    compute it once for all filter orders."""
+    from hapticrig.analysis.passivity import passivity_k_interval
+
+    ref = passivity_k_interval(example, 0.0, None, 0, 512)
+    assert ref[1] == pytest.approx(142.857, rel=1e-5)  # b / (T/2 + t_d) of Table I's A1
+    for f0, n in ((10.0, 1), (37.0, 2), (250.0, 3), (500.0, 4)):
+        assert passivity_k_interval(example, 0.0, f0, n, 512) == ref
