@@ -180,9 +180,10 @@ def _confident(
 
 
 def _check_confidence_args(args: argparse.Namespace) -> None:
-    from ..analysis.uncertainty import check_confidence
-
     if args.confidence is not None:
+        # only then: the uncertainty module imports scipy.stats (0.8 s)
+        from ..analysis.uncertainty import check_confidence
+
         check_confidence(args.confidence)
     if args.draws is not None and args.draws < 1:
         raise ValueError(f"--draws must be a positive number of draws, got {args.draws}")
