@@ -54,12 +54,19 @@ class Box {
     cd zc, A, D;
     double dth, w_s, A_s, dA_s;
   };
-  ArcPlant Arc(double t, double dth) const {
+  // (without plant_bounds, A_s and dA_s are left NaN: for points whose |A| bounds
+  // are not used)
+  ArcPlant Arc(double t, double dth, bool plant_bounds = true) const {
     const double sh = std::sin(0.5 * t);
     ArcPlant g;
     g.zc = cd(std::cos(t), std::sin(t));
     g.dth = dth;
-    PlantBounds(g.zc, dth, g.w_s, g.A_s, g.dA_s);
+    if (plant_bounds) {
+      PlantBounds(g.zc, dth, g.w_s, g.A_s, g.dA_s);
+    } else {
+      g.w_s = std::abs(g.zc - 1.0) + dth;
+      g.A_s = g.dA_s = kNaN;
+    }
     const cd W(-2.0 * sh * sh, g.zc.imag());
     g.A = Pow(g.zc, k_) * Inverse(W);
     g.D = (1.0 - Div(1.0, g.zc)) / T_;
@@ -324,7 +331,9 @@ double StabilityUpper(const RigidOffsetPlant& p, int k, int n, double Blo, doubl
     const int w = step < 14 ? 13 - step : step;
     const double t1 = std::max(theta_c * (1 - w1[w]), 1e-12);
     const double t2 = std::min(theta_c * (1 + w2[w]), kPi - 1e-12);
-    const Box::Point e1 = box.At(t1, 0.0, ac), e2 = box.At(t2, 0.0, ac);
+    // the bracket's ends need A, C and the sup of |dC/da| only
+    const Box::Point e1 = box.AtArc(box.Arc(t1, 0.0, false), ac);
+    const Box::Point e2 = box.AtArc(box.Arc(t2, 0.0, false), ac);
     const double fixed1 = (hB * std::abs(e1.C.imag()) + b_top * e1.b.dC_a * ha) * (1 + kInflate);
     const double fixed2 = (hB * std::abs(e2.C.imag()) + b_top * e2.b.dC_a * ha) * (1 + kInflate);
     const double i1 = -(e1.A + Bc * e1.C).imag(), i2 = -(e2.A + Bc * e2.C).imag();
