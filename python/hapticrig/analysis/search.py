@@ -22,6 +22,7 @@ Structure used instead of brute-force gridding in K:
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -32,10 +33,10 @@ import numpy as np
 from . import _validate as v
 from .batch import _damper_parts
 from .errors import BoundaryPrecisionError
-from .passivity import DEFAULT_N_THETA, _theta_grid
+from .passivity import DEFAULT_N_THETA, _theta_grid, passivity_k_interval
 from .plant import plant_elements
 from .quantization import baf_attenuation, baf_factor
-from .regions import _intersect, _subtract, classify, parse_region, region_sets, sup
+from .regions import _intersect, _iv, _subtract, classify, parse_region, region_sets, sup
 from .stability import DEFAULT_TOLERANCES, StabilityTolerances, _k_max_of, _loop
 
 __all__ = [
@@ -287,15 +288,26 @@ def _spring_pi(th: np.ndarray, k: int, T: float) -> np.ndarray:
     return 0.5 * T * d
 
 
-def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarray:
-    """Upper bounds of the passive K range on the grid (grid minimum over theta)."""
-    _m, b, _c, _d, T, k = v.model_params(model)
+@functools.lru_cache(maxsize=32)
+def _spring_table(n_theta: int, k: int, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, Pi_K(theta)) on the passivity grid where Pi_K > 0 (read-only, cached:
+    the pruning bounds take them once per grid size, delay and period)."""
     th = _theta_grid(n_theta)
     pk = _spring_pi(th, k, T)
     pos = pk > 1e-14 * T
-    pb = _damper_pi(th[pos], np.asarray(grid.f0, dtype=float), n, k, T)  # (f0, theta)
+    th, pk = th[pos], pk[pos]
+    th.flags.writeable = False
+    pk.flags.writeable = False
+    return th, pk
+
+
+def _grid_passive_hi(model, grid: SearchGrid, n: int, n_theta: int) -> np.ndarray:
+    """Upper bounds of the passive K range on the grid (grid minimum over theta)."""
+    _m, b, _c, _d, T, k = v.model_params(model)
+    th, pk = _spring_table(n_theta, k, T)
+    pb = _damper_pi(th, np.asarray(grid.f0, dtype=float), n, k, T)  # (f0, theta)
     Bs = np.asarray(grid.B, dtype=float)
-    bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[pos][None, None, :]
+    bounds = (b - Bs[:, None, None] * pb[None, :, :]) / pk[None, None, :]
     return np.min(bounds, axis=2)
 
 
@@ -324,41 +336,52 @@ def _grid_quant_hi(model, grid: SearchGrid, n: int, convention: str) -> dict[int
 
 # -- exact evaluation at one node ---------------------------------------------------------
 def _node_value(
-    model, region, B, f0, n, k_stab, opts: SearchOptions, n_theta: int | None = None
+    model,
+    region,
+    B,
+    f0,
+    n,
+    k_stab,
+    opts: SearchOptions,
+    n_theta: int | None = None,
+    passive_cache: dict | None = None,
 ) -> tuple[float, Any]:
-    """Exact supremum of the region's K-set at one node (passivity only when it matters)."""
+    """Exact supremum of the region's K-set at one node (passivity only when it matters).
+
+    ``passive_cache`` keeps the passive K-intervals of one search: at B = 0 the law is
+    the spring alone, so the interval is the same at every (f0, n) and is computed once.
+    """
     stab, quant, conv = parse_region(region)
+    sets = region_sets(model, B, f0, n, convention=conv, k_stab=k_stab, need_passive=False)
     if stab == "B":
-        lazy = region_sets(model, B, f0, n, convention=conv, k_stab=k_stab, need_passive=False)
-        cand = sup(_intersect(lazy.stable, _quant_set(lazy, quant)))
+        cand = sup(_intersect(sets.stable, _quant_set(sets, quant)))
         # Passive implies uncoupled stable, and a coarse frequency grid bounds the
         # passive range from above: when it stays below cand, passivity cannot cut it.
         if cand <= 0.0 or cand > _passive_hi_bound(model, B, f0, n):
-            return cand, lazy
-    sets = region_sets(
-        model,
-        B,
-        f0,
-        n,
-        convention=conv,
-        k_stab=k_stab,
-        need_passive=stab in "AB",
-        n_theta=opts.search_n_theta if n_theta is None else n_theta,
-    )
+            return cand, sets
+    if stab in "AB":
+        nt = opts.search_n_theta if n_theta is None else n_theta
+        key = (0.0, None, 0, nt) if B == 0.0 else (float(B), f0, n, nt)
+        if passive_cache is not None and key in passive_cache:
+            lo, hi = passive_cache[key]
+        else:
+            lo, hi = passivity_k_interval(model, B, f0, n, nt)
+            if passive_cache is not None:
+                passive_cache[key] = (lo, hi)
+        # as region_sets(need_passive=True) builds it
+        sets = sets._replace(passive=_iv(lo, hi) if math.isfinite(hi) else [])
     return sup(sets.region(stab, quant)), sets
 
 
 def _passive_hi_bound(model, B, f0, n, n_theta: int = 256) -> float:
     """An upper bound of the passive K range: the minimum over a coarse theta grid."""
     _m, b, _c, _d, T, k = v.model_params(model)
-    th = _theta_grid(n_theta)
-    pk = _spring_pi(th, k, T)
-    pos = pk > 1e-14 * T
+    th, pk = _spring_table(n_theta, k, T)
     if B == 0.0 or n == 0 or f0 is None:
-        pb = np.full(int(np.count_nonzero(pos)), -1.0)
+        pb = np.full(th.size, -1.0)
     else:
-        pb = _damper_pi(th[pos], np.array([f0]), n, k, T)[0]
-    return float(np.min((b - B * pb) / pk[pos]))
+        pb = _damper_pi(th, np.array([f0]), n, k, T)[0]
+    return float(np.min((b - B * pb) / pk))
 
 
 def _quant_set(sets, quant: int):
@@ -491,6 +514,8 @@ def stiffest(
 
     n_exact = 0
     out: dict[str, RegionOptimum] = {}
+    found: list[tuple[str, RegionOptimum, float, int]] = []
+    pcache: dict = {}
     for region in regions:
         stab, quant, conv = parse_region(region)
         per_n: dict[int, tuple[float, int, int]] = {}
@@ -526,7 +551,9 @@ def stiffest(
                     continue
                 i, j = np.unravel_index(flat, shape)
                 done[i, j] = True
-                val, _ = _node_value(model, region, Bs[i], fs[j], n, kst[n][i, j], options)
+                val, _ = _node_value(
+                    model, region, Bs[i], fs[j], n, kst[n][i, j], options, passive_cache=pcache
+                )
                 n_exact += 1
                 if val > nbest:
                     nbest = val
@@ -569,12 +596,15 @@ def stiffest(
                 refined.append((rv, rb, rf, n) if rv > cv else (cv, B0, f00, n))
             val, B_opt, f_opt, n_opt = max(refined or cand, key=lambda c: c[0])
         res = _finish(model, region, val, B_opt, f_opt, n_opt, options)
+        found.append((region, res, float(f_opt), int(n_opt)))
         if continuous:
             gap = None
             if gap_ub is not None and res.K_max > 0 and math.isfinite(res.K_max):
                 gap = max(gap_ub / res.K_max - 1.0, 0.0)
             res = res._replace(certified_gap=gap)
         out[region] = res
+    # every returned point re-classified, all regions together
+    _recheck(model, found, options)
     return StiffestResult(
         out, time.perf_counter() - t0, "continuous" if continuous else "grid", n_exact
     )
@@ -624,7 +654,56 @@ def _refine(model, region, n, B0, f00, Bs, fs, opts: SearchOptions):
     return seen[f_best][0], seen[f_best][1], f_best, count[0]
 
 
+def _recheck(model, found: Sequence[tuple[str, RegionOptimum, float, int]], opts) -> None:
+    """Re-classify every returned optimum; BoundaryPrecisionError where one falls outside.
+
+    ``found`` holds (region, optimum, f0 [Hz], n) with the f0 and n of the search
+    (kept when B = 0 makes them irrelevant). At the default passivity grid all points
+    are classified in one call of the array classifier
+    (:func:`hapticrig.analysis.batch.classify_many`, tested to give the
+    per-configuration answers; its rows that need more than double precision go to
+    the per-configuration path inside it), one call per (52)/(53) convention; at
+    another ``n_theta`` each point goes to the per-configuration path with that grid.
+    """
+    todo = [x for x in found if math.isfinite(x[1].K_max)]
+    by_conv: dict[str, list[tuple[str, RegionOptimum, float, int]]] = {}
+    for x in todo:
+        by_conv.setdefault(parse_region(x[0])[2], []).append(x)
+    for conv, rows in by_conv.items():
+        if opts.n_theta == DEFAULT_N_THETA:
+            from .batch import classify_many
+
+            got = classify_many(
+                model,
+                np.array([o.K_max for _r, o, _f, _n in rows]),
+                np.array([o.B for _r, o, _f, _n in rows]),
+                np.array([f for _r, _o, f, _n in rows], dtype=float),
+                np.array([nn for _r, _o, _f, nn in rows]),
+                baf_convention=conv,
+                labels=[r for r, _o, _f, _n in rows],
+            )
+            regions = [
+                (str(s), int(q))
+                for s, q in zip(got.stability_region, got.quantization_region, strict=True)
+            ]
+        else:
+            regions = []
+            for _r, o, f, nn in rows:
+                c = classify(model, o.K_max, o.B, f, nn, baf_convention=conv, n_theta=opts.n_theta)
+                regions.append((c.stability_region, c.quantization_region))
+        for (region, o, f, nn), (s_got, q_got) in zip(rows, regions, strict=True):
+            stab, quant, _conv = parse_region(region)
+            if s_got != stab or q_got != quant:
+                raise BoundaryPrecisionError(
+                    f"region {region}: K = {o.K_max:.10g} N/m at B = {o.B:g} Ns/m, "
+                    f"f0 = {f:g} Hz, n = {nn} classifies as {s_got}{q_got}; the "
+                    "boundary is not resolved in double precision"
+                )
+
+
 def _finish(model, region, val, B, f0, n, opts: SearchOptions) -> RegionOptimum:
+    """The exact optimum at (B, f0, n), inside the region by ``safety_rel`` (re-checked
+    by :func:`_recheck`)."""
     stab, quant, conv = parse_region(region)
     ks = _k_max_of(_loop(model, B, f0, n), opts.stability, verify=True)[0]
     exact, sets = _node_value(model, region, B, f0, n, ks, opts, n_theta=opts.n_theta)
@@ -634,13 +713,6 @@ def _finish(model, region, val, B, f0, n, opts: SearchOptions) -> RegionOptimum:
             region, math.inf, float(B), f0, 2 * math.pi * f0, n, "unbounded", bounds
         )
     K = exact * (1.0 - opts.safety_rel)
-    check = classify(model, K, B, f0, n, baf_convention=conv, n_theta=opts.n_theta)
-    if check.stability_region != stab or check.quantization_region != quant:
-        raise BoundaryPrecisionError(
-            f"region {region}: K = {K:.10g} N/m at B = {B:g} Ns/m, f0 = {f0:g} Hz, n = {n} "
-            f"classifies as {check.stability_region}{check.quantization_region}; the "
-            "boundary is not resolved in double precision"
-        )
     binding, bounds = _binding(sets, region, exact)
     irrelevant = float(B) == 0.0
     return RegionOptimum(
