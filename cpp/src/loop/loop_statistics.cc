@@ -3,14 +3,50 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <new>
+
+#include <sys/mman.h>
 
 #include "hapticrig/common/check.h"
 
 namespace hapticrig {
 
-Histogram::Histogram(std::int64_t unit_ns) : unit_ns_(unit_ns) {
+void Histogram::Unmap::operator()(std::uint64_t* bins) const noexcept {
+  ::munmap(bins, kBins * sizeof(std::uint64_t));
+}
+
+// Anonymous pages read as zero until written: no memset of 172 kB per
+// histogram (a lockstep trial of 2000 ticks touches one or two pages).
+std::unique_ptr<std::uint64_t[], Histogram::Unmap> Histogram::MapBins(bool prefault) {
+  void* p = ::mmap(nullptr, kBins * sizeof(std::uint64_t), PROT_READ | PROT_WRITE,
+                   MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) throw std::bad_alloc();
+  if (prefault) std::memset(p, 0, kBins * sizeof(std::uint64_t));
+  return std::unique_ptr<std::uint64_t[], Unmap>(static_cast<std::uint64_t*>(p));
+}
+
+Histogram::Histogram(std::int64_t unit_ns, bool prefault) : unit_ns_(unit_ns) {
   if (unit_ns <= 0) ThrowInvalid("histogram unit must be positive, got ", unit_ns, " ns");
-  bins_.assign(static_cast<std::size_t>(2 * kSub + kSub * kMaxExp), 0);
+  bins_ = MapBins(prefault);
+}
+
+Histogram::Histogram(const Histogram& other)
+    : unit_ns_(other.unit_ns_),
+      count_(other.count_),
+      max_(other.max_),
+      min_(other.min_),
+      sum_(other.sum_) {
+  if (!other.bins_) return;
+  bins_ = MapBins(false);
+  if (count_ == 0) return;
+  const std::size_t lo = FirstUsed(), hi = LastUsed();
+  std::memcpy(bins_.get() + lo, other.bins_.get() + lo, (hi - lo + 1) * sizeof(std::uint64_t));
+}
+
+Histogram& Histogram::operator=(const Histogram& other) {
+  if (this != &other) *this = Histogram(other);
+  return *this;
 }
 
 // Units u < 2 kSub map to bin u; above, u = m 2^e with m in [kSub, 2 kSub)
@@ -19,7 +55,7 @@ std::size_t Histogram::Index(std::int64_t u) const noexcept {
   if (u < 2 * kSub) return static_cast<std::size_t>(u);
   int e = 0;
   while ((u >> e) >= 2 * kSub) ++e;
-  if (e > kMaxExp) return bins_.size() - 1;
+  if (e > kMaxExp) return kBins - 1;
   const std::int64_t m = u >> e;
   return static_cast<std::size_t>(2 * kSub + kSub * (e - 1) + (m - kSub));
 }
@@ -33,7 +69,7 @@ std::int64_t Histogram::LowerUnits(std::size_t i) const noexcept {
 }
 
 void Histogram::Add(std::int64_t v) noexcept {
-  if (bins_.empty()) return;
+  if (!bins_) return;
   if (v < 0) v = 0;
   ++bins_[Index(v / unit_ns_)];
   if (count_ == 0 || v > max_) max_ = v;
@@ -48,11 +84,11 @@ std::int64_t Histogram::Percentile(double q) const noexcept {
   auto target = static_cast<std::uint64_t>(std::ceil(q * static_cast<double>(count_)));
   if (target == 0) target = 1;
   std::uint64_t acc = 0;
-  for (std::size_t i = 0; i < bins_.size(); ++i) {
+  for (std::size_t i = FirstUsed(), last = LastUsed(); i <= last; ++i) {
     acc += bins_[i];
     if (acc >= target) {
       const std::int64_t upper =
-          (i + 1 < bins_.size() ? LowerUnits(i + 1) : LowerUnits(i) + 1) * unit_ns_;
+          (i + 1 < kBins ? LowerUnits(i + 1) : LowerUnits(i) + 1) * unit_ns_;
       return std::min<std::int64_t>(std::max<std::int64_t>(upper, min_), max_);
     }
   }
@@ -61,7 +97,8 @@ std::int64_t Histogram::Percentile(double q) const noexcept {
 
 std::vector<std::uint64_t> Histogram::Buckets(const std::vector<std::int64_t>& edges) const {
   std::vector<std::uint64_t> out(edges.size(), 0);
-  for (std::size_t i = 0; i < bins_.size(); ++i) {
+  if (count_ == 0) return out;
+  for (std::size_t i = FirstUsed(), last = LastUsed(); i <= last; ++i) {
     if (bins_[i] == 0) continue;
     const std::int64_t lo = LowerUnits(i) * unit_ns_;
     std::size_t b = 0;
@@ -86,7 +123,7 @@ nlohmann::json Histogram::ToJson() const {
 LoopStatistics::LoopStatistics(std::int64_t period_ns, bool paced) : nominal_ns_(period_ns) {
   if (period_ns <= 0) ThrowInvalid("loop period must be positive, got ", period_ns, " ns");
   // 10 ns units: exact to 10 ns below 10.24 µs, to 0.2 % above.
-  compute_ = Histogram(10);
+  compute_ = Histogram(10, /*prefault=*/paced);
   if (!paced) return;
   period_ = Histogram(10);
   jitter_ = Histogram(10);

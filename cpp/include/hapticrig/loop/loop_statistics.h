@@ -8,6 +8,12 @@
 /// Percentiles are read from the bins (upper bin edge, clipped to the exact
 /// maximum), so they are exact to max(u, 0.2 %).
 ///
+/// The 21504 bins (172 kB) are an anonymous mapping: with `prefault` (the
+/// paced loop) every page is written at construction, so no Add faults a page
+/// in; without it (the lockstep loop, which runs many short trials) only the
+/// pages Add touches are ever materialised, and the scans (Percentile,
+/// Buckets, copies) cover only the bins between the minimum and the maximum.
+///
 /// LoopStatistics collects, per tick:
 ///   period_ns   = t_i - t_{i-1} (tick start to tick start),
 ///   jitter_ns   = |period_ns - T|,
@@ -15,7 +21,9 @@
 ///   compute_ns  = read return -> write return,
 ///   latency_ns  = round trip from writing command sequence s to reading a
 ///                 sample with echoed_sequence >= s (devices that echo).
+#include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,8 +34,14 @@ namespace hapticrig {
 class Histogram {
  public:
   Histogram() = default;
-  /// `unit_ns` > 0. Allocates here, never in Add.
-  explicit Histogram(std::int64_t unit_ns);
+  /// `unit_ns` > 0. Allocates here, never in Add; `prefault` writes every
+  /// page of the bins now (see the file comment).
+  explicit Histogram(std::int64_t unit_ns, bool prefault = true);
+  Histogram(const Histogram& other);
+  Histogram& operator=(const Histogram& other);
+  Histogram(Histogram&&) noexcept = default;
+  Histogram& operator=(Histogram&&) noexcept = default;
+  ~Histogram() = default;
 
   void Add(std::int64_t value_ns) noexcept;  ///< negative values count in bin 0
   std::uint64_t count() const noexcept { return count_; }
@@ -44,10 +58,18 @@ class Histogram {
  private:
   static constexpr int kSub = 512;  // bins per power of two above 2 kSub units
   static constexpr int kMaxExp = 40;
+  static constexpr std::size_t kBins = 2 * kSub + kSub * kMaxExp;
+  struct Unmap {
+    void operator()(std::uint64_t* bins) const noexcept;
+  };
+  static std::unique_ptr<std::uint64_t[], Unmap> MapBins(bool prefault);
   std::size_t Index(std::int64_t units) const noexcept;
   std::int64_t LowerUnits(std::size_t index) const noexcept;
+  /// Bins [first, last] that can be non-zero (empty range when count_ == 0).
+  std::size_t FirstUsed() const noexcept { return Index(min_ / unit_ns_); }
+  std::size_t LastUsed() const noexcept { return Index(max_ / unit_ns_); }
   std::int64_t unit_ns_ = 1;
-  std::vector<std::uint64_t> bins_;
+  std::unique_ptr<std::uint64_t[], Unmap> bins_;  // kBins counters, or null
   std::uint64_t count_ = 0;
   std::int64_t max_ = 0;
   std::int64_t min_ = 0;
@@ -58,8 +80,8 @@ class LoopStatistics {
  public:
   /// Allocates the histograms for nominal period `period_ns`. `paced` false
   /// (a lockstep run, which has no period, wake-up or echo timing) allocates
-  /// only the compute histogram: the other Adds are no-ops and those
-  /// histograms report no samples.
+  /// only the compute histogram, not prefaulted: the other Adds are no-ops
+  /// and those histograms report no samples.
   explicit LoopStatistics(std::int64_t period_ns, bool paced = true);
 
   void AddPeriod(std::int64_t period_ns) noexcept;
