@@ -3,7 +3,9 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <limits>
+#include <mutex>
 #include <sstream>
 
 #include "hapticrig/common/check.h"
@@ -137,6 +139,44 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
+// The file's bytes, or false when it cannot be read (DeviceModel::Load then
+// says why).
+bool ReadFileBytes(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  out->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  return !in.bad();
+}
+
+// DeviceModel::Load, reusing the model parsed from the same path while the
+// file's bytes are unchanged: an experiment opens the same simulated device
+// for every trial, and parsing the model file was about a tenth of a short
+// lockstep trial's cost. The bytes are compared, not a timestamp (file times
+// are jiffy-coarse), and an entry is kept only if the file did not change
+// while it was parsed.
+DeviceModel LoadModelFile(const std::string& path) {
+  static std::mutex mu;
+  static std::string cached_path, cached_bytes;
+  static DeviceModel cached_model;
+  static bool have = false;
+  std::string bytes;
+  const bool readable = ReadFileBytes(path, &bytes);
+  if (readable) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (have && cached_path == path && cached_bytes == bytes) return cached_model;
+  }
+  DeviceModel model = DeviceModel::Load(path);
+  std::string after;
+  if (readable && ReadFileBytes(path, &after) && after == bytes) {
+    std::lock_guard<std::mutex> lock(mu);
+    cached_path = path;
+    cached_bytes = std::move(bytes);
+    cached_model = model;
+    have = true;
+  }
+  return model;
+}
+
 }  // namespace
 
 std::unique_ptr<SimDevice> OpenSimDevice(const DeviceUri& uri, const std::string& calibration_dir) {
@@ -165,7 +205,7 @@ std::unique_ptr<SimDevice> OpenSimDevice(const DeviceUri& uri, const std::string
                    path, ")");
     }
   }
-  DeviceModel model = DeviceModel::Load(path);
+  DeviceModel model = LoadModelFile(path);
   SimDeviceOptions options;
   options.uri = uri.text;
   for (const auto& [key, value] : uri.query) {

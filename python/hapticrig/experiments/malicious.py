@@ -42,7 +42,7 @@ from ..analysis.quantization import malicious_k_max
 from ..device import DeviceSpec
 from .detectors import detect_sustained_oscillation
 from .laws import LawSpec
-from .trials import device_model, run_at_gains, scripted_user_refusal
+from .trials import run_at_gains, scripted_user_refusal
 
 __all__ = [
     "HumanLikePress",
@@ -291,6 +291,25 @@ def run_malicious_touch(
     -------
     MaliciousTouchResult
     """
+    spec, model, kappa = _touch_device(device)
+    return _touch_trial(
+        spec,
+        model,
+        kappa,
+        malicious_k_max(model, B, f0, n),
+        K,
+        B,
+        f0,
+        n,
+        user or PrimedUser(),
+        _checked_options(options),
+        keep_record=keep_record,
+        law=law,
+    )
+
+
+def _touch_device(device: str | DeviceSpec) -> tuple[DeviceSpec, Any, float]:
+    """(spec, model, κ) of a simulated device with quantization, or the error saying why not."""
     spec = DeviceSpec.parse(device)
     if not spec.simulated:
         raise scripted_user_refusal(spec)
@@ -301,13 +320,36 @@ def run_malicious_touch(
             f"device {device!r} has no quantization (delta = {delta} m): malicious-touch "
             "vibrations need delta > 0 (e.g. add ?delta=1.5e-3 to a sim:// URI)"
         )
-    user = user or PrimedUser()
+    return spec, model, spec.kappa()
+
+
+def _checked_options(options: MaliciousTouchOptions | None) -> MaliciousTouchOptions:
     o = options or MaliciousTouchOptions()
     if not (o.settle_s >= 0 and o.analyse_s > 0):
         raise ValueError(
             f"settle_s must be >= 0 and analyse_s > 0, got {o.settle_s} s and {o.analyse_s} s"
         )
-    kappa = spec.kappa()
+    return o
+
+
+def _touch_trial(
+    spec: DeviceSpec,
+    model: Any,
+    kappa: float,
+    onset: float,
+    K: float,
+    B: float,
+    f0: float | None,
+    n: int,
+    user: PrimedUser | HumanLikePress,
+    o: MaliciousTouchOptions,
+    *,
+    keep_record: bool = False,
+    law: LawSpec | None = None,
+) -> MaliciousTouchResult:
+    """One trial of :func:`run_malicious_touch` given what does not change between
+    trials of a search (the device, its model and κ, the prediction (52))."""
+    delta = float(model.delta)
     rec = run_at_gains(
         spec,
         K=K,
@@ -321,7 +363,6 @@ def run_malicious_touch(
     det = detect_sustained_oscillation(
         rec.t, rec.x_hat, delta_m=delta, skip_s=o.settle_s, min_reversals=o.min_reversals
     )
-    onset = malicious_k_max(model, B, f0, n)
     return MaliciousTouchResult(
         limit_cycle=det.limit_cycle,
         amplitude_counts=det.amplitude_counts,
@@ -423,13 +464,14 @@ def find_malicious_onset(
         raise ValueError(f"start_fraction must be in (0, 1), got {start_fraction}")
     if not 0 < rel_tol < 0.5:
         raise ValueError(f"rel_tol must be in (0, 0.5), got {rel_tol}")
-    model = device_model(device)
+    spec, model, kappa = _touch_device(device)
     pred = malicious_k_max(model, B, f0, n)
     if not (math.isfinite(pred) and pred > 0):
         raise ValueError(
             f"prediction (52) gives onset K = {pred} N/m for B = {B}, f0 = {f0}, n = {n}; "
             "there is no positive onset to bracket"
         )
+    primed, opts = user or PrimedUser(), _checked_options(options)
     trials: list[MaliciousTouchResult] = []
 
     def cycles(K: float) -> MaliciousTouchResult:
@@ -437,7 +479,7 @@ def find_malicious_onset(
             raise RuntimeError(
                 f"malicious onset search used all {max_trials} trials; raise max_trials"
             )
-        r = run_malicious_touch(device, K, B, f0, n, user, options, law=law)
+        r = _touch_trial(spec, model, kappa, pred, K, B, f0, n, primed, opts, law=law)
         trials.append(r)
         if on_trial is not None:
             on_trial(r)

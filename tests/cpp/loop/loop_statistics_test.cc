@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
 namespace hapticrig {
 namespace {
@@ -34,6 +35,33 @@ TEST(Histogram, SmallValuesAreExactToTheUnitAndOutliersToTheMax) {
   EXPECT_EQ(b[0], 0u);
   EXPECT_EQ(b[1], 999u);
   EXPECT_EQ(b[2], 1u);
+}
+
+TEST(Histogram, ACopyKeepsEveryCountAndALazyOneCountsTheSame) {
+  // The bins of a non-prefaulted histogram read as zero until written, and a
+  // copy (which copies only the bins between min and max) reports the same
+  // percentiles and buckets as the original.
+  Histogram eager(10), lazy(10, /*prefault=*/false);
+  for (int i = 0; i < 5000; ++i) {
+    const std::int64_t v = 200 + (i * 7919) % 30000;
+    eager.Add(v);
+    lazy.Add(v);
+  }
+  const Histogram copy = lazy;
+  Histogram assigned;
+  assigned = eager;
+  const std::vector<std::int64_t> edges = {0, 1000, 10000, 20000};
+  for (const Histogram* h : {&lazy, &copy, &assigned}) {
+    EXPECT_EQ(h->count(), eager.count());
+    EXPECT_EQ(h->min_ns(), eager.min_ns());
+    EXPECT_EQ(h->max_ns(), eager.max_ns());
+    for (double q : {0.0, 0.01, 0.5, 0.99, 1.0}) EXPECT_EQ(h->Percentile(q), eager.Percentile(q));
+    EXPECT_EQ(h->Buckets(edges), eager.Buckets(edges));
+  }
+  const Histogram empty_copy = Histogram(10, false);
+  EXPECT_EQ(empty_copy.count(), 0u);
+  EXPECT_EQ(empty_copy.Percentile(0.5), 0);
+  EXPECT_EQ(empty_copy.Buckets(edges), std::vector<std::uint64_t>(edges.size(), 0));
 }
 
 TEST(LoopStatistics, JitterIsTheDistanceOfThePeriodFromNominal) {

@@ -6,6 +6,11 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <string>
+
+#include <unistd.h>
 
 #include "hapticrig/transport/device_uri.h"
 
@@ -52,6 +57,25 @@ TEST(SimDevice, QueryOverridesTheModel) {
   EXPECT_EQ(dev->plant().parameters().human.k_h_N_per_m, 10.0);
   auto file = OpenSimDevice(DeviceUri::Parse("sim://" + kCalibration + "/example/model.json"), "");
   EXPECT_EQ(file->model().m_kg, 0.25);
+}
+
+TEST(SimDevice, AModelFileRewrittenBetweenOpensIsReadAgain) {
+  // Opening the same model file again reuses its parse only while the bytes
+  // are the same: a rewrite of equal length (same size, and within the file
+  // system's timestamp granularity) must still be seen.
+  const std::string path = "/tmp/hapticrig_sim_device_test_" + std::to_string(::getpid()) + ".json";
+  std::ifstream src(kCalibration + "/example/model.json");
+  const std::string text((std::istreambuf_iterator<char>(src)), std::istreambuf_iterator<char>());
+  const std::size_t at = text.find("0.25");
+  ASSERT_NE(at, std::string::npos) << "example model's m = 0.25 kg not found";
+  std::ofstream(path) << text;
+  EXPECT_EQ(OpenSimDevice(DeviceUri::Parse("sim://" + path), "")->model().m_kg, 0.25);
+  EXPECT_EQ(OpenSimDevice(DeviceUri::Parse("sim://" + path), "")->model().m_kg, 0.25);
+  std::string changed = text;
+  changed.replace(at, 4, "0.35");
+  std::ofstream(path) << changed;
+  EXPECT_EQ(OpenSimDevice(DeviceUri::Parse("sim://" + path), "")->model().m_kg, 0.35);
+  std::remove(path.c_str());
 }
 
 TEST(SimDevice, BadUrisNameKeyAndValue) {
