@@ -51,7 +51,8 @@ TEST(Histogram, ACopyKeepsEveryCountAndALazyOneCountsTheSame) {
   Histogram assigned;
   assigned = eager;
   const std::vector<std::int64_t> edges = {0, 1000, 10000, 20000};
-  for (const Histogram* h : {&lazy, &copy, &assigned}) {
+  const std::vector<const Histogram*> others = {&lazy, &copy, &assigned};
+  for (const Histogram* h : others) {
     EXPECT_EQ(h->count(), eager.count());
     EXPECT_EQ(h->min_ns(), eager.min_ns());
     EXPECT_EQ(h->max_ns(), eager.max_ns());
