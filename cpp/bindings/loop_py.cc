@@ -129,13 +129,15 @@ nlohmann::json RealtimeJson(const RealtimeOptions& r) {
 }
 
 nlohmann::json LoopOptionsJson(const LoopOptions& o) {
-  return {{"rate_hz", o.rate_hz},
+  nlohmann::json j = {{"rate_hz", o.rate_hz},
           {"duration_s", o.duration_s},
           {"clock", ToString(o.clock)},
           {"watchdog_s", o.watchdog_s},
           {"max_consecutive_protocol_errors", o.max_consecutive_protocol_errors},
           {"safety", SafetyJson(o.safety, o.enable_safety)},
           {"realtime", RealtimeJson(o.realtime)}};
+  if (!o.lockstep_timing) j["lockstep_timing"] = false;  // default runs: the header as before
+  return j;
 }
 
 nlohmann::json PyLoopOptionsJson(const PyLoopOptions& p) {
@@ -589,6 +591,13 @@ gains and is logged).)doc")
       .def_property(
           "handle_signals", [](const PyLoopOptions& p) { return p.loop.handle_signals; },
           [](PyLoopOptions& p, bool v) { p.loop.handle_signals = v; })
+      .def_property(
+          "lockstep_timing", [](const PyLoopOptions& p) { return p.loop.lockstep_timing; },
+          [](PyLoopOptions& p, bool v) { p.loop.lockstep_timing = v; },
+          "Read the host clock every tick of a lockstep run (default True). False, and only "
+          "when no log is written: the ticks' times are virtual (tick k at k / rate_hz), "
+          "compute_ns is 0 and there are no compute statistics; the law, the safety monitor "
+          "and every force are unchanged. Ignored on a paced clock and with a log.")
       .def_property(
           "flush_interval_s", [](const PyLoopOptions& p) { return p.flush_interval_s; },
           [](PyLoopOptions& p, double v) {

@@ -54,6 +54,37 @@ def test_records_are_the_log_records_and_the_sim_runs_lockstep(tmp_path: Path) -
     np.testing.assert_array_equal(again.records["x_hat_m"], run.records["x_hat_m"])
 
 
+def test_lockstep_virtual_time_changes_only_the_timing_fields(tmp_path: Path) -> None:
+    # lockstep_timing=False (an experiment's trial without a log): the same law,
+    # safety monitor and forces tick for tick; tick k's host time is the loop start + k T, its
+    # compute time 0, and no compute statistics. With a log the host clock is
+    # read as always (a log has the host times).
+    law = SpringDamperLaw(K=300.0, B=0.5, f0=100.0, n=2, T=0.001)
+    timed = run_law("sim://phantom?x0=0.002", law, LoopOptions(duration_s=0.5))
+    opts = LoopOptions(duration_s=0.5)
+    opts.lockstep_timing = False
+    lean = run_law("sim://phantom?x0=0.002", law, opts)
+    assert timed.records is not None and lean.records is not None
+    same = [n for n in RECORD_DTYPE.names if n not in ("host_time_ns", "compute_ns", "checksum")]
+    for name in same:
+        np.testing.assert_array_equal(lean.records[name], timed.records[name], err_msg=name)
+    host = lean.records["host_time_ns"]  # counted from the header's time origin
+    assert host[0] >= 0
+    np.testing.assert_array_equal(host - host[0], np.arange(500) * 1_000_000)
+    assert not lean.records["compute_ns"].any()
+    assert timed.records["compute_ns"].any()
+    assert lean.summary.statistics["compute"]["count"] == 0
+    assert timed.summary.statistics["compute"]["count"] == 500
+    assert lean.summary.reason == timed.summary.reason == "completed"
+    assert lean.header["loop"]["lockstep_timing"] is False
+    assert "lockstep_timing" not in timed.header["loop"]
+    logged = run_law("sim://phantom?x0=0.002", law, opts, log_path=tmp_path / "run.hrlog")
+    assert logged.records is not None and logged.summary.statistics["compute"]["count"] == 500
+    np.testing.assert_array_equal(
+        logged.records["force_command_N"], timed.records["force_command_N"]
+    )
+
+
 def test_a_simulated_device_describes_itself_as_a_rig() -> None:
     law = SpringDamperLaw(K=0.0)
     a = run_law("sim://phantom", law, LoopOptions(duration_s=0.01)).device

@@ -218,6 +218,8 @@ LoopSummary RealtimeLoop::Run() {
 
   LoopSummary sum;
   const bool lockstep = o.clock == ClockSource::kLockstep;
+  // A lockstep run without a log may count virtual time (LoopOptions::lockstep_timing).
+  const bool virtual_time = lockstep && !o.lockstep_timing && log_ == nullptr;
   sum.statistics = LoopStatistics(period_ns, !lockstep);
   sum.deadlines_planned = n_planned;
   // The gains envelope: refused before the device is activated (before any force).
@@ -287,7 +289,8 @@ LoopSummary RealtimeLoop::Run() {
     // Gain changes due now (checked against the envelope), then read -> update -> write.
     const std::uint32_t gain_flags = guard_ != nullptr ? guard_->OnTick(pacer.deadline()) : 0;
     const IoStatus status = core.Tick(&tr);
-    const std::int64_t end = lockstep ? MonotonicNs() : tr.write_done_ns;
+    const std::int64_t end =
+        virtual_time ? start : (lockstep ? MonotonicNs() : tr.write_done_ns);
 
     // Bookkeeping: sequence tracking, latency, statistics.
     const bool fresh = tr.read_status == IoStatus::kOk;
@@ -312,7 +315,7 @@ LoopSummary RealtimeLoop::Run() {
         sum.statistics.AddPeriod(start - prev_start);
       }
       prev_start = start;
-      sum.statistics.AddCompute(end - start);
+      if (!virtual_time) sum.statistics.AddCompute(end - start);
     } else if (tr.read_status == IoStatus::kTimeout) {
       ++sum.read_timeouts;
     }
@@ -342,7 +345,7 @@ LoopSummary RealtimeLoop::Run() {
     in.safety_sample_fault = monitor.sample_fault();
     in.safety_message = monitor.trip_message();
     in.tick_index = tick_index;
-    in.now_ns = lockstep ? end : MonotonicNs();
+    in.now_ns = virtual_time ? end + period_ns : (lockstep ? end : MonotonicNs());
     if (stop.Check(in, &reason)) {
       std::snprintf(message, sizeof(message), "%s", stop.message());
       pacer.Finish(tick_index);

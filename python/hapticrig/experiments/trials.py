@@ -293,6 +293,9 @@ def run_trial(
     spec = spec.with_keys(keys)
     s = current_settings()
     options = LoopOptions(rate_hz=1.0 / float(model.T), duration_s=float(duration_s), clock=s.clock)
+    # A trial keeps positions and forces only: on the lockstep clock without a log
+    # its ticks count virtual time instead of reading the host clock (same forces).
+    options.lockstep_timing = False
     if not velocity_brake:
         options.safety.velocity_limit_m_s = 0.0
     if instability_window_s is not None:

@@ -82,6 +82,16 @@ struct LoopOptions {
   /// Put the same value in the log header so host times can be related to it.
   std::int64_t time_origin_ns = 0;
   bool enable_safety = true;           ///< run the SafetyMonitor between law and device
+  /// Read the host clock every tick of a lockstep run (default). false, and
+  /// only when the run writes no log file: the lockstep tick's times are its
+  /// virtual ones, tick k starting at k / rate_hz after the loop start (the
+  /// records' host_time_ns; compute_ns 0; no compute statistics; the
+  /// watchdog counts virtual time, in which a simulated device is never
+  /// stale). The law, the safety monitor and every force are unchanged: an
+  /// experiment's trials, which keep only positions and forces, skip two
+  /// clock reads' worth of work per tick. Ignored on a paced clock and when
+  /// a log is written (a log always has the host times).
+  bool lockstep_timing = true;
   SafetyOptions safety;                ///< period_s is set from rate_hz
   RealtimeOptions realtime;
   /// The gains envelope the loop enforces and the gain schedule (GainGuard):
