@@ -120,8 +120,10 @@ nlohmann::json Histogram::ToJson() const {
           {"unit_us", us(unit_ns_)}};
 }
 
-LoopStatistics::LoopStatistics(std::int64_t period_ns, bool paced) : nominal_ns_(period_ns) {
+LoopStatistics::LoopStatistics(std::int64_t period_ns, bool paced, bool timed)
+    : nominal_ns_(period_ns) {
   if (period_ns <= 0) ThrowInvalid("loop period must be positive, got ", period_ns, " ns");
+  if (!timed && !paced) return;
   // 10 ns units: exact to 10 ns below 10.24 µs, to 0.2 % above.
   compute_ = Histogram(10, /*prefault=*/paced);
   if (!paced) return;

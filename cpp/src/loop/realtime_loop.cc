@@ -220,7 +220,7 @@ LoopSummary RealtimeLoop::Run() {
   const bool lockstep = o.clock == ClockSource::kLockstep;
   // A lockstep run without a log may count virtual time (LoopOptions::lockstep_timing).
   const bool virtual_time = lockstep && !o.lockstep_timing && log_ == nullptr;
-  sum.statistics = LoopStatistics(period_ns, !lockstep);
+  sum.statistics = LoopStatistics(period_ns, !lockstep, !virtual_time);
   sum.deadlines_planned = n_planned;
   // The gains envelope: refused before the device is activated (before any force).
   if (guard_ != nullptr && !guard_->admitted()) Admit();

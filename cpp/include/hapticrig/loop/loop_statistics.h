@@ -81,8 +81,9 @@ class LoopStatistics {
   /// Allocates the histograms for nominal period `period_ns`. `paced` false
   /// (a lockstep run, which has no period, wake-up or echo timing) allocates
   /// only the compute histogram, not prefaulted: the other Adds are no-ops
-  /// and those histograms report no samples.
-  explicit LoopStatistics(std::int64_t period_ns, bool paced = true);
+  /// and those histograms report no samples. `timed` false (a lockstep run in
+  /// virtual time, LoopOptions::lockstep_timing) allocates none at all.
+  explicit LoopStatistics(std::int64_t period_ns, bool paced = true, bool timed = true);
 
   void AddPeriod(std::int64_t period_ns) noexcept;
   void AddWakeLate(std::int64_t late_ns) noexcept { wake_late_.Add(late_ns); }

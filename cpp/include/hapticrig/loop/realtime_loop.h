@@ -125,7 +125,7 @@ struct LoopSummary {
   std::uint64_t gain_changes_applied = 0;  ///< scheduled gain changes that took effect
   std::uint64_t gain_changes_refused = 0;  ///< changes refused (the last allowed gains stayed)
   nlohmann::json gains;                ///< GainGuard::SummaryJson(), null without envelope/schedule
-  LoopStatistics statistics{1000000, false};
+  LoopStatistics statistics{1000000, false, false};  // no histograms until Run
   nlohmann::json ToJson() const;
   std::string Report() const;          ///< multi-line end-of-run printout
 };
