@@ -596,7 +596,8 @@ gains and is logged).)doc")
           [](PyLoopOptions& p, bool v) { p.loop.lockstep_timing = v; },
           "Read the host clock every tick of a lockstep run (default True). False, and only "
           "when no log is written: the ticks' times are virtual (tick k at k / rate_hz), "
-          "compute_ns is 0 and there are no compute statistics; the law, the safety monitor "
+          "compute_ns and the records' checksum are 0 and there are no compute statistics; "
+          "the law, the safety monitor "
           "and every force are unchanged. Ignored on a paced clock and with a log.")
       .def_property(
           "flush_interval_s", [](const PyLoopOptions& p) { return p.flush_interval_s; },

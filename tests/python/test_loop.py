@@ -71,7 +71,7 @@ def test_lockstep_virtual_time_changes_only_the_timing_fields(tmp_path: Path) ->
     host = lean.records["host_time_ns"]  # counted from the header's time origin
     assert host[0] >= 0
     np.testing.assert_array_equal(host - host[0], np.arange(500) * 1_000_000)
-    assert not lean.records["compute_ns"].any()
+    assert not lean.records["compute_ns"].any() and not lean.records["checksum"].any()
     assert timed.records["compute_ns"].any()
     assert lean.summary.statistics["compute"]["count"] == 0
     assert timed.summary.statistics["compute"]["count"] == 500

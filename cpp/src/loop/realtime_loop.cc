@@ -324,7 +324,7 @@ LoopSummary RealtimeLoop::Run() {
     if (log_ != nullptr || records_ != nullptr) {
       LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, end - start);
       if (records_ != nullptr && records_->size() < records_->capacity()) {
-        SealRecord(&r);
+        if (!virtual_time) SealRecord(&r);  // virtual-time records are never written
         records_->push_back(r);
       }
       if (log_ != nullptr) log_->Push(r);

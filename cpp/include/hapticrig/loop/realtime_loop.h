@@ -85,7 +85,8 @@ struct LoopOptions {
   /// Read the host clock every tick of a lockstep run (default). false, and
   /// only when the run writes no log file: the lockstep tick's times are its
   /// virtual ones, tick k starting at k / rate_hz after the loop start (the
-  /// records' host_time_ns; compute_ns 0; no compute statistics; the
+  /// records' host_time_ns; compute_ns 0; checksum 0, as such records are
+  /// never written to a log; no compute statistics; the
   /// watchdog counts virtual time, in which a simulated device is never
   /// stale). The law, the safety monitor and every force are unchanged: an
   /// experiment's trials, which keep only positions and forces, skip two
