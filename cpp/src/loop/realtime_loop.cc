@@ -309,8 +309,10 @@ LoopSummary RealtimeLoop::Run() {
         flags |= kFlagSequenceGap;
       }
       if (o.clock == ClockSource::kDevice) tick_index = step.index;
-      latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &sum.statistics);
-      if (tr.write_status == IoStatus::kOk) latency.OnWrite(tr.write_done_ns);
+      if (!lockstep) {  // a lockstep run keeps no latency statistics
+        latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &sum.statistics);
+        if (tr.write_status == IoStatus::kOk) latency.OnWrite(tr.write_done_ns);
+      }
       if (prev_start != 0 && o.clock != ClockSource::kLockstep) {
         sum.statistics.AddPeriod(start - prev_start);
       }
