@@ -8,7 +8,8 @@
 //  - one validation trial on the simulator (3000 ticks, lockstep clock, safety
 //    monitor on, every record kept in memory, no log file), per tick, against
 //    the bare read -> law -> write of LoopCore on the same device: the
-//    overhead the loop's bookkeeping adds to a simulated experiment.
+//    overhead the loop's bookkeeping adds to a simulated experiment, with the
+//    host clock read per tick and in virtual time (what an experiment's trial uses).
 // Run: build/NAME/cpp/loop_bench  (or --benchmark_filter=Tick for the fast part)
 #include <benchmark/benchmark.h>
 #include <unistd.h>
@@ -132,7 +133,7 @@ BENCHMARK(BM_Law_SpringDamperN4);
 
 // A validation trial: the lockstep RealtimeLoop over 3000 ticks with the
 // safety monitor, records kept (what run_law does for an experiment on sim://).
-void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
+void Trial3000Lockstep(benchmark::State& state, bool lockstep_timing) {
   std::vector<LogRecord> records;
   for (auto _ : state) {
     SimDeviceOptions so;
@@ -143,6 +144,7 @@ void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
     o.rate_hz = 1000.0;
     o.duration_s = 3.0;
     o.clock = ClockSource::kLockstep;
+    o.lockstep_timing = lockstep_timing;
     records.clear();
     records.reserve(3000 + 16);
     RealtimeLoop loop(dev, law, o, nullptr);
@@ -154,7 +156,17 @@ void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
       benchmark::Counter(3000.0 * state.iterations(),
                          benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
+void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
+  Trial3000Lockstep(state, true);
+}
 BENCHMARK(BM_Trial3000_Lockstep_RealtimeLoop)->Unit(benchmark::kMicrosecond);
+
+// The same trial as an experiment runs it (LoopOptions::lockstep_timing = false:
+// virtual time, no host clock read, compute statistics or record checksum per tick).
+void BM_Trial3000_Lockstep_VirtualTime(benchmark::State& state) {
+  Trial3000Lockstep(state, false);
+}
+BENCHMARK(BM_Trial3000_Lockstep_VirtualTime)->Unit(benchmark::kMicrosecond);
 
 // The same 3000 ticks as bare LoopCore ticks (no safety, no records): the floor.
 void BM_Trial3000_LoopCoreOnly(benchmark::State& state) {
