@@ -30,6 +30,7 @@ Two questions are asked of a trajectory:
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -251,6 +252,14 @@ def detect_envelope_growth(
     return EnvelopeGrowth(bool(g > 1.0 + margin), g, window_s, period_s, peaks, final)
 
 
+@functools.lru_cache(maxsize=16)
+def _hann(size: int) -> NDArray[np.float64]:
+    """``np.hanning(size)``, read-only, once per length (a search's trials share it)."""
+    w = np.hanning(size)
+    w.setflags(write=False)
+    return w
+
+
 def dominant_frequency(y: ArrayLike, period_s: float) -> float:
     """Frequency [Hz] of the largest spectral peak of ``y`` (mean removed).
 
@@ -270,7 +279,7 @@ def dominant_frequency(y: ArrayLike, period_s: float) -> float:
     y = y - y.mean()
     if y.size < 4 or not np.any(y):
         return math.nan
-    spec = np.abs(np.fft.rfft(y * np.hanning(y.size)))
+    spec = np.abs(np.fft.rfft(y * _hann(y.size)))
     spec[0] = 0.0
     k = int(np.argmax(spec))
     shift = 0.0
