@@ -218,7 +218,9 @@ LoopSummary RealtimeLoop::Run() {
 
   LoopSummary sum;
   const bool lockstep = o.clock == ClockSource::kLockstep;
-  sum.statistics = LoopStatistics(period_ns, !lockstep);
+  // A lockstep run without a log may count virtual time (LoopOptions::lockstep_timing).
+  const bool virtual_time = lockstep && !o.lockstep_timing && log_ == nullptr;
+  sum.statistics = LoopStatistics(period_ns, !lockstep, !virtual_time);
   sum.deadlines_planned = n_planned;
   // The gains envelope: refused before the device is activated (before any force).
   if (guard_ != nullptr && !guard_->admitted()) Admit();
@@ -287,7 +289,8 @@ LoopSummary RealtimeLoop::Run() {
     // Gain changes due now (checked against the envelope), then read -> update -> write.
     const std::uint32_t gain_flags = guard_ != nullptr ? guard_->OnTick(pacer.deadline()) : 0;
     const IoStatus status = core.Tick(&tr);
-    const std::int64_t end = lockstep ? MonotonicNs() : tr.write_done_ns;
+    const std::int64_t end =
+        virtual_time ? start : (lockstep ? MonotonicNs() : tr.write_done_ns);
 
     // Bookkeeping: sequence tracking, latency, statistics.
     const bool fresh = tr.read_status == IoStatus::kOk;
@@ -306,13 +309,15 @@ LoopSummary RealtimeLoop::Run() {
         flags |= kFlagSequenceGap;
       }
       if (o.clock == ClockSource::kDevice) tick_index = step.index;
-      latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &sum.statistics);
-      if (tr.write_status == IoStatus::kOk) latency.OnWrite(tr.write_done_ns);
+      if (!lockstep) {  // a lockstep run keeps no latency statistics
+        latency.OnSample(tr.sample.echoed_sequence, tr.read_done_ns, &sum.statistics);
+        if (tr.write_status == IoStatus::kOk) latency.OnWrite(tr.write_done_ns);
+      }
       if (prev_start != 0 && o.clock != ClockSource::kLockstep) {
         sum.statistics.AddPeriod(start - prev_start);
       }
       prev_start = start;
-      sum.statistics.AddCompute(end - start);
+      if (!virtual_time) sum.statistics.AddCompute(end - start);
     } else if (tr.read_status == IoStatus::kTimeout) {
       ++sum.read_timeouts;
     }
@@ -321,7 +326,7 @@ LoopSummary RealtimeLoop::Run() {
     if (log_ != nullptr || records_ != nullptr) {
       LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, end - start);
       if (records_ != nullptr && records_->size() < records_->capacity()) {
-        SealRecord(&r);
+        if (!virtual_time) SealRecord(&r);  // virtual-time records are never written
         records_->push_back(r);
       }
       if (log_ != nullptr) log_->Push(r);
@@ -342,7 +347,7 @@ LoopSummary RealtimeLoop::Run() {
     in.safety_sample_fault = monitor.sample_fault();
     in.safety_message = monitor.trip_message();
     in.tick_index = tick_index;
-    in.now_ns = lockstep ? end : MonotonicNs();
+    in.now_ns = virtual_time ? end + period_ns : (lockstep ? end : MonotonicNs());
     if (stop.Check(in, &reason)) {
       std::snprintf(message, sizeof(message), "%s", stop.message());
       pacer.Finish(tick_index);
