@@ -67,6 +67,18 @@ trials, seed, clock, log_dir.)doc")
       .def_readwrite("position_range_m", &ExcitationOptions::position_range_m)
       .def_readwrite("max_force_N", &ExcitationOptions::max_force_N)
       .def_readwrite("force_noise_N", &ExcitationOptions::force_noise_N)
+      .def_readwrite("breakaway_cycles", &ExcitationOptions::breakaway_cycles,
+                     "dwell-and-ramp cycles after the signal (stiction); 0: none")
+      .def_readwrite("breakaway_cycle_s", &ExcitationOptions::breakaway_cycle_s,
+                     "length of each breakaway cycle [s]")
+      .def_readwrite("breakaway_dwell_s", &ExcitationOptions::breakaway_dwell_s,
+                     "rest before each ramp [s]")
+      .def_readwrite("breakaway_ramp_N_per_s", &ExcitationOptions::breakaway_ramp_N_per_s,
+                     "breakaway ramp rate [N/s]")
+      .def_readwrite("breakaway_peak_N", &ExcitationOptions::breakaway_peak_N,
+                     "breakaway ramp ceiling [N] (lowered to the force limit)")
+      .def_readwrite("breakaway_motion_m", &ExcitationOptions::breakaway_motion_m,
+                     "motion that ends a ramp [m]; 0: 5 encoder counts")
       .def_readwrite("trials", &ExcitationOptions::trials)
       .def_readwrite("clock", &ExcitationOptions::clock,
                      "loop clock: auto (lockstep on sim, device clock otherwise), host, device, "
@@ -87,6 +99,10 @@ trials, seed, clock, log_dir.)doc")
       .def_readonly("peak_force_N", &ExcitationSummary::peak_force_N)
       .def_readonly("peak_excursion_m", &ExcitationSummary::peak_excursion_m)
       .def_readonly("saturated_fraction", &ExcitationSummary::saturated_fraction)
+      .def_readonly("breakaway_forces_N", &ExcitationSummary::breakaway_forces_N,
+                    "ramp force [N] at each breakaway seen, over all trials")
+      .def_readonly("breakaway_misses", &ExcitationSummary::breakaway_misses,
+                    "breakaway ramps that reached the peak without motion")
       .def("brief_report", &ExcitationSummary::BriefReport);
 
   py::class_<ExcitationRun>(m, "ExcitationRun",

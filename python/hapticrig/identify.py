@@ -482,6 +482,12 @@ def make_excitation_options(
     watchdog_s: float = 0.1,
     high_band_amplitude_N: float = 2.0,
     high_band_Hz: tuple[float, float] = (20.0, 0.0),
+    breakaway_cycles: int = 4,
+    breakaway_cycle_s: float = 0.8,
+    breakaway_dwell_s: float = 0.25,
+    breakaway_ramp_N_per_s: float = 2.0,
+    breakaway_peak_N: float = 0.8,
+    breakaway_motion_m: float = 0.0,
 ) -> ExcitationOptions:
     """Build validated :class:`ExcitationOptions`.
 
@@ -520,6 +526,22 @@ def make_excitation_options(
         turns it off. Lowered to fit the device's force limit.
     high_band_Hz : (float, float)
         High-band sweep [Hz]; an end of 0 is 0.25/T (250 Hz at a 1 kHz loop).
+    breakaway_cycles : int
+        Dwell-and-ramp cycles appended to each trial so that the record shows a
+        breakaway force (stiction): a rest, then a slow force ramp in alternating
+        directions that ends as soon as the handle moves; 0 turns them off. Each
+        trial is then ``duration_s + breakaway_cycles * breakaway_cycle_s`` long.
+    breakaway_cycle_s : float
+        Length of each breakaway cycle [s].
+    breakaway_dwell_s : float
+        Rest at zero excitation before each ramp [s].
+    breakaway_ramp_N_per_s : float
+        Ramp rate [N/s].
+    breakaway_peak_N : float
+        Ramp ceiling [N] (lowered to the device's force limit); a ramp that
+        reaches it without motion is reported in the summary's warnings.
+    breakaway_motion_m : float
+        Motion from the ramp's start that ends a ramp [m]; 0 is 5 encoder counts.
     """
     o = ExcitationOptions()
     o.kind = kind
@@ -537,6 +559,12 @@ def make_excitation_options(
     o.watchdog_s = float(watchdog_s)
     o.high_band_amplitude_N = float(high_band_amplitude_N)
     o.high_band_start_Hz, o.high_band_stop_Hz = (float(high_band_Hz[0]), float(high_band_Hz[1]))
+    o.breakaway_cycles = int(breakaway_cycles)
+    o.breakaway_cycle_s = float(breakaway_cycle_s)
+    o.breakaway_dwell_s = float(breakaway_dwell_s)
+    o.breakaway_ramp_N_per_s = float(breakaway_ramp_N_per_s)
+    o.breakaway_peak_N = float(breakaway_peak_N)
+    o.breakaway_motion_m = float(breakaway_motion_m)
     o.validate()
     return o
 
@@ -795,6 +823,16 @@ def identify(
         "force_noise_N": eo.force_noise_N,
         "high_band_amplitude_N": eo.high_band_amplitude_N,
         "high_band_Hz": [eo.high_band_start_Hz, eo.high_band_stop_Hz],
+        "breakaway": {
+            "cycles": eo.breakaway_cycles,
+            "cycle_s": eo.breakaway_cycle_s,
+            "dwell_s": eo.breakaway_dwell_s,
+            "ramp_N_per_s": eo.breakaway_ramp_N_per_s,
+            "peak_N": eo.breakaway_peak_N,
+            "motion_m": eo.breakaway_motion_m or "5 counts",
+            "forces_N": [float(f) for f in run.summary.breakaway_forces_N],
+            "misses": int(run.summary.breakaway_misses),
+        },
         "loop": f"real-time loop, {run.clock} clock",
         "log_dir": eo.log_dir or None,
         "summary": run.summary.brief_report(),

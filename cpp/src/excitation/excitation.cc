@@ -64,6 +64,22 @@ void ExcitationOptions::Validate() const {
     ThrowInvalid("excitation high band must have high_band_stop_Hz > high_band_start_Hz, got ",
                  high_band_start_Hz, " .. ", high_band_stop_Hz, " Hz (0 picks 0.25/T)");
   }
+  if (breakaway_cycles < 0) {
+    ThrowInvalid("excitation breakaway_cycles must be >= 0 (0: none), got ", breakaway_cycles);
+  }
+  if (breakaway_cycles > 0) {
+    CheckPositive(breakaway_cycle_s, "excitation breakaway_cycle_s", "s");
+    CheckNonNegative(breakaway_dwell_s, "excitation breakaway_dwell_s", "s");
+    CheckPositive(breakaway_ramp_N_per_s, "excitation breakaway_ramp_N_per_s", "N/s");
+    CheckPositive(breakaway_peak_N, "excitation breakaway_peak_N", "N");
+    CheckNonNegative(breakaway_motion_m, "excitation breakaway_motion_m", "m");
+    if (breakaway_dwell_s + breakaway_peak_N / breakaway_ramp_N_per_s >= breakaway_cycle_s) {
+      ThrowInvalid("excitation breakaway_cycle_s = ", breakaway_cycle_s,
+                   " s leaves no time after the dwell (", breakaway_dwell_s, " s) and the ramp to ",
+                   breakaway_peak_N, " N at ", breakaway_ramp_N_per_s,
+                   " N/s; lengthen the cycle, shorten the dwell or raise the ramp rate");
+    }
+  }
   if (trials < 1) ThrowInvalid("trials must be >= 1, got ", trials);
   if (clock != "auto" && clock != "host" && clock != "device" && clock != "lockstep") {
     ThrowInvalid("excitation clock must be \"auto\", \"host\", \"device\" or \"lockstep\", got \"",
@@ -177,6 +193,10 @@ std::string ExcitationSummary::BriefReport() const {
   os << (usable ? "usable" : "UNUSABLE") << ", " << trials_recorded << " trial(s), peak force "
      << peak_force_N << " N, peak excursion " << peak_excursion_m * 1e3 << " mm, saturated "
      << 100.0 * saturated_fraction << " %";
+  if (!breakaway_forces_N.empty()) {
+    const auto [lo, hi] = std::minmax_element(breakaway_forces_N.begin(), breakaway_forces_N.end());
+    os << ", " << breakaway_forces_N.size() << " breakaway(s) at " << *lo << ".." << *hi << " N";
+  }
   if (!warnings.empty()) os << ", " << warnings.size() << " warning(s)";
   if (!usable) os << ": " << message;
   return os.str();
@@ -219,6 +239,13 @@ nlohmann::json ExcitationJson(const ExcitationOptions& o, double limit_N) {
           {"max_force_N", limit_N},
           {"force_noise_N", o.force_noise_N},
           {"force_noise_note", "added below the loop: not in force_law_N or force_command_N"},
+          {"breakaway",
+           {{"cycles", o.breakaway_cycles},
+            {"cycle_s", o.breakaway_cycle_s},
+            {"dwell_s", o.breakaway_dwell_s},
+            {"ramp_N_per_s", o.breakaway_ramp_N_per_s},
+            {"peak_N", o.breakaway_peak_N},
+            {"motion_m", o.breakaway_motion_m}}},
           {"trials", o.trials}};
 }
 
@@ -283,7 +310,9 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
     high_band_note = os.str();
   }
   const std::vector<double> u = ExcitationSignal(eo, T);
-  const int n = static_cast<int>(u.size());
+  const int n_signal = static_cast<int>(u.size());
+  const int cycle = o.breakaway_cycles > 0 ? static_cast<int>(std::lround(o.breakaway_cycle_s / T)) : 0;
+  const int n = n_signal + o.breakaway_cycles * cycle;
   const int rest = static_cast<int>(std::lround(o.rest_s / T));
   const double delta = info.counts_per_m > 0.0 ? 1.0 / info.counts_per_m : 0.0;
 
@@ -326,6 +355,16 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   lawo.position_range_m = o.position_range_m;
   lawo.max_force_N = limit;
   lawo.reference_from_first_sample = true;  // the first trial's first sample
+  if (o.breakaway_cycles > 0) {
+    lawo.breakaway_cycles = o.breakaway_cycles;
+    lawo.breakaway_start = static_cast<std::size_t>(n_signal);
+    lawo.breakaway_cycle_samples = static_cast<std::size_t>(cycle);
+    lawo.breakaway_dwell_samples = static_cast<std::size_t>(std::lround(o.breakaway_dwell_s / T));
+    lawo.breakaway_ramp_N_per_sample = o.breakaway_ramp_N_per_s * T;
+    lawo.breakaway_peak_N = limit > 0.0 ? std::min(o.breakaway_peak_N, limit) : o.breakaway_peak_N;
+    lawo.breakaway_motion_m =
+        o.breakaway_motion_m > 0.0 ? o.breakaway_motion_m : (delta > 0.0 ? 5.0 * delta : 2.5e-4);
+  }
   const nlohmann::json dev_json = DeviceJson(info);
   const nlohmann::json exc_json = ExcitationJson(eo, limit);
   std::size_t clipped = 0, total = 0;
@@ -343,7 +382,9 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
       std::ostringstream desc;
       desc << info.name << " (" << info.uri << "), " << ToString(o.kind) << " " << o.f_start_Hz
            << "-" << o.f_stop_Hz << " Hz, " << o.amplitude_N << " N, " << o.duration_s
-           << " s, trial " << trial + 1 << "/" << o.trials;
+           << " s";
+      if (o.breakaway_cycles > 0) desc << " + " << o.breakaway_cycles << " breakaway cycles";
+      desc << ", trial " << trial + 1 << "/" << o.trials;
       ExcitationLaw law(u, lawo);
       law.set_noise_device(noisy.get());
       nlohmann::json header = {
@@ -363,6 +404,8 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
       const std::string path = path_for("trial", trial + 1);
       ExcitationLoopRun lr = RunExcitationLoop(excite, law, lo, path, header);
       sum.peak_excursion_m = std::max(sum.peak_excursion_m, law.peak_excursion_m());
+      for (double f : law.breakaway_forces_N()) sum.breakaway_forces_N.push_back(f);
+      sum.breakaway_misses += law.breakaway_misses();
       CheckLoopRun(lr, law, "trial", trial + 1, o.position_range_m);
       // All trials are centred on where the first one started.
       lawo.reference_from_first_sample = false;
@@ -415,6 +458,13 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   sum.message = "ok";
   if (sum.saturated_fraction > 0.05) {
     sum.warnings.push_back("the force was clipped at the limit in more than 5 % of the samples");
+  }
+  if (sum.breakaway_misses > 0) {
+    std::ostringstream os;
+    os << sum.breakaway_misses << " breakaway ramp(s) reached " << lawo.breakaway_peak_N
+       << " N without moving the handle " << lawo.breakaway_motion_m * 1e3
+       << " mm: stiction above that level is not in the record; raise breakaway_peak_N";
+    sum.warnings.push_back(os.str());
   }
   if (sum.peak_excursion_m > 0.7 * o.position_range_m) {
     sum.warnings.push_back("the device reached the soft wall (70 % of position_range_m)");

@@ -20,6 +20,18 @@ void ExcitationLawOptions::Validate() const {
   if (!std::isfinite(reference_position_m)) {
     ThrowInvalid("reference_position_m must be finite, got ", reference_position_m, " m");
   }
+  if (breakaway_cycles < 0) {
+    ThrowInvalid("breakaway_cycles must be >= 0, got ", breakaway_cycles);
+  }
+  if (breakaway_cycles > 0) {
+    if (breakaway_cycle_samples <= breakaway_dwell_samples) {
+      ThrowInvalid("breakaway_cycle_samples = ", breakaway_cycle_samples,
+                   " must exceed breakaway_dwell_samples = ", breakaway_dwell_samples);
+    }
+    CheckPositive(breakaway_ramp_N_per_sample, "breakaway_ramp_N_per_sample", "N");
+    CheckPositive(breakaway_peak_N, "breakaway_peak_N", "N");
+    CheckPositive(breakaway_motion_m, "breakaway_motion_m", "m");
+  }
 }
 
 ExcitationLaw::ExcitationLaw(std::vector<double> signal_N, const ExcitationLawOptions& options)
@@ -39,6 +51,37 @@ void ExcitationLaw::Reset() noexcept {
   left_time_s_ = left_offset_m_ = 0.0;
   peak_excursion_m_ = 0.0;
   clipped_ = 0;
+  ramp_start_x_ = 0.0;
+  ramp_done_ = false;
+  breakaway_forces_.clear();
+  breakaway_forces_.reserve(static_cast<std::size_t>(options_.breakaway_cycles));
+  breakaway_misses_ = 0;
+}
+
+double ExcitationLaw::BreakawayForce(std::size_t k, double x_hat_m) noexcept {
+  const ExcitationLawOptions& o = options_;
+  const std::size_t j = (k - o.breakaway_start) / o.breakaway_cycle_samples;
+  if (j >= static_cast<std::size_t>(o.breakaway_cycles)) return 0.0;
+  const std::size_t i = (k - o.breakaway_start) % o.breakaway_cycle_samples;
+  if (i < o.breakaway_dwell_samples) return 0.0;
+  if (i == o.breakaway_dwell_samples) {  // the ramp starts from here
+    ramp_start_x_ = x_hat_m;
+    ramp_done_ = false;
+  }
+  if (ramp_done_) return 0.0;
+  const double sign = j % 2 == 0 ? 1.0 : -1.0;
+  const double ramp = o.breakaway_ramp_N_per_sample * static_cast<double>(i - o.breakaway_dwell_samples);
+  if (std::abs(x_hat_m - ramp_start_x_) >= o.breakaway_motion_m) {
+    ramp_done_ = true;
+    breakaway_forces_.push_back(ramp);  // reserved in Reset: no allocation
+    return 0.0;
+  }
+  if (ramp > o.breakaway_peak_N || i + 1 == o.breakaway_cycle_samples) {
+    ramp_done_ = true;
+    ++breakaway_misses_;
+    return 0.0;
+  }
+  return sign * ramp;
 }
 
 double ExcitationLaw::Update(double x_hat_m) noexcept {
@@ -61,7 +104,9 @@ double ExcitationLaw::Update(double x_hat_m) noexcept {
   const double kc = options_.centring_stiffness_N_per_m;
   const double wall = std::max(std::abs(d) - 0.7 * R, 0.0);
   const double centre = -kc * d - 20.0 * kc * wall * (d > 0.0 ? 1.0 : -1.0);
-  const double raw = (k < u_.size() ? u_[k] : 0.0) + centre;
+  double u = k < u_.size() ? u_[k] : 0.0;
+  if (options_.breakaway_cycles > 0 && k >= options_.breakaway_start) u = BreakawayForce(k, x_hat_m);
+  const double raw = u + centre;
   const double limit = options_.max_force_N;
   const double f = limit > 0.0 ? std::clamp(raw, -limit, limit) : raw;
   if (f != raw) ++clipped_;

@@ -72,6 +72,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="unrecorded actuator noise 1 sigma [N] added to the written force (simulation)",
     )
+    p.add_argument(
+        "--breakaway-cycles",
+        type=int,
+        default=4,
+        help="dwell-and-ramp cycles of 0.8 s appended to each trial so that stiction shows "
+        "(0: none; default 4)",
+    )
+    p.add_argument(
+        "--breakaway-peak",
+        type=float,
+        default=0.8,
+        help="ceiling [N] of the breakaway ramps (default 0.8)",
+    )
     p.add_argument("--seed", type=int, default=1, help="excitation / bootstrap seed")
     p.add_argument(
         "--high-band-amplitude",
@@ -146,6 +159,8 @@ def _run(args: argparse.Namespace) -> int:
         watchdog_s=args.watchdog,
         high_band_amplitude_N=args.high_band_amplitude,
         high_band_Hz=tuple(args.high_band),
+        breakaway_cycles=args.breakaway_cycles,
+        breakaway_peak_N=args.breakaway_peak,
     )
     fit = {
         "segment_length": args.segment_length,

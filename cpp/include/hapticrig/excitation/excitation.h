@@ -50,6 +50,19 @@
 /// high-frequency motion). Where the device has a force limit, A plus the
 /// high-band amplitude is kept within it (the high band is lowered and the
 /// summary warns); high_band_amplitude_N = 0 turns it off.
+/// Breakaway cycles (stiction, issue 14): after the signal, each trial ends
+/// with breakaway_cycles cycles of breakaway_cycle_s (ExcitationLaw, see
+/// excitation_law.h): a dwell of breakaway_dwell_s at rest (zero excitation;
+/// friction stops the handle), then a slow ramp at breakaway_ramp_N_per_s in
+/// alternating directions that ends as soon as the handle has moved
+/// breakaway_motion_m (0: 5 encoder counts) from where the ramp began, or at
+/// breakaway_peak_N (lowered to the force limit). A chirp rarely brings the
+/// handle to rest, so without them a breakaway force above the sliding
+/// friction is not in the record; with them the record holds the stick, the
+/// breakaway at c_static and the slide after it. The recorded trial is then
+/// duration_s + breakaway_cycles * breakaway_cycle_s long; breakaway_cycles = 0
+/// turns them off. Each summary lists the ramp forces at which the handle
+/// broke away and warns about cycles that reached the peak without moving.
 /// A rest of rest_s separates the trials: zero force commanded through the
 /// loop (the position range still watched), logged, not part of any record.
 ///
@@ -90,6 +103,12 @@ struct ExcitationOptions {
   double high_band_amplitude_N = 2.0;  ///< high-band chirp amplitude [N]; 0: none
   double high_band_start_Hz = 20.0;    ///< high-band sweep start [Hz]
   double high_band_stop_Hz = 0.0;      ///< high-band sweep end [Hz]; 0: 0.25 / T
+  int breakaway_cycles = 4;              ///< dwell-and-ramp cycles after the signal; 0: none
+  double breakaway_cycle_s = 0.8;        ///< length of each cycle [s]
+  double breakaway_dwell_s = 0.25;       ///< rest before each ramp [s]
+  double breakaway_ramp_N_per_s = 2.0;   ///< ramp rate [N/s]
+  double breakaway_peak_N = 0.8;         ///< ramp ceiling [N] (lowered to the force limit)
+  double breakaway_motion_m = 0.0;       ///< motion ending a ramp [m]; 0: 5 counts (or 0.25 mm)
   int trials = 1;                  ///< repeated trials
   /// Loop clock: "auto" (lockstep for kind "sim", else "device"), "host",
   /// "device" or "lockstep".
@@ -116,6 +135,9 @@ struct ExcitationSummary {
   double peak_force_N = 0.0;           ///< max |F| written
   double peak_excursion_m = 0.0;       ///< max |x̂ - x_ref|
   double saturated_fraction = 0.0;     ///< samples clipped at max_force
+  /// Ramp force [N] at each breakaway seen, over all trials (breakaway cycles).
+  std::vector<double> breakaway_forces_N;
+  int breakaway_misses = 0;            ///< cycles whose ramp reached the peak unmoved
   std::string BriefReport() const;
 };
 

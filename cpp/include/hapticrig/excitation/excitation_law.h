@@ -12,7 +12,19 @@
 /// R = position_range_m. If |d| > R the law returns 0 from that tick on,
 /// remembers when and where, and asks the loop to stop (RealtimeLoop::
 /// RequestStop, which takes effect at the next tick; the loop then commands
-/// zero force). The loop logs F_k as force_law_N and what it wrote after its
+/// zero force).
+///
+/// Breakaway cycles (stiction, issue 14), when breakaway_cycles > 0: from
+/// sample breakaway_start on, cycle j = 0, 1, ... of breakaway_cycle_samples
+/// samples replaces u_k by a dwell at rest (u = 0 for breakaway_dwell_samples)
+/// followed by a slow ramp u = s_j r (k - k_ramp), s_j = +1, -1, +1, ...
+/// (alternating, so the handle comes back), r = breakaway_ramp_N_per_sample,
+/// that ends (u = 0 for the rest of the cycle) at the first sample whose
+/// |x̂ - x̂_ramp start| >= breakaway_motion_m (the handle broke away) or when
+/// |u| would pass breakaway_peak_N (no breakaway up to the peak). The ramp
+/// force at the end is remembered (breakaway_forces_N). This is feedback on
+/// the measured position only; the force commanded is what the loop logs.
+/// The loop logs F_k as force_law_N and what it wrote after its
 /// safety interlocks as force_command_N: the latter is what the fit uses, so
 /// the centring (and any interlock action) is accounted for exactly.
 ///
@@ -49,6 +61,13 @@ struct ExcitationLawOptions {
   double max_force_N = 0.0;                 ///< clip [N]; 0: none
   bool reference_from_first_sample = true;  ///< x_ref = the first x̂ (else reference_position_m)
   double reference_position_m = 0.0;        ///< x_ref [m] when not from the first sample
+  int breakaway_cycles = 0;                  ///< dwell-and-ramp cycles; 0: none
+  std::size_t breakaway_start = 0;           ///< first sample of the cycles (after u)
+  std::size_t breakaway_cycle_samples = 0;   ///< samples per cycle
+  std::size_t breakaway_dwell_samples = 0;   ///< rest before each ramp [samples]
+  double breakaway_ramp_N_per_sample = 0.0;  ///< ramp rate r [N/sample]
+  double breakaway_peak_N = 0.0;             ///< ramp ceiling [N]
+  double breakaway_motion_m = 0.0;           ///< motion that ends a ramp [m]
   /// Throws std::invalid_argument naming the bad field.
   void Validate() const;
 };
@@ -76,6 +95,10 @@ class ExcitationLaw final : public ControlLaw {
   double peak_excursion_m() const noexcept { return peak_excursion_m_; }  ///< max |d|
   std::size_t clipped_samples() const noexcept { return clipped_; }      ///< sat was active
   const ExcitationLawOptions& options() const noexcept { return options_; }
+  /// |ramp force| [N] at the end of each breakaway cycle that broke away (in order).
+  const std::vector<double>& breakaway_forces_N() const noexcept { return breakaway_forces_; }
+  /// Breakaway cycles whose ramp reached the peak without motion.
+  int breakaway_misses() const noexcept { return breakaway_misses_; }
 
  private:
   std::vector<double> u_;
@@ -89,6 +112,12 @@ class ExcitationLaw final : public ControlLaw {
   double left_time_s_ = 0.0, left_offset_m_ = 0.0;
   double peak_excursion_m_ = 0.0;
   std::size_t clipped_ = 0;
+  // Breakaway cycle state.
+  double ramp_start_x_ = 0.0;
+  bool ramp_done_ = false;
+  std::vector<double> breakaway_forces_;
+  int breakaway_misses_ = 0;
+  double BreakawayForce(std::size_t k, double x_hat_m) noexcept;
 };
 
 /// Forwards everything to `inner` (not owned, must outlive it); adds

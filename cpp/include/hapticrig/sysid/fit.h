@@ -129,7 +129,11 @@ struct FitOptions {
   /// from the frequency-response ratio (mode, lag) or c_static = 1.3 c.
   ElementParameters element_start;
   /// Stiction's Stribeck velocity v_s in units of ε (structured_model.h).
-  double stribeck_factor = 3.0;
+  /// 6: the smoothed curve's peak stays within ~10 % of c_s, so the fitted
+  /// c_s is the breakaway force of the simulated Karnopp stick (measured on
+  /// sim:// Phantom and example devices with c_static/c = 1.3 .. 2.5, breakaway
+  /// cycles in the excitation: c_s within 5 %; v_s = 3 ε read 16-25 % high).
+  double stribeck_factor = 6.0;
   /// Residual spectrum: Welch window length [samples] (a power of 2, >= 64)
   /// and the factor over the local median that flags a peak.
   int spectrum_nfft = 1024;

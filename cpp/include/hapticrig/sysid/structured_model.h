@@ -111,7 +111,7 @@ struct StructuredSetup {
   int substeps = 2;
   double period_s = 0.0;
   double epsilon_m_s = 0.0;
-  double stribeck_factor = 3.0;  ///< v_s = stribeck_factor · ε
+  double stribeck_factor = 6.0;  ///< v_s = stribeck_factor · ε (FitOptions)
   double tau_samples = 0.0;      ///< known delay [samples]
   std::shared_ptr<ZohCache> cache;  ///< shared by the segments of one problem (may be null)
 };
