@@ -330,6 +330,8 @@ min_rss_reduction: relative held-out RSS reduction).)doc")
       .def_readwrite("min_bic_gain", &sysid::SelectionOptions::min_bic_gain)
       .def_readwrite("min_rss_reduction", &sysid::SelectionOptions::min_rss_reduction)
       .def_readwrite("min_stiction_excess", &sysid::SelectionOptions::min_stiction_excess)
+      .def_readwrite("max_mode_zeta", &sysid::SelectionOptions::max_mode_zeta,
+                     "a mode is kept only with zeta below this (0.7: a resonance peak)")
       .def("validate", &sysid::SelectionOptions::Validate);
 
   py::class_<sysid::CandidateScore>(m, "CandidateScore",

@@ -12,6 +12,10 @@ namespace hapticrig::sysid {
 void SelectionOptions::Validate() const {
   CheckNonNegative(min_bic_gain, "min_bic_gain", "");
   CheckNonNegative(min_stiction_excess, "min_stiction_excess", "");
+  if (!(max_mode_zeta > 0.0) || !std::isfinite(max_mode_zeta)) {
+    ThrowInvalid("max_mode_zeta must be positive (a damping ratio; 0.7: a resonance peak), got ",
+                 max_mode_zeta);
+  }
   if (!(min_rss_reduction >= 0.0 && min_rss_reduction < 1.0)) {
     ThrowInvalid("min_rss_reduction must be in [0, 1) (a relative held-out RSS reduction), got ",
                  min_rss_reduction);
@@ -87,7 +91,7 @@ StructureSelection SelectStructure(const std::vector<IdentificationRecord>& reco
       " and 1 - RSS_S+E/RSS_S >= " + Num(so.min_rss_reduction) +
       " (held-out residual sums of squares over N samples, k_E parameters) and its parameters "
       "are inside their ranges (stiction: c_static >= " + Num(1.0 + so.min_stiction_excess) +
-      " c)";
+      " c; mode: zeta < " + Num(so.max_mode_zeta) + ")";
   FitOptions fo = options;
   fo.compute_covariance = false;
   fo.bootstrap_resamples = 0;
@@ -136,6 +140,11 @@ StructureSelection SelectStructure(const std::vector<IdentificationRecord>& reco
       c.bic_gain = n * std::log(current.held_out_rss_counts2 / c.held_out_rss_counts2) -
                    ParametersOf(e) * std::log(n);
       std::string bound = AtBound(f, e);
+      if (bound.empty() && e == "mode" && !(f.elements.mode_zeta < so.max_mode_zeta)) {
+        bound = "mode_zeta " + Num(f.elements.mode_zeta) + " >= " + Num(so.max_mode_zeta) +
+                ": overdamped, no resonance peak (" + Num(f.elements.mode_f_hz) +
+                " Hz, handle ratio " + Num(f.elements.mode_mass_ratio) + ")";
+      }
       if (bound.empty() && e == "stiction" &&
           f.elements.c_static_N < (1.0 + so.min_stiction_excess) * f.estimate.c_N) {
         bound = "c_static " + Num(f.elements.c_static_N) + " N is within " +

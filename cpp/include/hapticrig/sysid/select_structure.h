@@ -16,7 +16,7 @@
 /// and its fitted parameters are not at a bound of their range (a mode at
 /// the edge of the band, a lag at the largest bandwidth, stiction at c say
 /// the data does not show them; stiction also needs c_static >= (1 +
-/// min_stiction_excess) c). ΔBIC on held-out data penalises what an
+/// min_stiction_excess) c, and a mode ζ < max_mode_zeta). ΔBIC on held-out data penalises what an
 /// element could only fit by overfitting the fit trial; the relative
 /// reduction keeps elements that matter (quantized records make tiny
 /// improvements "significant"). Of the elements that pass, the one with the
@@ -45,6 +45,11 @@ struct SelectionOptions {
   /// Stiction is kept only with c_static >= (1 + this) c: the smoothed fit's
   /// Stribeck term also absorbs some of the error of smoothing an exact stick.
   double min_stiction_excess = 0.15;
+  /// A mode is kept only with ζ < this: at ζ >= 1/√2 its response has no
+  /// resonance peak, and what such a "mode" fits is not a resonance (on a
+  /// device with stiction an overdamped mode with a tiny handle mass mimics
+  /// the stick of the breakaway cycles).
+  double max_mode_zeta = 0.7;
   void Validate() const;
 };
 
