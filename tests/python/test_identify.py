@@ -65,7 +65,8 @@ def test_fit_records_are_the_logged_loop_records(report: IdentificationReport) -
         assert log.header["law"]["name"] == "excitation"
         assert log.summary is not None and log.summary["reason"] == "completed"
         r = log.records
-        assert r.size == len(rec) == 4000
+        # 4 s of chirp, then the default 4 breakaway cycles of 0.8 s (stiction).
+        assert r.size == len(rec) == 4000 + 4 * 800
         np.testing.assert_array_equal(rec.position, r["x_hat_m"])
         np.testing.assert_array_equal(rec.force, r["force_command_N"])
         np.testing.assert_array_equal(rec.time, (r["tick"] - r["tick"][0]) * 1e-3)

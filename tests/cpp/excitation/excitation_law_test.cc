@@ -110,6 +110,65 @@ TEST(ExcitationLaw, PlaysTheSignalPlusCentringAndClips) {
   EXPECT_FALSE(law.left_range());
 }
 
+// Breakaway cycles after the signal: a dwell at zero, then a ramp of r per
+// sample in alternating directions that ends (zero) at the first sample the
+// handle has moved breakaway_motion_m from where the ramp began, or at the
+// peak; the ramp level at the end is remembered, a ramp at the peak counted.
+TEST(ExcitationLaw, BreakawayCyclesDwellRampAndStopOnMotion) {
+  ExcitationLawOptions o;
+  o.centring_stiffness_N_per_m = 0.0;
+  o.breakaway_cycles = 3;
+  o.breakaway_start = 2;          // after a 2-sample signal
+  o.breakaway_cycle_samples = 10;
+  o.breakaway_dwell_samples = 3;
+  o.breakaway_ramp_N_per_sample = 0.1;
+  o.breakaway_peak_N = 0.45;
+  o.breakaway_motion_m = 1e-3;
+  ExcitationLaw law({0.7, 0.7}, o);
+  std::vector<double> f;
+  // Cycle 0 (samples 2..11): held until sample 2 + 3 + 3, then moved 1 mm.
+  // Cycle 1 (12..21): never moves: the ramp ends at the peak 0.45 N.
+  // Cycle 2 (22..31): moves 1 mm at its second ramp sample.
+  for (int k = 0; k < 32; ++k) {
+    double x = 0.0;
+    if (k >= 8 && k < 12) x = 1e-3;
+    if (k >= 12 && k < 22) x = 1e-3;  // rests where cycle 0 left it
+    if (k >= 22) x = k >= 26 ? 0.0 : 1e-3;
+    f.push_back(law.Update(x));
+  }
+  const std::vector<double> expected = {
+      0.7, 0.7,                                     // the signal
+      0, 0, 0, 0.0, 0.1, 0.2, 0, 0, 0, 0,           // dwell, ramp 0 .. 0.2, moved at 0.3
+      0, 0, 0, -0.0, -0.1, -0.2, -0.3, -0.4, 0, 0,  // dwell, ramp to the peak, then zero
+      0, 0, 0, 0.0, 0, 0, 0, 0, 0, 0};              // dwell, moved at its second sample
+  ASSERT_EQ(f.size(), expected.size());
+  for (std::size_t k = 0; k < f.size(); ++k) EXPECT_NEAR(f[k], expected[k], 1e-12) << "k = " << k;
+  ASSERT_EQ(law.breakaway_forces_N().size(), 2u);
+  EXPECT_NEAR(law.breakaway_forces_N()[0], 0.3, 1e-12);
+  EXPECT_NEAR(law.breakaway_forces_N()[1], 0.1, 1e-12);
+  EXPECT_EQ(law.breakaway_misses(), 1);
+  // Reset starts over.
+  law.Reset();
+  EXPECT_TRUE(law.breakaway_forces_N().empty());
+  EXPECT_EQ(law.breakaway_misses(), 0);
+}
+
+TEST(ExcitationLaw, BadBreakawayOptionsNameTheValue) {
+  ExcitationLawOptions o;
+  o.breakaway_cycles = 1;
+  o.breakaway_cycle_samples = 5;
+  o.breakaway_dwell_samples = 5;
+  o.breakaway_ramp_N_per_sample = 0.1;
+  o.breakaway_peak_N = 1.0;
+  o.breakaway_motion_m = 1e-3;
+  try {
+    ExcitationLaw law({}, o);
+    FAIL() << "a cycle no longer than its dwell was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "breakaway_cycle_samples = 5 must exceed breakaway_dwell_samples = 5");
+  }
+}
+
 TEST(ExcitationLaw, LeavingTheRangeCommandsZeroAndStopsTheLoop) {
   test::ReferenceMassParameters p;
   p.c_N = 0.0;

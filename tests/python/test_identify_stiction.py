@@ -1,0 +1,62 @@
+"""Stiction identified with the default excitation (issue #14).
+
+Physics: a device whose friction breaks away at c_static above its sliding level c
+(Karnopp stick in the simulator) only shows it when the handle comes to rest and is
+pushed off again; a chirp rarely does that. The default excitation ends every trial
+with breakaway cycles (a dwell at rest, then a slow force ramp in alternating
+directions that stops as soon as the handle moves), so ``identify`` with the
+structure selected on the held-out trial keeps stiction, with c_static within 10 %
+of the truth and m within 1 %, c within 3 %, b within 15 % (the rigid bounds of
+test_identify.py); on the same device without stiction it keeps no element, and
+every breakaway ramp of a device with stiction ends above c_static (the handle
+held until the ramp passed it).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from hapticrig.identify import identify, make_excitation_options
+
+PHANTOM = {"m": 0.094, "b": 0.10, "c": 0.11}
+EXAMPLE = {"m": 0.25, "b": 0.5, "c": 0.1}
+
+
+@pytest.mark.parametrize(
+    ("device", "truth", "c_static", "fit_options"),
+    [
+        ("sim://phantom?c_static=0.2", PHANTOM, 0.2, {}),
+        # The example device has a 3 ms delay: given, as its model file states it.
+        ("sim://example?c_static=0.25", EXAMPLE, 0.25, {"delay": 0.003}),
+        ("sim://phantom", PHANTOM, None, {}),
+    ],
+    ids=["phantom-cs1.8c", "example-cs2.5c", "phantom-no-stiction"],
+)
+def test_stiction_is_kept_with_its_breakaway_force_only_where_the_device_has_it(
+    device: str, truth: dict[str, float], c_static: float | None, fit_options: dict
+) -> None:
+    eo = make_excitation_options(duration_s=4.0, trials=2, rest_s=0.2)
+    report = identify(device, objective="l2", excitation_options=eo, fit_options=fit_options)
+    breakaways = report.excitation["breakaway"]
+    assert breakaways["misses"] == 0
+    assert len(breakaways["forces_N"]) == 2 * eo.breakaway_cycles
+    res = report.results["l2"]
+    assert res.m.mean == pytest.approx(truth["m"], rel=0.01)
+    assert res.c.mean == pytest.approx(truth["c"], rel=0.03)
+    assert res.b.mean == pytest.approx(truth["b"], rel=0.15)
+    if c_static is None:
+        assert report.structure == [], report.structure_report()
+        return
+    assert min(breakaways["forces_N"]) > c_static
+    assert report.structure == ["stiction"], report.structure_report()
+    assert "kept: stiction over rigid" in report.structure_report()
+    assert report.to_json()["l2"]["c_static"]["mean"] == pytest.approx(c_static, rel=0.10)
+
+
+def test_bad_breakaway_options_name_the_value_and_the_fix() -> None:
+    with pytest.raises(ValueError, match=r"breakaway_cycles must be >= 0 \(0: none\), got -1"):
+        make_excitation_options(breakaway_cycles=-1)
+    with pytest.raises(ValueError, match="breakaway_cycle_s = 0.5 s leaves no time after the dwell"):
+        make_excitation_options(breakaway_cycle_s=0.5)
+    with pytest.raises(ValueError, match="breakaway_ramp_N_per_s"):
+        make_excitation_options(breakaway_ramp_N_per_s=0.0)
