@@ -247,6 +247,8 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
                              [](const FitResult& r) { return r.structure.Elements(); })
       .def_readonly("elements", &FitResult::elements)
       .def_readonly("elements_std_covariance", &FitResult::elements_std_covariance)
+      .def_readonly("elements_std_bootstrap", &FitResult::elements_std_bootstrap,
+                    "element 1 sigma over the segment bootstrap (structured fits), NaN when not run")
       .def_readonly("residual_spectrum", &FitResult::residual_spectrum)
       .def_readonly("warm_start", &FitResult::warm_start)
       .def_readonly("std_covariance", &FitResult::std_covariance)

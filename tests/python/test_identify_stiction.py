@@ -19,18 +19,16 @@ import pytest
 from hapticrig.identify import identify, make_excitation_options
 
 PHANTOM = {"m": 0.094, "b": 0.10, "c": 0.11}
-EXAMPLE = {"m": 0.25, "b": 0.5, "c": 0.1}
 
 
 @pytest.mark.parametrize(
     ("device", "truth", "c_static", "fit_options"),
     [
         ("sim://phantom?c_static=0.2", PHANTOM, 0.2, {}),
-        # The example device has a 3 ms delay: given, as its model file states it.
-        ("sim://example?c_static=0.25", EXAMPLE, 0.25, {"delay": 0.003}),
+        ("sim://phantom?c_static=0.275", PHANTOM, 0.275, {}),
         ("sim://phantom", PHANTOM, None, {}),
     ],
-    ids=["phantom-cs1.8c", "example-cs2.5c", "phantom-no-stiction"],
+    ids=["phantom-cs1.8c", "phantom-cs2.5c", "phantom-no-stiction"],
 )
 def test_stiction_is_kept_with_its_breakaway_force_only_where_the_device_has_it(
     device: str, truth: dict[str, float], c_static: float | None, fit_options: dict
@@ -56,7 +54,9 @@ def test_stiction_is_kept_with_its_breakaway_force_only_where_the_device_has_it(
 def test_bad_breakaway_options_name_the_value_and_the_fix() -> None:
     with pytest.raises(ValueError, match=r"breakaway_cycles must be >= 0 \(0: none\), got -1"):
         make_excitation_options(breakaway_cycles=-1)
-    with pytest.raises(ValueError, match="breakaway_cycle_s = 0.5 s leaves no time after the dwell"):
+    with pytest.raises(
+        ValueError, match="breakaway_cycle_s = 0.5 s leaves no time after the dwell"
+    ):
         make_excitation_options(breakaway_cycle_s=0.5)
     with pytest.raises(ValueError, match="breakaway_ramp_N_per_s"):
         make_excitation_options(breakaway_ramp_N_per_s=0.0)

@@ -3,12 +3,14 @@
 // warm-started from the frequency response and refitted with everything else
 // in the time domain by the model of structured_model.h. See fit.h.
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <complex>
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <random>
 #include <sstream>
 
 #include <Eigen/Dense>
@@ -115,6 +117,7 @@ struct StructuredResidual {
   StructuredSetup setup;
   double inv_unit;
   double l1_scale;  // 0: l2
+  double weight;    // sqrt of the bootstrap multiplicity (1: the fit itself)
 
   template <typename T>
   bool operator()(const T* theta, const T* elements, const T* state, T* residual) const {
@@ -126,7 +129,7 @@ struct StructuredResidual {
         const T q = r / l1_scale;
         r = r * sqrt(T(2.0) / (T(1.0) + sqrt(T(1.0) + q * q)));
       }
-      residual[i] = r;
+      residual[i] = weight * r;
     }
     return true;
   }
@@ -140,7 +143,9 @@ struct Problem {
 Problem SolveStructured(const IdentificationRecord& record, const Layout& L,
                         const StructuredSetup& setup, double l1_scale, double* theta,
                         double* elements, std::vector<double>* states, bool states_only,
-                        const ElementBounds& eb, const FitOptions& o) {
+                        const ElementBounds& eb, const FitOptions& o,
+                        const std::vector<int>* segments = nullptr,
+                        const std::vector<int>* multiplicity = nullptr) {
   Problem p;
   p.problem = std::make_unique<ceres::Problem>();
   ceres::Problem& pr = *p.problem;
@@ -148,10 +153,13 @@ Problem SolveStructured(const IdentificationRecord& record, const Layout& L,
   shared.cache = std::make_shared<ZohCache>();
   const std::vector<int> const_el = ConstantElements(setup.structure);
   const std::vector<int> const_st = ConstantStates(setup.structure);
-  for (int i = 0; i < L.num_segments; ++i) {
+  const int count = segments != nullptr ? static_cast<int>(segments->size()) : L.num_segments;
+  for (int s = 0; s < count; ++s) {
+    const int i = segments != nullptr ? (*segments)[s] : s;
+    const double w = multiplicity != nullptr ? std::sqrt(static_cast<double>((*multiplicity)[s])) : 1.0;
     auto* f = new StructuredResidual{record.position_m.data(), record.force_N.data(),
                                      L.first + i * L.length, L.length, shared, 1.0 / L.unit_m,
-                                     l1_scale};
+                                     l1_scale, w};
     auto* cost = new ceres::AutoDiffCostFunction<StructuredResidual, ceres::DYNAMIC, 3,
                                                  kElementBlock, kStructuredStates>(f, L.length);
     double* st = states->data() + kStructuredStates * i;
@@ -552,8 +560,64 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
           " parameters are not all identifiable from this record");
     }
   }
-  out.covariance_note = "assumes white residuals; structured fit (" + structure.Name() +
-                        "), no bootstrap";
+  out.covariance_note = "assumes white residuals; structured fit (" + structure.Name() + ")";
+
+  // 5b. Segment bootstrap (as the rigid fit's): refits of θ, the elements and
+  // the states on segments resampled with replacement (weights sqrt of the
+  // multiplicity), from the fit's solution, bootstrap_max_iterations each.
+  // The delay stays the rigid fit's, so its bootstrap σ is NaN when estimated.
+  out.bootstrap_resamples = 0;
+  out.elements_std_bootstrap = ElementParameters{kNaN, kNaN, kNaN, kNaN, kNaN};
+  if (o.bootstrap_resamples >= 2) {
+    std::mt19937_64 rng(o.bootstrap_seed);
+    std::uniform_int_distribution<int> pick(0, L.num_segments - 1);
+    std::vector<std::array<double, 8>> draws;  // m, b, c, f, zeta, r, bw, c_static
+    FitOptions bo = o;
+    bo.max_num_iterations = o.bootstrap_max_iterations;
+    const double scale = o.objective == Objective::kL1 && o.l1_refine_scale_counts > 0.0 &&
+                                 o.l1_refine_scale_counts < o.l1_scale_counts
+                             ? o.l1_refine_scale_counts
+                             : first_scale;
+    for (int b = 0; b < o.bootstrap_resamples; ++b) {
+      std::vector<int> count(L.num_segments, 0);
+      for (int i = 0; i < L.num_segments; ++i) ++count[pick(rng)];
+      std::vector<int> idx, mult;
+      for (int i = 0; i < L.num_segments; ++i) {
+        if (count[i] > 0) {
+          idx.push_back(i);
+          mult.push_back(count[i]);
+        }
+      }
+      double th[3] = {theta[0], theta[1], theta[2]};
+      double e[kElementBlock];
+      std::copy(el, el + kElementBlock, e);
+      std::vector<double> sb = states;
+      const Problem bp = SolveStructured(record, L, setup, scale, th, e, &sb, false, eb, bo, &idx, &mult);
+      if (bp.summary.termination_type == ceres::FAILURE) continue;
+      draws.push_back({th[0], th[1], th[2], e[0], e[1], e[2], e[3], th[2] + e[4]});
+    }
+    out.bootstrap_resamples = static_cast<int>(draws.size());
+    if (draws.size() >= 2) {
+      double sd[8];
+      for (int i = 0; i < 8; ++i) {
+        double mean = 0.0;
+        for (const auto& d : draws) mean += d[i];
+        mean /= draws.size();
+        double var = 0.0;
+        for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
+        sd[i] = std::sqrt(var / (draws.size() - 1));
+      }
+      out.std_bootstrap = PhysicalParameters{sd[0], sd[1], sd[2], o.estimate_delay ? kNaN : 0.0};
+      out.elements_std_bootstrap =
+          ElementParameters{structure.mode ? sd[3] : kNaN, structure.mode ? sd[4] : kNaN,
+                            structure.mode ? sd[5] : kNaN, structure.amp_lag ? sd[6] : kNaN,
+                            structure.stiction ? sd[7] : kNaN};
+    }
+    out.covariance_note += "; segment bootstrap " + std::to_string(out.bootstrap_resamples) +
+                           " resamples (the delay kept at the rigid fit's)";
+  } else {
+    out.covariance_note += ", no bootstrap";
+  }
 
   // 6. Verdict.
   FitSummary& s = out.summary;

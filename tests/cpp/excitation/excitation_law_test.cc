@@ -295,6 +295,7 @@ TEST(RunExcitationThroughLoop, LogsEveryTrialAndRestAndReadsTheRecordsBack) {
   o.duration_s = 1.5;
   o.taper_s = 0.2;
   o.rest_s = 0.25;
+  o.breakaway_cycles = 0;  // the signal alone: 1500 samples
   o.force_noise_N = 0.005;
   TempDir dir;
   o.log_dir = (dir.path() / "logs").string();

@@ -140,14 +140,19 @@ TEST(RunExcitation, RecordsCommandedForceIncludingCentring) {
   const std::vector<double> u = ExcitationSignal(o, kT);
   const double x_ref = run.records[0].position_m[0];
   for (const auto& r : run.records) {
-    ASSERT_EQ(r.time_s.size(), 3000u);
+    // 3 s of signal, then the default breakaway cycles (4 of 0.8 s).
+    ASSERT_EQ(r.time_s.size(), 3000u + 4u * 800u);
     EXPECT_DOUBLE_EQ(r.delta_m, p.delta_m);
     EXPECT_DOUBLE_EQ(r.period_s, kT);
-    for (std::size_t k = 0; k < r.force_N.size(); ++k) {
+    for (std::size_t k = 0; k < u.size(); ++k) {
       EXPECT_NEAR(r.force_N[k], u[k] - 2.0 * (r.position_m[k] - x_ref), 1e-12);
     }
   }
   EXPECT_GT(run.summary.peak_excursion_m, 0.005);
+  // Every breakaway ramp moved the handle (a Coulomb mass breaks away at c).
+  EXPECT_EQ(run.summary.breakaway_misses, 0);
+  ASSERT_EQ(run.summary.breakaway_forces_N.size(), 8u);
+  for (double f : run.summary.breakaway_forces_N) EXPECT_GT(f, p.c_N);
 }
 
 TEST(RunExcitation, LeavingThePositionRangeStopsWithAnError) {

@@ -52,8 +52,10 @@
 /// elements' parameters, structured_fit.cc) and refits all of θ, the
 /// elements and the segment states (now (x1, v1, d, d', F_a)) with the
 /// structured model of structured_model.h; the delay is then known
-/// (estimate_delay takes the rigid fit's estimate). The bootstrap is not run
-/// for structured fits.
+/// (estimate_delay takes the rigid fit's estimate). The segment bootstrap
+/// refits θ, the elements and the states of the structured model on the
+/// resampled segments (the delay kept at the rigid fit's, so its bootstrap σ
+/// is NaN when it was estimated): std_bootstrap and elements_std_bootstrap.
 #include <cstdint>
 #include <functional>
 #include <stdexcept>
@@ -198,6 +200,7 @@ struct FitResult {
   ModelStructure structure;            ///< elements fitted
   ElementParameters elements;          ///< their estimates (0 where absent)
   ElementParameters elements_std_covariance;  ///< 1σ (scaled covariance), NaN when not computed
+  ElementParameters elements_std_bootstrap;   ///< 1σ over the segment bootstrap of a structured fit, NaN when not run (rigid: 0, no elements)
   PhysicalParameters estimate;    ///< the fit
   PhysicalParameters warm_start;  ///< the equation-error estimate it started from
   /// 1σ from the scaled Ceres covariance (assumes white residuals); NaN when
