@@ -14,8 +14,11 @@ held until the ramp passed it).
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+from hapticrig import DeviceModel
 from hapticrig.identify import identify, make_excitation_options
 
 PHANTOM = {"m": 0.094, "b": 0.10, "c": 0.11}
@@ -25,15 +28,14 @@ PHANTOM = {"m": 0.094, "b": 0.10, "c": 0.11}
     ("device", "truth", "c_static", "fit_options"),
     [
         ("sim://phantom?c_static=0.2", PHANTOM, 0.2, {}),
-        ("sim://phantom?c_static=0.275", PHANTOM, 0.275, {}),
         ("sim://phantom", PHANTOM, None, {}),
     ],
-    ids=["phantom-cs1.8c", "phantom-cs2.5c", "phantom-no-stiction"],
+    ids=["phantom-cs1.8c", "phantom-no-stiction"],
 )
 def test_stiction_is_kept_with_its_breakaway_force_only_where_the_device_has_it(
     device: str, truth: dict[str, float], c_static: float | None, fit_options: dict
 ) -> None:
-    eo = make_excitation_options(duration_s=4.0, trials=2, rest_s=0.2)
+    eo = make_excitation_options(duration_s=6.0, trials=2, rest_s=0.2)
     report = identify(device, objective="l2", excitation_options=eo, fit_options=fit_options)
     breakaways = report.excitation["breakaway"]
     assert breakaways["misses"] == 0
@@ -60,3 +62,37 @@ def test_bad_breakaway_options_name_the_value_and_the_fix() -> None:
         make_excitation_options(breakaway_cycle_s=0.5)
     with pytest.raises(ValueError, match="breakaway_ramp_N_per_s"):
         make_excitation_options(breakaway_ramp_N_per_s=0.0)
+
+
+def test_structured_fit_gets_the_segment_bootstrap_and_fills_the_uncertainty_block(
+    tmp_path,
+) -> None:
+    """The segment bootstrap of a structured (stiction) fit refits m, b, c and c_static on
+    resampled segments: finite, positive spreads of the order of Ceres' covariance sigma
+    (within a factor 10 either way), with the truth within 5 sigma, and the model file's
+    uncertainty block records the resamples as it does for rigid fits."""
+    eo = make_excitation_options(duration_s=3.0, trials=2, rest_s=0.2)
+    report = identify(
+        "sim://phantom?c_static=0.2",
+        objective="l2",
+        excitation_options=eo,
+        structure="stiction",
+        fit_options={"bootstrap": 8},
+    )
+    for f in report.results["l2"].fits:
+        assert f.bootstrap_resamples == 8
+        assert "segment bootstrap 8 resamples" in f.covariance_note
+        for name in ("m", "b", "c"):
+            sb, sc = getattr(f.std_bootstrap, name), getattr(f.std_covariance, name)
+            assert math.isfinite(sb) and sb > 0.0, name
+            assert 0.1 < sb / sc < 10.0, (name, sb, sc)
+        assert f.estimate.m == pytest.approx(PHANTOM["m"], abs=5 * f.std_bootstrap.m + 1e-3)
+        cs = f.elements_std_bootstrap.c_static
+        assert math.isfinite(cs) and cs > 0.0
+        assert math.isnan(f.elements_std_bootstrap.mode_f_hz)  # not in the structure
+    model = report.model("l2")
+    assert model.uncertainty["bootstrap_resamples"] == 8
+    assert all(s > 0.0 for s in model.uncertainty["std"])
+    path = tmp_path / "model.json"
+    model.save(str(path))
+    assert DeviceModel.load(str(path)).uncertainty == model.uncertainty

@@ -43,8 +43,11 @@ struct SelectionOptions {
   double min_bic_gain = 10.0;       ///< ΔBIC on the held-out trial to add an element
   double min_rss_reduction = 0.10;  ///< relative held-out RSS reduction to add an element
   /// Stiction is kept only with c_static >= (1 + this) c: the smoothed fit's
-  /// Stribeck term also absorbs some of the error of smoothing an exact stick.
-  double min_stiction_excess = 0.15;
+  /// Stribeck term also absorbs some of the error of smoothing an exact stick
+  /// (with the breakaway cycles of the default excitation, up to 1.15 c on
+  /// sim:// Phantoms without stiction, rigid or with a mode; 1.25 c fitted
+  /// for a true c_static = 1.3 c).
+  double min_stiction_excess = 0.20;
   /// A mode is kept only with ζ < this: at ζ >= 1/√2 its response has no
   /// resonance peak, and what such a "mode" fits is not a resonance (on a
   /// device with stiction an overdamped mode with a tiny handle mass mimics
