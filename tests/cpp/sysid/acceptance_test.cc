@@ -41,6 +41,10 @@ const std::vector<IdentificationRecord>& Records(const std::string& delta) {
   eo.duration_s = 10.0;
   eo.trials = kTrials;
   eo.force_noise_N = 0.005;  // the sim device has no noise option: added here, unrecorded
+  // The issue-6 protocol: chirp trials only. The default breakaway cycles
+  // (stiction, issue 14) add exact sticks that the rigid l1 fit's smoothed
+  // friction reads as ~6 % less b (test_identify_stiction.py covers them).
+  eo.breakaway_cycles = 0;
   ExcitationRun run = RunExcitation(*device, eo);
   EXPECT_TRUE(run.summary.usable) << run.summary.BriefReport();
   return cache[delta] = std::move(run.records);

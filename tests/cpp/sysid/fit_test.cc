@@ -27,12 +27,14 @@ using test::ReferenceMassParameters;
     EXPECT_NE(t_.find(part), std::string::npos) << "message: " << t_;   \
   } while (0)
 
-// The 2-20 Hz chirp alone (no high band): the rigid fit's checks below are
-// about the fit, not about the band a structure needs (select_structure_test).
+// The 2-20 Hz chirp alone (no high band, no breakaway cycles): the rigid
+// fit's checks below are about the fit, not about the band or the sticks a
+// structure needs (select_structure_test, test_identify_stiction.py).
 IdentificationRecord Record(const ReferenceMassParameters& p, double duration_s = 10.0) {
   ReferenceMassDevice device(p);
   ExcitationOptions o;
   o.high_band_amplitude_N = 0.0;
+  o.breakaway_cycles = 0;
   o.duration_s = duration_s;
   o.taper_s = std::min(0.5, duration_s / 4);
   ExcitationRun run = RunExcitation(device, o);
