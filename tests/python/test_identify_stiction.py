@@ -77,11 +77,12 @@ def test_structured_fit_gets_the_segment_bootstrap_and_fills_the_uncertainty_blo
         objective="l2",
         excitation_options=eo,
         structure="stiction",
-        fit_options={"bootstrap": 8},
+        fit_options={"bootstrap": 8, "estimate_delay": True},
     )
     for f in report.results["l2"].fits:
         assert f.bootstrap_resamples == 8
         assert "segment bootstrap 8 resamples" in f.covariance_note
+        assert f.std_bootstrap.td > 0.0  # estimated: the rigid start's bootstrap sigma
         for name in ("m", "b", "c"):
             sb, sc = getattr(f.std_bootstrap, name), getattr(f.std_covariance, name)
             assert math.isfinite(sb) and sb > 0.0, name

@@ -361,11 +361,13 @@ std::string Num(double x, int precision = 3) {
 FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o) {
   const auto t_start = Clock::now();
   const ModelStructure structure = o.structure;
-  // 1. The rigid fit (no covariance, no bootstrap) as the start.
+  // 1. The rigid fit (no covariance) as the start; its segment bootstrap only
+  // when the delay is estimated (the structured fit keeps the rigid fit's
+  // delay, so the delay's bootstrap σ is the rigid fit's).
   FitOptions ro = o;
   ro.structure = ModelStructure{};
   ro.compute_covariance = false;
-  ro.bootstrap_resamples = 0;
+  ro.bootstrap_resamples = o.estimate_delay ? o.bootstrap_resamples : 0;
   RigidSolution rigid = FitRigid(record, ro);
   const Layout& L = rigid.layout;
   const double T = L.period_s;
@@ -565,7 +567,7 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   // 5b. Segment bootstrap (as the rigid fit's): refits of θ, the elements and
   // the states on segments resampled with replacement (weights sqrt of the
   // multiplicity), from the fit's solution, bootstrap_max_iterations each.
-  // The delay stays the rigid fit's, so its bootstrap σ is NaN when estimated.
+  // The delay stays the rigid fit's: its bootstrap σ is the rigid start's.
   out.bootstrap_resamples = 0;
   out.elements_std_bootstrap = ElementParameters{kNaN, kNaN, kNaN, kNaN, kNaN};
   if (o.bootstrap_resamples >= 2) {
@@ -607,14 +609,16 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
         for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
         sd[i] = std::sqrt(var / (draws.size() - 1));
       }
-      out.std_bootstrap = PhysicalParameters{sd[0], sd[1], sd[2], o.estimate_delay ? kNaN : 0.0};
+      out.std_bootstrap = PhysicalParameters{
+          sd[0], sd[1], sd[2], o.estimate_delay ? rigid.result.std_bootstrap.td_s : 0.0};
       out.elements_std_bootstrap =
           ElementParameters{structure.mode ? sd[3] : kNaN, structure.mode ? sd[4] : kNaN,
                             structure.mode ? sd[5] : kNaN, structure.amp_lag ? sd[6] : kNaN,
                             structure.stiction ? sd[7] : kNaN};
     }
     out.covariance_note += "; segment bootstrap " + std::to_string(out.bootstrap_resamples) +
-                           " resamples (the delay kept at the rigid fit's)";
+                           " resamples (the delay kept at the rigid fit's, its sigma the rigid "
+                           "fit's bootstrap)";
   } else {
     out.covariance_note += ", no bootstrap";
   }

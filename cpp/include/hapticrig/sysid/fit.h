@@ -54,8 +54,9 @@
 /// structured model of structured_model.h; the delay is then known
 /// (estimate_delay takes the rigid fit's estimate). The segment bootstrap
 /// refits θ, the elements and the states of the structured model on the
-/// resampled segments (the delay kept at the rigid fit's, so its bootstrap σ
-/// is NaN when it was estimated): std_bootstrap and elements_std_bootstrap.
+/// resampled segments (the delay kept at the rigid fit's; when it is
+/// estimated, its bootstrap σ is that of the rigid start's own segment
+/// bootstrap): std_bootstrap and elements_std_bootstrap.
 #include <cstdint>
 #include <functional>
 #include <stdexcept>
