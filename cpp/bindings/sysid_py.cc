@@ -247,6 +247,8 @@ percent, residual autocorrelation, stuck fraction, outliers, summary.)doc")
                              [](const FitResult& r) { return r.structure.Elements(); })
       .def_readonly("elements", &FitResult::elements)
       .def_readonly("elements_std_covariance", &FitResult::elements_std_covariance)
+      .def_readonly("elements_std_bootstrap", &FitResult::elements_std_bootstrap,
+                    "element 1 sigma over the segment bootstrap (structured fits), NaN when not run")
       .def_readonly("residual_spectrum", &FitResult::residual_spectrum)
       .def_readonly("warm_start", &FitResult::warm_start)
       .def_readonly("std_covariance", &FitResult::std_covariance)
@@ -330,6 +332,8 @@ min_rss_reduction: relative held-out RSS reduction).)doc")
       .def_readwrite("min_bic_gain", &sysid::SelectionOptions::min_bic_gain)
       .def_readwrite("min_rss_reduction", &sysid::SelectionOptions::min_rss_reduction)
       .def_readwrite("min_stiction_excess", &sysid::SelectionOptions::min_stiction_excess)
+      .def_readwrite("max_mode_zeta", &sysid::SelectionOptions::max_mode_zeta,
+                     "a mode is kept only with zeta below this (0.7: a resonance peak)")
       .def("validate", &sysid::SelectionOptions::Validate);
 
   py::class_<sysid::CandidateScore>(m, "CandidateScore",

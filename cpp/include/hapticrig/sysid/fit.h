@@ -52,8 +52,11 @@
 /// elements' parameters, structured_fit.cc) and refits all of θ, the
 /// elements and the segment states (now (x1, v1, d, d', F_a)) with the
 /// structured model of structured_model.h; the delay is then known
-/// (estimate_delay takes the rigid fit's estimate). The bootstrap is not run
-/// for structured fits.
+/// (estimate_delay takes the rigid fit's estimate). The segment bootstrap
+/// refits θ, the elements and the states of the structured model on the
+/// resampled segments (the delay kept at the rigid fit's; when it is
+/// estimated, its bootstrap σ is that of the rigid start's own segment
+/// bootstrap): std_bootstrap and elements_std_bootstrap.
 #include <cstdint>
 #include <functional>
 #include <stdexcept>
@@ -129,7 +132,11 @@ struct FitOptions {
   /// from the frequency-response ratio (mode, lag) or c_static = 1.3 c.
   ElementParameters element_start;
   /// Stiction's Stribeck velocity v_s in units of ε (structured_model.h).
-  double stribeck_factor = 3.0;
+  /// 6: the smoothed curve's peak stays within ~10 % of c_s, so the fitted
+  /// c_s is the breakaway force of the simulated Karnopp stick (measured on
+  /// sim:// Phantom and example devices with c_static/c = 1.3 .. 2.5, breakaway
+  /// cycles in the excitation: c_s within 5 %; v_s = 3 ε read 16-25 % high).
+  double stribeck_factor = 6.0;
   /// Residual spectrum: Welch window length [samples] (a power of 2, >= 64)
   /// and the factor over the local median that flags a peak.
   int spectrum_nfft = 1024;
@@ -194,6 +201,7 @@ struct FitResult {
   ModelStructure structure;            ///< elements fitted
   ElementParameters elements;          ///< their estimates (0 where absent)
   ElementParameters elements_std_covariance;  ///< 1σ (scaled covariance), NaN when not computed
+  ElementParameters elements_std_bootstrap;   ///< 1σ over the segment bootstrap of a structured fit, NaN when not run (rigid: 0, no elements)
   PhysicalParameters estimate;    ///< the fit
   PhysicalParameters warm_start;  ///< the equation-error estimate it started from
   /// 1σ from the scaled Ceres covariance (assumes white residuals); NaN when

@@ -16,7 +16,7 @@
 /// and its fitted parameters are not at a bound of their range (a mode at
 /// the edge of the band, a lag at the largest bandwidth, stiction at c say
 /// the data does not show them; stiction also needs c_static >= (1 +
-/// min_stiction_excess) c). ΔBIC on held-out data penalises what an
+/// min_stiction_excess) c, and a mode ζ < max_mode_zeta). ΔBIC on held-out data penalises what an
 /// element could only fit by overfitting the fit trial; the relative
 /// reduction keeps elements that matter (quantized records make tiny
 /// improvements "significant"). Of the elements that pass, the one with the
@@ -43,8 +43,16 @@ struct SelectionOptions {
   double min_bic_gain = 10.0;       ///< ΔBIC on the held-out trial to add an element
   double min_rss_reduction = 0.10;  ///< relative held-out RSS reduction to add an element
   /// Stiction is kept only with c_static >= (1 + this) c: the smoothed fit's
-  /// Stribeck term also absorbs some of the error of smoothing an exact stick.
-  double min_stiction_excess = 0.15;
+  /// Stribeck term also absorbs some of the error of smoothing an exact stick
+  /// (with the breakaway cycles of the default excitation, up to 1.15 c on
+  /// sim:// Phantoms without stiction, rigid or with a mode; 1.25 c fitted
+  /// for a true c_static = 1.3 c).
+  double min_stiction_excess = 0.20;
+  /// A mode is kept only with ζ < this: at ζ >= 1/√2 its response has no
+  /// resonance peak, and what such a "mode" fits is not a resonance (on a
+  /// device with stiction an overdamped mode with a tiny handle mass mimics
+  /// the stick of the breakaway cycles).
+  double max_mode_zeta = 0.7;
   void Validate() const;
 };
 
