@@ -20,6 +20,8 @@ from hapticrig.cli import main
 from hapticrig.experiments import measure_uncoupled_k_max
 
 SETTINGS = [(2.0, 50.0, 2), (5.0, 30.0, 2), (1.0, 200.0, 3), (0.5, 100.0, 1)]
+# Ceres fits on the host dominate: left out of the sanitizer run (.ci/sanitize).
+pytestmark = pytest.mark.host_fit
 
 
 @pytest.mark.parametrize(

@@ -22,6 +22,8 @@ from hapticrig import DeviceModel
 from hapticrig.identify import identify, make_excitation_options
 
 PHANTOM = {"m": 0.094, "b": 0.10, "c": 0.11}
+# Ceres fits on the host dominate: left out of the sanitizer run (.ci/sanitize).
+pytestmark = pytest.mark.host_fit
 
 
 @pytest.mark.parametrize(

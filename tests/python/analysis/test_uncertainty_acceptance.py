@@ -1,12 +1,13 @@
 """Acceptance of confident gains on the simulator (issue #13).
 
-Physics checked: devices identified from short records (2 trials of 3 s, 0.02 N of
-force noise, segment bootstrap on) get a B1 limit at P = 0.99 that is at or below the
-*true* device's exact B1 limit at the same B, f0, n (the true device is the
-simulator's plant); the recommended gains of an envelope built on that probability
-run on the true device, kicked by impulses, without instability or limit cycle; and
-on 10 s records the confident limit is within 15 % of the true limit (the method is
-not more conservative than the data requires).
+Physics checked: devices identified from short records (2 trials of 3 s of chirp
+without the breakaway cycles, 0.02 N of force noise, segment bootstrap on) get a B1
+limit at P = 0.99 that is at or below the *true* device's exact B1 limit at the same
+B, f0, n (the true device is the simulator's plant); the recommended gains of an
+envelope built on that probability run on the true device, kicked by impulses,
+without instability or limit cycle; and on 10 s records the confident limit is
+within 15 % of the true limit (the method is not more conservative than the data
+requires).
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ from hapticrig.envelope_export import export_region_envelope
 from hapticrig.experiments.impulse_run import ImpulseRunOptions, run_with_impulses
 from hapticrig.identify import identify, make_excitation_options
 
+# Ceres fits on the host dominate: left out of the sanitizer run (.ci/sanitize).
+pytestmark = pytest.mark.host_fit
+
 
 def _b1(m, B, f0, n):
     return region_k_limit(m, B, f0, n, "B1")
@@ -30,8 +34,9 @@ def _b1(m, B, f0, n):
 def _identified(uri: str, duration_s: float, seed: int):
     true = DeviceSpec.parse(uri).model()
     eo = make_excitation_options(
-        duration_s=duration_s, trials=2, force_noise_N=0.02, rest_s=0.2, seed=seed
-    )
+        duration_s=duration_s, trials=2, force_noise_N=0.02, rest_s=0.2, seed=seed,
+        breakaway_cycles=0,
+    )  # fmt: skip
     fit = {"bootstrap": 30, **({"delay": true.td} if true.td else {})}
     model = identify(uri, objective="l2", excitation_options=eo, fit_options=fit).model("l2")
     return true, model
