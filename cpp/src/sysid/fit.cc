@@ -119,6 +119,7 @@ double Seconds(Clock::time_point since) {
 
 using detail::InterruptCallback;
 using detail::Layout;
+using detail::ResampleSegments;
 
 double RecordPeriod(const IdentificationRecord& r) {
   if (r.period_s > 0.0) return r.period_s;
@@ -534,6 +535,21 @@ ceres::CallbackReturnType detail::InterruptCallback::operator()(const ceres::Ite
   return aborted_ ? ceres::SOLVER_ABORT : ceres::SOLVER_CONTINUE;
 }
 
+void detail::ResampleSegments(int num_segments, std::mt19937_64* rng, std::vector<int>* idx,
+                              std::vector<int>* mult) {
+  std::uniform_int_distribution<int> pick(0, num_segments - 1);
+  std::vector<int> count(num_segments, 0);
+  for (int i = 0; i < num_segments; ++i) ++count[pick(*rng)];
+  idx->clear();
+  mult->clear();
+  for (int i = 0; i < num_segments; ++i) {
+    if (count[i] > 0) {
+      idx->push_back(i);
+      mult->push_back(count[i]);
+    }
+  }
+}
+
 void detail::InterruptCallback::Install(ceres::Solver::Options* so) {
   if (options_.interrupt_requested) so->callbacks.push_back(this);
 }
@@ -845,18 +861,10 @@ void BootstrapSegments(FitState& st, FitResult* out) {
   out->std_bootstrap = PhysicalParameters{kNaN, kNaN, kNaN, o.estimate_delay ? kNaN : 0.0};
   if (o.bootstrap_resamples >= 2) {
     std::mt19937_64 rng(o.bootstrap_seed);
-    std::uniform_int_distribution<int> pick(0, L.num_segments - 1);
     std::vector<std::array<double, 4>> draws;
     for (int b = 0; b < o.bootstrap_resamples; ++b) {
-      std::vector<int> count(L.num_segments, 0);
-      for (int i = 0; i < L.num_segments; ++i) ++count[pick(rng)];
       std::vector<int> idx, mult;
-      for (int i = 0; i < L.num_segments; ++i) {
-        if (count[i] > 0) {
-          idx.push_back(i);
-          mult.push_back(count[i]);
-        }
-      }
+      ResampleSegments(L.num_segments, &rng, &idx, &mult);
       double th[3] = {theta[0], theta[1], theta[2]};
       double tb = tau;
       std::vector<double> st = seg.states;

@@ -2,6 +2,7 @@
 // Internal interface between the rigid fit (fit.cc) and the structured fit
 // (structured_fit.cc): the record layout, the rigid solution a structured
 // fit starts from, and the residual-spectrum stage both run.
+#include <random>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,11 @@ void AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& l
                              FitResult* out);
 
 std::string Percent(double x);
+
+// One segment-bootstrap resample: num_segments draws with replacement from
+// rng; the segments drawn (idx, ascending) and how often each was (mult).
+void ResampleSegments(int num_segments, std::mt19937_64* rng, std::vector<int>* idx,
+                      std::vector<int>* mult);
 
 // Ends a Ceres solve (SOLVER_ABORT) when options.interrupt_requested says
 // so; after the solve, ThrowIfAborted turns that into FitInterrupted (the

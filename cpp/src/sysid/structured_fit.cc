@@ -572,7 +572,6 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
   out.elements_std_bootstrap = ElementParameters{kNaN, kNaN, kNaN, kNaN, kNaN};
   if (o.bootstrap_resamples >= 2) {
     std::mt19937_64 rng(o.bootstrap_seed);
-    std::uniform_int_distribution<int> pick(0, L.num_segments - 1);
     std::vector<std::array<double, 8>> draws;  // m, b, c, f, zeta, r, bw, c_static
     FitOptions bo = o;
     bo.max_num_iterations = o.bootstrap_max_iterations;
@@ -581,15 +580,8 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
                              ? o.l1_refine_scale_counts
                              : first_scale;
     for (int b = 0; b < o.bootstrap_resamples; ++b) {
-      std::vector<int> count(L.num_segments, 0);
-      for (int i = 0; i < L.num_segments; ++i) ++count[pick(rng)];
       std::vector<int> idx, mult;
-      for (int i = 0; i < L.num_segments; ++i) {
-        if (count[i] > 0) {
-          idx.push_back(i);
-          mult.push_back(count[i]);
-        }
-      }
+      ResampleSegments(L.num_segments, &rng, &idx, &mult);
       double th[3] = {theta[0], theta[1], theta[2]};
       double e[kElementBlock];
       std::copy(el, el + kElementBlock, e);
