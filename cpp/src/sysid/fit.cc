@@ -119,6 +119,7 @@ double Seconds(Clock::time_point since) {
 
 using detail::InterruptCallback;
 using detail::Layout;
+using detail::ColumnStd;
 using detail::ResampleSegments;
 
 double RecordPeriod(const IdentificationRecord& r) {
@@ -875,15 +876,7 @@ void BootstrapSegments(FitState& st, FitResult* out) {
     }
     out->bootstrap_resamples = static_cast<int>(draws.size());
     if (draws.size() >= 2) {
-      double sd[4];
-      for (int i = 0; i < 4; ++i) {
-        double mean = 0.0;
-        for (const auto& d : draws) mean += d[i];
-        mean /= draws.size();
-        double var = 0.0;
-        for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
-        sd[i] = std::sqrt(var / (draws.size() - 1));
-      }
+      const std::array<double, 4> sd = ColumnStd(draws);
       out->std_bootstrap = PhysicalParameters{sd[0], sd[1], sd[2], o.estimate_delay ? sd[3] : 0.0};
     }
   }

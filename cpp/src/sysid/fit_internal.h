@@ -2,6 +2,9 @@
 // Internal interface between the rigid fit (fit.cc) and the structured fit
 // (structured_fit.cc): the record layout, the rigid solution a structured
 // fit starts from, and the residual-spectrum stage both run.
+#include <array>
+#include <cmath>
+#include <cstddef>
 #include <random>
 #include <string>
 #include <vector>
@@ -46,6 +49,22 @@ void AnalyseResidualSpectrum(const IdentificationRecord& record, const Layout& l
                              FitResult* out);
 
 std::string Percent(double x);
+
+// Sample standard deviation (N - 1) of each column of the bootstrap draws
+// (at least two draws).
+template <std::size_t N>
+std::array<double, N> ColumnStd(const std::vector<std::array<double, N>>& draws) {
+  std::array<double, N> sd{};
+  for (std::size_t i = 0; i < N; ++i) {
+    double mean = 0.0;
+    for (const auto& d : draws) mean += d[i];
+    mean /= draws.size();
+    double var = 0.0;
+    for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
+    sd[i] = std::sqrt(var / (draws.size() - 1));
+  }
+  return sd;
+}
 
 // One segment-bootstrap resample: num_segments draws with replacement from
 // rng; the segments drawn (idx, ascending) and how often each was (mult).

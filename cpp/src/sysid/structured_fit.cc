@@ -592,15 +592,7 @@ FitResult FitStructured(const IdentificationRecord& record, const FitOptions& o)
     }
     out.bootstrap_resamples = static_cast<int>(draws.size());
     if (draws.size() >= 2) {
-      double sd[8];
-      for (int i = 0; i < 8; ++i) {
-        double mean = 0.0;
-        for (const auto& d : draws) mean += d[i];
-        mean /= draws.size();
-        double var = 0.0;
-        for (const auto& d : draws) var += (d[i] - mean) * (d[i] - mean);
-        sd[i] = std::sqrt(var / (draws.size() - 1));
-      }
+      const std::array<double, 8> sd = ColumnStd(draws);
       out.std_bootstrap = PhysicalParameters{
           sd[0], sd[1], sd[2], o.estimate_delay ? rigid.result.std_bootstrap.td_s : 0.0};
       out.elements_std_bootstrap =
