@@ -21,6 +21,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "control_law_trampoline.h"
@@ -269,10 +270,31 @@ py::object RecordsToNumpy(std::vector<LogRecord>&& records) {
   return py::array(py::dtype::from_args(dtype), shape, strides, owned->data(), base);
 }
 
+// The record columns as a dict of numpy arrays that share the columns' buffers
+// (no copy: each array's base capsule holds a reference to the columns).
+py::dict ColumnsToNumpy(std::unique_ptr<RecordColumns> columns) {
+  const std::shared_ptr<RecordColumns> owned(std::move(columns));
+  const std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(owned->size())};
+  auto column = [&](const auto* data) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(data)>>;
+    py::capsule base(new std::shared_ptr<RecordColumns>(owned),
+                     [](void* p) { delete static_cast<std::shared_ptr<RecordColumns>*>(p); });
+    py::array_t<T> a(shape, {static_cast<py::ssize_t>(sizeof(T))}, data, base);
+    a.attr("flags").attr("writeable") = false;
+    return a;
+  };
+  py::dict d;
+  d["tick"] = column(owned->tick());
+  d["x_hat_m"] = column(owned->x_hat_m());
+  d["force_command_N"] = column(owned->force_command_N());
+  d["flags"] = column(owned->flags());
+  return d;
+}
+
 py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& po,
                 std::optional<ForcePulseRequest> excitation, std::optional<std::string> log_path,
                 py::object log_header, py::object before_run, bool keep_records,
-                const std::string& calibration_dir) {
+                bool keep_columns, const std::string& calibration_dir) {
   std::unique_ptr<Device> owned;
   Device* device = nullptr;
   if (py::isinstance<py::str>(device_arg)) {
@@ -337,6 +359,8 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   const ForcePulse pulse =
       excitation ? excitation->Resolve(period_s, o.safety.max_force_N) : ForcePulse{};
   PulsedLaw pulsed(law, pulse);
+  // Without a pulse the loop runs the law itself (PulsedLaw would only forward).
+  ControlLaw& loop_law = pulse.ticks > 0 ? static_cast<ControlLaw&>(pulsed) : law;
 
   nlohmann::json header = nlohmann::json::object();
   if (!before_run.is_none()) {
@@ -366,7 +390,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   SpringDamperGains start;
   law.GetGains(&start);
   o.gains = GuardOptions(po, start);
-  RealtimeLoop loop(*device, pulsed, o, nullptr);
+  RealtimeLoop loop(*device, loop_law, o, nullptr);
   const nlohmann::json admitted = loop.Admit();
   if (!admitted.is_null()) header["gains"] = admitted;
 
@@ -377,15 +401,16 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
     log = std::make_unique<LogWriter>(*log_path, header, lo);
   }
   std::vector<LogRecord> records;
-  if (keep_records) {
-    const double n = std::llround(o.duration_s * o.rate_hz);
-    records.reserve(static_cast<std::size_t>(n) + 16);
-  }
+  const auto n_ticks = static_cast<std::size_t>(std::llround(o.duration_s * o.rate_hz)) + 16;
+  if (keep_records) records.reserve(n_ticks);
+  std::unique_ptr<RecordColumns> columns;
+  if (keep_columns) columns = std::make_unique<RecordColumns>(n_ticks);
 
   LoopSummary summary;
   {
     loop.set_log(log.get());
     if (keep_records) loop.set_record_buffer(&records);
+    loop.set_record_columns(columns.get());
     py::gil_scoped_release release;
     summary = loop.Run();  // ends with zero force commanded
     try {
@@ -406,6 +431,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   py::dict result;
   result["summary"] = py::cast(std::move(summary));
   result["records"] = keep_records ? RecordsToNumpy(std::move(records)) : py::none();
+  result["columns"] = keep_columns ? py::object(ColumnsToNumpy(std::move(columns))) : py::none();
   result["device"] = JsonToPy(description);
   result["header"] = JsonToPy(header);
   result["log"] = JsonToPy(writer);
@@ -715,7 +741,8 @@ J / (M T) over M = ceil(|J| / (F_max T)) samples, F_max the loop's force limit
   m.def("run_law", &RunLaw, py::arg("device"), py::arg("law"), py::arg("options"),
         py::kw_only(), py::arg("excitation") = py::none(), py::arg("log_path") = py::none(),
         py::arg("log_header") = py::none(), py::arg("before_run") = py::none(),
-        py::arg("keep_records") = true, py::arg("calibration_dir") = "",
+        py::arg("keep_records") = true, py::arg("keep_columns") = false,
+        py::arg("calibration_dir") = "",
         R"doc(
 Run `law` (any ControlLaw, C++ or a Python subclass) on `device` (a URI, or
 a Device object the caller keeps) with the real-time loop, logging every tick.
@@ -726,7 +753,9 @@ dict) is called with the opened device's description before the first tick;
 it may raise to refuse the run, and the dict it returns is merged into the log
 header (as is log_header). A Python law on a paced clock is refused when its
 update cannot keep time. Returns a dict: summary (LoopSummary), records (numpy
-structured array of the log's record dtype, or None), device, header, log
+structured array of the log's record dtype, or None), columns (with
+keep_columns: dict of read-only arrays tick, x_hat_m, force_command_N, flags,
+the records' values without the records, or None), device, header, log
 (writer counters or None), log_path. The GIL is released while the loop runs;
 SIGINT/SIGTERM end it cleanly.)doc");
   m.attr("LOG_RECORD_DTYPE") = RecordDtype();

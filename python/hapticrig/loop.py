@@ -138,6 +138,10 @@ class LoopRun:
         The log file written.
     log : dict or None
         The log writer's counters.
+    columns : dict or None
+        With ``keep_columns``: read-only arrays ``tick``, ``x_hat_m`` [m],
+        ``force_command_N`` [N] and ``flags`` holding the records' values
+        (one entry a tick), kept without assembling the records.
     """
 
     summary: LoopSummary
@@ -146,6 +150,7 @@ class LoopRun:
     header: dict[str, Any] = field(repr=False)
     log_path: Path | None = None
     log: dict[str, Any] | None = field(default=None, repr=False)
+    columns: dict[str, np.ndarray] | None = field(default=None, repr=False)
 
     @property
     def period_s(self) -> float:
@@ -280,6 +285,7 @@ def run_law(
     log_header: dict[str, Any] | None = None,
     before_run: Callable[[dict[str, Any]], dict[str, Any] | None] | None = None,
     keep_records: bool = True,
+    keep_columns: bool = False,
 ) -> LoopRun:
     """Run ``law`` on ``device`` with the real-time loop.
 
@@ -314,6 +320,11 @@ def run_law(
         Its dict is merged into the log header.
     keep_records : bool
         Return every tick's record as a numpy array (96 bytes a tick).
+    keep_columns : bool
+        Return the records' ``tick``, ``x_hat_m`` [m], ``force_command_N``
+        [N] and ``flags`` as four arrays (28 bytes a tick; the same values),
+        for a caller that needs positions and forces only: with
+        ``keep_records=False`` the loop assembles no record at all.
 
     Returns
     -------
@@ -344,6 +355,7 @@ def run_law(
         log_header={"hapticrig_version": __version__, **(log_header or {})},
         before_run=before_run,
         keep_records=keep_records,
+        keep_columns=keep_columns,
         calibration_dir=_shipped_models(os.environ.get("HAPTICRIG_CALIBRATION_DIR")),
     )
     return LoopRun(
@@ -353,4 +365,5 @@ def run_law(
         header=out["header"],
         log_path=None if out["log_path"] is None else Path(out["log_path"]),
         log=out["log"],
+        columns=out["columns"],
     )

@@ -8,25 +8,27 @@
 
 namespace hapticrig {
 
+namespace detail {
+std::atomic<int> g_stop_signal{0};
+}  // namespace detail
+
 namespace {
-std::atomic<int> g_signal{0};
-extern "C" void OnStopSignal(int sig) { g_signal.store(sig, std::memory_order_relaxed); }
+using detail::g_stop_signal;
+extern "C" void OnStopSignal(int sig) { g_stop_signal.store(sig, std::memory_order_relaxed); }
 
 void SleepUntil(std::int64_t deadline_ns) noexcept {
   timespec ts;
   ts.tv_sec = deadline_ns / 1'000'000'000;
   ts.tv_nsec = deadline_ns % 1'000'000'000;
   while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-    if (g_signal.load(std::memory_order_relaxed) != 0) return;
+    if (g_stop_signal.load(std::memory_order_relaxed) != 0) return;
   }
 }
 }  // namespace
 
-int PendingStopSignal() noexcept { return g_signal.load(std::memory_order_relaxed); }
-
 SignalScope::SignalScope(bool on) : on_(on) {
   if (!on_) return;
-  g_signal.store(0);
+  g_stop_signal.store(0);
   struct sigaction sa;
   std::memset(&sa, 0, sizeof(sa));
   sa.sa_handler = OnStopSignal;
@@ -41,8 +43,7 @@ SignalScope::~SignalScope() {
   sigaction(SIGTERM, &old_term_, nullptr);
 }
 
-std::int64_t TickPacer::Wait(LoopStatistics* stats) noexcept {
-  if (clock_ == ClockSource::kLockstep) return next_;
+std::int64_t TickPacer::WaitPaced(LoopStatistics* stats) noexcept {
   if (clock_ != ClockSource::kHost) return MonotonicNs();
   next_ += period_ns_;
   SleepUntil(next_);
@@ -51,7 +52,7 @@ std::int64_t TickPacer::Wait(LoopStatistics* stats) noexcept {
   return start;
 }
 
-void TickPacer::Advance(std::int64_t now_ns, bool fresh, std::uint64_t tick_index,
+void TickPacer::AdvancePaced(std::int64_t now_ns, bool fresh, std::uint64_t tick_index,
                         std::uint64_t* overruns, std::uint64_t* late_ticks,
                         std::uint32_t* next_flags) noexcept {
   switch (clock_) {
@@ -74,9 +75,7 @@ void TickPacer::Advance(std::int64_t now_ns, bool fresh, std::uint64_t tick_inde
     case ClockSource::kDevice:
       if (fresh) k_ = tick_index + 1;
       break;
-    case ClockSource::kLockstep:
-      ++k_;
-      next_ = now_ns;
+    case ClockSource::kLockstep:  // inline in Advance
       break;
   }
 }
@@ -88,7 +87,7 @@ std::uint32_t SequenceTracker::MaxStepFor(double watchdog_s, double rate_hz) noe
   return static_cast<std::uint32_t>(jump_limit);
 }
 
-SequenceTracker::Step SequenceTracker::Observe(std::uint32_t seq) noexcept {
+SequenceTracker::Step SequenceTracker::ObserveFirstOrFault(std::uint32_t seq) noexcept {
   Step s;
   if (!have_) {
     have_ = true;
@@ -124,19 +123,6 @@ void EchoLatency::OnWrite(std::int64_t written_ns) noexcept {
   written_at_ns_[written_ % kSlots] = written_ns;
 }
 
-std::uint32_t TickFlags(const TickRecord& tr) noexcept {
-  std::uint32_t flags = tr.filter_flags;
-  if (tr.read_status == IoStatus::kTimeout) {
-    flags |= kFlagReadTimeout;
-  } else if (tr.read_status != IoStatus::kOk) {
-    flags |= kFlagReadError;
-  }
-  if (tr.write_status != IoStatus::kOk && tr.write_status != IoStatus::kTimeout) {
-    flags |= kFlagWriteError;
-  }
-  return flags;
-}
-
 LogRecord MakeLogRecord(const TickRecord& tr, std::int64_t host_time_ns, std::uint64_t tick,
                         std::uint32_t flags, std::int64_t compute_ns) noexcept {
   LogRecord r;
@@ -158,7 +144,7 @@ LogRecord MakeLogRecord(const TickRecord& tr, std::int64_t host_time_ns, std::ui
   return r;
 }
 
-bool StopRule::Check(const Inputs& in, StopReason* reason) noexcept {
+bool StopRule::CheckEach(const Inputs& in, StopReason* reason) noexcept {
   const TickRecord& tr = *in.tick;
   const bool sequence_fault = in.sequence_fault != nullptr && in.sequence_fault[0] != '\0';
   if (sequence_fault) {

@@ -333,7 +333,8 @@ def run_trial(
         excitation=pulse,
         log_path=log_path,
         before_run=before_run,
-        keep_records=True,
+        keep_records=False,
+        keep_columns=True,
     )
     summary = run.summary
     reason = str(summary.reason)
@@ -343,7 +344,7 @@ def run_trial(
         raise RuntimeError(
             f"trial of {type(law).__name__} on {spec.uri} ended early: {reason}: {summary.message}"
         )
-    rec = run.records
+    rec = run.columns  # the records' tick, x_hat_m, force_command_N and flags
     fresh = (rec["flags"] & _NO_SAMPLE) == 0
     every = bool(fresh.all())  # the lockstep clock: no copy of the selection
 

@@ -41,8 +41,15 @@ enum class StopReason : std::uint8_t {
   kLogFailed,     ///< the log writer could not write (disk full, I/O error)
 };
 
+namespace detail {
+extern std::atomic<int> g_stop_signal;  // set by SignalScope's handler
+}  // namespace detail
+
 /// SIGINT/SIGTERM while a SignalScope is alive: the signal number, 0 for none.
-int PendingStopSignal() noexcept;
+/// Inline: the loop asks twice a tick.
+inline int PendingStopSignal() noexcept {
+  return detail::g_stop_signal.load(std::memory_order_relaxed);
+}
 
 /// Installs SIGINT/SIGTERM handlers that set PendingStopSignal(); restores
 /// the previous handlers at scope exit. `on` false: does nothing.
@@ -77,12 +84,21 @@ class TickPacer {
   /// Lockstep: no wait, and no clock read either: a tick starts when the
   /// previous one ended (the `now_ns` given to Advance; t0 for the first),
   /// so a simulated tick reads the clock once, at its end.
-  std::int64_t Wait(LoopStatistics* stats) noexcept;
+  std::int64_t Wait(LoopStatistics* stats) noexcept {
+    return clock_ == ClockSource::kLockstep ? next_ : WaitPaced(stats);
+  }
   /// After a tick that goes on: the next deadline (report). `fresh` is true
   /// when the tick read a sample, `tick_index` the index it was logged under.
   /// Host overruns are added to *overruns and *late_ticks and flag the next tick.
   void Advance(std::int64_t now_ns, bool fresh, std::uint64_t tick_index, std::uint64_t* overruns,
-               std::uint64_t* late_ticks, std::uint32_t* next_flags) noexcept;
+               std::uint64_t* late_ticks, std::uint32_t* next_flags) noexcept {
+    if (clock_ == ClockSource::kLockstep) {
+      ++k_;
+      next_ = now_ns;
+    } else {
+      AdvancePaced(now_ns, fresh, tick_index, overruns, late_ticks, next_flags);
+    }
+  }
   /// After the last tick (a stop): deadlines elapsed include that tick.
   void Finish(std::uint64_t tick_index) noexcept {
     k_ = clock_ == ClockSource::kDevice ? tick_index + 1 : k_ + 1;
@@ -96,6 +112,11 @@ class TickPacer {
   std::uint64_t n_;
   std::int64_t next_ = 0;  // host: the coming deadline; lockstep: the previous tick's end
   std::uint64_t k_ = 0;
+  // The host and device clocks' Wait and Advance (the lockstep ones are inline).
+  std::int64_t WaitPaced(LoopStatistics* stats) noexcept;
+  void AdvancePaced(std::int64_t now_ns, bool fresh, std::uint64_t tick_index,
+                    std::uint64_t* overruns, std::uint64_t* late_ticks,
+                    std::uint32_t* next_flags) noexcept;
 };
 
 /// Sequence tracking of the device's reports (serial-number arithmetic).
@@ -113,8 +134,17 @@ class SequenceTracker {
     std::uint32_t skipped = 0;  ///< reports lost before this one (0: consecutive)
     bool fault = false;         ///< repeated, backward or too large a jump (see message())
   };
-  /// One fresh report's sequence number.
-  Step Observe(std::uint32_t sequence) noexcept;
+  /// One fresh report's sequence number (inline: the next report in order,
+  /// or a small gap; the first report and a fault go out of line).
+  Step Observe(std::uint32_t sequence) noexcept {
+    const std::uint32_t step = sequence - prev_;  // unsigned: wraps correctly
+    if (!have_ || step == 0 || step > max_step_) return ObserveFirstOrFault(sequence);
+    Step s;
+    s.skipped = step - 1;
+    s.index = sequence - first_;
+    prev_ = sequence;
+    return s;
+  }
   /// The fault, one sentence ("" before one): a member buffer, no allocation.
   const char* message() const noexcept { return message_; }
 
@@ -123,6 +153,7 @@ class SequenceTracker {
   bool have_ = false;
   std::uint32_t first_ = 0, prev_ = 0;
   char message_[160] = "";
+  Step ObserveFirstOrFault(std::uint32_t sequence) noexcept;
 };
 
 /// Round-trip latency: the host time from writing command c to the first
@@ -143,7 +174,18 @@ class EchoLatency {
 };
 
 /// LogFlag bits of a tick from its read and write status.
-std::uint32_t TickFlags(const TickRecord& tr) noexcept;
+inline std::uint32_t TickFlags(const TickRecord& tr) noexcept {
+  std::uint32_t flags = tr.filter_flags;
+  if (tr.read_status == IoStatus::kTimeout) {
+    flags |= kFlagReadTimeout;
+  } else if (tr.read_status != IoStatus::kOk) {
+    flags |= kFlagReadError;
+  }
+  if (tr.write_status != IoStatus::kOk && tr.write_status != IoStatus::kTimeout) {
+    flags |= kFlagWriteError;
+  }
+  return flags;
+}
 
 /// The log record of one tick (not sealed: LogWriter::Push seals; a copy kept
 /// elsewhere is sealed with SealRecord). host_time_ns counts from the time
@@ -176,7 +218,19 @@ class StopRule {
     std::int64_t now_ns = 0;
   };
   /// True when the run must stop; then *reason and message() say why.
-  bool Check(const Inputs& in, StopReason* reason) noexcept;
+  /// Inline: a tick that read and wrote, with no fault, trip or stale
+  /// sample (every tick of a run that goes on normally); the rest out of line.
+  bool Check(const Inputs& in, StopReason* reason) noexcept {
+    const bool quiet = (in.sequence_fault == nullptr || in.sequence_fault[0] == '\0') &&
+                       !in.log_failed && !in.safety_tripped && in.status == IoStatus::kOk &&
+                       in.tick->read_status == IoStatus::kOk &&
+                       in.now_ns - last_fresh_ns_ <= watchdog_ns_;
+    if (quiet) {
+      protocol_streak_ = 0;
+      return false;
+    }
+    return CheckEach(in, reason);
+  }
   const char* message() const noexcept { return message_; }
   std::uint64_t protocol_errors() const noexcept { return protocol_errors_; }
 
@@ -187,6 +241,7 @@ class StopRule {
   int protocol_streak_ = 0;
   std::uint64_t protocol_errors_ = 0;
   char message_[320] = "";
+  bool CheckEach(const Inputs& in, StopReason* reason) noexcept;  // every way out, in order
 };
 
 }  // namespace hapticrig

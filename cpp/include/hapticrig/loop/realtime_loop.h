@@ -37,6 +37,7 @@
 /// the loop carries on without it. The thread's timer slack is set to 1 ns for
 /// the run (restored after), so clock_nanosleep wakes at the deadline.
 #include <atomic>
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -131,6 +132,46 @@ struct LoopSummary {
   std::string Report() const;          ///< multi-line end-of-run printout
 };
 
+/// The four columns of the records a caller that needs positions and forces
+/// only keeps, in place of whole LogRecords (an experiment's trial): entry i
+/// holds the i-th record's tick, x_hat_m, force_command_N and flags, the
+/// same values the LogRecord would hold. Fixed capacity, allocated once
+/// (not zeroed); the tick writes an entry while there is room and never
+/// allocates.
+class RecordColumns {
+ public:
+  /// Room for `capacity` ticks.
+  explicit RecordColumns(std::size_t capacity)
+      : capacity_(capacity),
+        tick_(new std::uint64_t[capacity]),
+        x_hat_m_(new double[capacity]),
+        force_command_N_(new double[capacity]),
+        flags_(new std::uint32_t[capacity]) {}
+  void Push(std::uint64_t tick, double x_hat_m, double force_command_N,
+            std::uint32_t flags) noexcept {
+    if (size_ == capacity_) return;
+    tick_[size_] = tick;
+    x_hat_m_[size_] = x_hat_m;
+    force_command_N_[size_] = force_command_N;
+    flags_[size_] = flags;
+    ++size_;
+  }
+  std::size_t size() const noexcept { return size_; }
+  std::size_t capacity() const noexcept { return capacity_; }
+  const std::uint64_t* tick() const noexcept { return tick_.get(); }
+  const double* x_hat_m() const noexcept { return x_hat_m_.get(); }
+  const double* force_command_N() const noexcept { return force_command_N_.get(); }
+  const std::uint32_t* flags() const noexcept { return flags_.get(); }
+
+ private:
+  std::size_t capacity_;
+  std::size_t size_ = 0;
+  std::unique_ptr<std::uint64_t[]> tick_;
+  std::unique_ptr<double[]> x_hat_m_;
+  std::unique_ptr<double[]> force_command_N_;
+  std::unique_ptr<std::uint32_t[]> flags_;
+};
+
 class RealtimeLoop {
  public:
   /// `device` and `law` (and `log`, which may be null) must outlive the loop.
@@ -165,12 +206,20 @@ class RealtimeLoop {
   /// without a LogWriter; null (the default) disables it. Must outlive Run.
   void set_record_buffer(std::vector<LogRecord>* records) noexcept { records_ = records; }
 
+  /// Optional columns of the records (RecordColumns): tick, x_hat_m,
+  /// force_command_N and flags of every record the loop logs, without
+  /// assembling the record when nothing else needs it. Works with or
+  /// without a log and a record buffer; null (the default) disables it.
+  /// Must outlive Run.
+  void set_record_columns(RecordColumns* columns) noexcept { columns_ = columns; }
+
  private:
   Device& device_;
   ControlLaw& law_;
   LoopOptions options_;
   LogWriter* log_;
   std::vector<LogRecord>* records_ = nullptr;
+  RecordColumns* columns_ = nullptr;
   std::unique_ptr<GainGuard> guard_;  // null without envelope or schedule
   std::atomic<bool> stop_{false};
 };
