@@ -168,6 +168,31 @@ void BM_Trial3000_Lockstep_VirtualTime(benchmark::State& state) {
 }
 BENCHMARK(BM_Trial3000_Lockstep_VirtualTime)->Unit(benchmark::kMicrosecond);
 
+// The same trial as an experiment keeps it now: virtual time and the record
+// columns (tick, x_hat, force, flags) in place of whole records.
+void BM_Trial3000_Lockstep_VirtualTimeColumns(benchmark::State& state) {
+  for (auto _ : state) {
+    SimDeviceOptions so;
+    so.x0_m = 0.002;
+    SimDevice dev(Phantom(), so);
+    SpringDamperLaw law(LawN4());
+    LoopOptions o;
+    o.rate_hz = 1000.0;
+    o.duration_s = 3.0;
+    o.clock = ClockSource::kLockstep;
+    o.lockstep_timing = false;
+    RecordColumns columns(3000 + 16);
+    RealtimeLoop loop(dev, law, o, nullptr);
+    loop.set_record_columns(&columns);
+    benchmark::DoNotOptimize(loop.Run());
+    benchmark::DoNotOptimize(columns.x_hat_m());
+  }
+  state.counters["ns_per_tick"] =
+      benchmark::Counter(3000.0 * state.iterations(),
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_Trial3000_Lockstep_VirtualTimeColumns)->Unit(benchmark::kMicrosecond);
+
 // The same 3000 ticks as bare LoopCore ticks (no safety, no records): the floor.
 void BM_Trial3000_LoopCoreOnly(benchmark::State& state) {
   for (auto _ : state) {

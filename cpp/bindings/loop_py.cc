@@ -362,9 +362,11 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   // Without a pulse the loop runs the law itself (PulsedLaw would only forward).
   ControlLaw& loop_law = pulse.ticks > 0 ? static_cast<ControlLaw&>(pulsed) : law;
 
+  // The description as Python once (before_run gets a copy of it).
+  const py::dict description_py = JsonToPy(description);
   nlohmann::json header = nlohmann::json::object();
   if (!before_run.is_none()) {
-    py::object extra = before_run(JsonToPy(description));
+    py::object extra = before_run(py::dict(description_py));
     if (!extra.is_none()) header = PyToJson(extra, "before_run's return value");
   }
   if (!log_header.is_none()) header.update(PyToJson(log_header, "log_header"));
@@ -432,9 +434,12 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   result["summary"] = py::cast(std::move(summary));
   result["records"] = keep_records ? RecordsToNumpy(std::move(records)) : py::none();
   result["columns"] = keep_columns ? py::object(ColumnsToNumpy(std::move(columns))) : py::none();
-  result["device"] = JsonToPy(description);
-  result["header"] = JsonToPy(header);
-  result["log"] = JsonToPy(writer);
+  result["device"] = description_py;
+  // The header as its JSON text: the Python side parses it when asked
+  // (LoopRun.header), so a trial that never looks at it does not pay for it.
+  result["header_json"] = header.dump();
+  result["excitation"] = JsonToPy(header["excitation"]);
+  result["log"] = writer.is_null() ? py::none() : JsonToPy(writer);
   result["log_path"] = log_path ? py::object(py::str(*log_path)) : py::none();
   return result;
 }
@@ -756,8 +761,8 @@ update cannot keep time. Returns a dict: summary (LoopSummary), records (numpy
 structured array of the log's record dtype, or None), columns (with
 keep_columns: dict of read-only arrays tick, x_hat_m, force_command_N, flags,
 the records' values without the records, or None), device, header, log
-(writer counters or None), log_path. The GIL is released while the loop runs;
-SIGINT/SIGTERM end it cleanly.)doc");
+(writer counters or None), log_path; header_json is the log header as JSON
+text. The GIL is released while the loop runs; SIGINT/SIGTERM end it cleanly.)doc");
   m.attr("LOG_RECORD_DTYPE") = RecordDtype();
   py::register_exception<EnvelopeError>(m, "GainsEnvelopeError", PyExc_ValueError);
   py::register_exception<GainsRefused>(m, "GainsRefused", PyExc_ValueError);

@@ -69,6 +69,7 @@ device; nothing here branches on the URI's scheme.
 from __future__ import annotations
 
 import functools
+import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -132,12 +133,16 @@ class LoopRun:
     device : dict
         The device's description (uri, kind, name, serial, firmware_version,
         counts_per_m [counts/m], max_force_N [N], period_s [s]).
-    header : dict
-        The log header of the run (also when no log was written).
+    header_json : str
+        The log header of the run as JSON text (also when no log was
+        written); :attr:`header` is it parsed.
     log_path : Path or None
         The log file written.
     log : dict or None
         The log writer's counters.
+    excitation_as_run : dict or None
+        The header's ``excitation`` (see :attr:`excitation`), given apart so
+        that reading it does not parse the whole header.
     columns : dict or None
         With ``keep_columns``: read-only arrays ``tick``, ``x_hat_m`` [m],
         ``force_command_N`` [N] and ``flags`` holding the records' values
@@ -147,10 +152,17 @@ class LoopRun:
     summary: LoopSummary
     records: np.ndarray | None
     device: dict[str, Any]
-    header: dict[str, Any] = field(repr=False)
+    header_json: str = field(repr=False)
     log_path: Path | None = None
     log: dict[str, Any] | None = field(default=None, repr=False)
     columns: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    excitation_as_run: dict[str, Any] | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def header(self) -> dict[str, Any]:
+        """The log header of the run (also when no log was written), parsed from
+        :attr:`header_json` on first use."""
+        return json.loads(self.header_json)
 
     @property
     def period_s(self) -> float:
@@ -160,7 +172,9 @@ class LoopRun:
     @property
     def excitation(self) -> dict[str, Any]:
         """The excitation as run: kind, pulse_force_N [N], pulse_ticks, pulse_start_tick,
-        impulse_Ns [N s]."""
+        impulse_Ns [N s] (the header's ``excitation``)."""
+        if self.excitation_as_run is not None:
+            return dict(self.excitation_as_run)
         return dict(self.header["excitation"])
 
     @property
@@ -362,8 +376,9 @@ def run_law(
         summary=out["summary"],
         records=out["records"],
         device=out["device"],
-        header=out["header"],
+        header_json=out["header_json"],
         log_path=None if out["log_path"] is None else Path(out["log_path"]),
         log=out["log"],
         columns=out["columns"],
+        excitation_as_run=out["excitation"],
     )

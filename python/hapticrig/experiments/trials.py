@@ -345,11 +345,12 @@ def run_trial(
             f"trial of {type(law).__name__} on {spec.uri} ended early: {reason}: {summary.message}"
         )
     rec = run.columns  # the records' tick, x_hat_m, force_command_N and flags
-    fresh = (rec["flags"] & _NO_SAMPLE) == 0
-    every = bool(fresh.all())  # the lockstep clock: no copy of the selection
+    no_sample = rec["flags"] & _NO_SAMPLE
+    # None: every tick read a sample (the lockstep clock), no selection to copy
+    fresh = (no_sample == 0) if no_sample.any() else None
 
     def column(name: str) -> np.ndarray:
-        return np.array(rec[name] if every else rec[name][fresh], dtype=np.float64)
+        return np.array(rec[name] if fresh is None else rec[name][fresh], dtype=np.float64)
 
     return Record(
         t=column("tick") * float(model.T),
