@@ -85,6 +85,38 @@ def test_lockstep_virtual_time_changes_only_the_timing_fields(tmp_path: Path) ->
     )
 
 
+def test_columns_are_the_records_values_and_the_header_parses_on_demand(tmp_path: Path) -> None:
+    # keep_columns: the records' tick, x_hat, force and flags as four arrays, the
+    # same values entry for entry (with the records, without them, and in
+    # virtual time); the header, kept as JSON text, parses to what the log holds.
+    law = SpringDamperLaw(K=300.0, B=0.5, f0=100.0, n=2, T=0.001)
+    log = tmp_path / "run.hrlog"
+    pulse = ForcePulse.from_impulse(impulse_Ns=1e-3)
+    both = run_law(
+        "sim://phantom?x0=0.002", law, LoopOptions(duration_s=0.3), excitation=pulse,
+        log_path=log, keep_columns=True,
+    )  # fmt: skip
+    assert both.records is not None and both.columns is not None
+    assert set(both.columns) == {"tick", "x_hat_m", "force_command_N", "flags"}
+    for name, column in both.columns.items():
+        assert column.dtype == RECORD_DTYPE[name] and not column.flags.writeable
+        np.testing.assert_array_equal(column, both.records[name], err_msg=name)
+    opts = LoopOptions(duration_s=0.3)
+    opts.lockstep_timing = False
+    lean = run_law(
+        "sim://phantom?x0=0.002", law, opts, excitation=pulse, keep_records=False,
+        keep_columns=True,
+    )  # fmt: skip
+    assert lean.records is None and lean.columns is not None
+    for name, column in lean.columns.items():
+        np.testing.assert_array_equal(column, both.records[name], err_msg=name)
+    written = logfile.load(log).header  # the run's header plus the writer's own items
+    assert both.header and all(written[k] == v for k, v in both.header.items())
+    assert both.excitation == both.header["excitation"] and both.excitation["pulse_ticks"] >= 1
+    assert lean.excitation == lean.header["excitation"]
+    assert run_law("sim://phantom", law, LoopOptions(duration_s=0.01)).columns is None
+
+
 def test_a_simulated_device_describes_itself_as_a_rig() -> None:
     law = SpringDamperLaw(K=0.0)
     a = run_law("sim://phantom", law, LoopOptions(duration_s=0.01)).device

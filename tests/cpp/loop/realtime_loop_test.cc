@@ -113,6 +113,59 @@ TEST(RealtimeLoop, LockstepRunsExactlyNTicksUnpaced) {
   EXPECT_EQ(s.statistics.compute().count(), 20000u);
 }
 
+TEST(RealtimeLoop, RecordColumnsHoldTheRecordsValuesTickForTick) {
+  // The columns a trial keeps are the records' tick, x_hat, force and flags,
+  // entry for entry, on ticks with and without a fresh sample (rejected
+  // reports: read-error flag, zero force), with or without virtual time.
+  for (const bool virtual_time : {false, true}) {
+    ScriptedDeviceOptions d;
+    d.x0_m = 0.01;
+    d.bad_reports_at_read = 50;
+    d.bad_reports = 2;
+    ScriptedDevice dev(d);
+    TestSpringDamper law(100.0, 0.0, 0.001);
+    LoopOptions o;
+    o.clock = ClockSource::kLockstep;
+    o.duration_s = 0.2;
+    o.lockstep_timing = !virtual_time;
+    std::vector<LogRecord> records;
+    records.reserve(256);
+    RecordColumns columns(256);
+    RealtimeLoop loop(dev, law, o);
+    loop.set_record_buffer(&records);
+    loop.set_record_columns(&columns);
+    const LoopSummary s = loop.Run();
+    ASSERT_EQ(s.reason, StopReason::kCompleted) << s.message;
+    ASSERT_EQ(records.size(), 200u);
+    ASSERT_EQ(columns.size(), records.size());
+    for (std::size_t i = 0; i < records.size(); ++i) {
+      EXPECT_EQ(columns.tick()[i], records[i].tick) << i;
+      EXPECT_EQ(columns.x_hat_m()[i], records[i].x_hat_m) << i;
+      EXPECT_EQ(columns.force_command_N()[i], records[i].force_command_N) << i;
+      EXPECT_EQ(columns.flags()[i], records[i].flags) << i;
+    }
+    EXPECT_TRUE(columns.flags()[50] & kFlagReadError);  // a rejected report
+    EXPECT_EQ(columns.force_command_N()[50], 0.0);
+  }
+}
+
+TEST(RealtimeLoop, RecordColumnsKeepTheFirstTicksThatFitAndNeverGrow) {
+  SimDevice dev(Phantom());
+  TestSpringDamper law(50.0, 0.0, 0.001);
+  LoopOptions o;
+  o.clock = ClockSource::kLockstep;
+  o.duration_s = 0.1;  // 100 ticks into room for 40
+  o.lockstep_timing = false;
+  RecordColumns columns(40);
+  RealtimeLoop loop(dev, law, o);
+  loop.set_record_columns(&columns);
+  const LoopSummary s = loop.Run();
+  EXPECT_EQ(s.ticks, 100u);
+  EXPECT_EQ(columns.size(), 40u);
+  EXPECT_EQ(columns.capacity(), 40u);
+  for (std::size_t i = 0; i < columns.size(); ++i) EXPECT_EQ(columns.tick()[i], i);
+}
+
 TEST(RealtimeLoop, DeviceClockTicksOnReportsAndCountsSkippedOnesAsOverruns) {
   // A device reporting every 1 ms that loses every 60th report: 400 reports
   // planned, 6 lost on the bus, so 394 ticks + 6 overruns.

@@ -196,3 +196,23 @@ def test_an_unknown_excitation_is_named() -> None:
         measure_uncoupled_k_max(
             "sim://phantom", 0.5, 30.0, 1, StabilityRampOptions(excitation="kick")
         )
+
+
+def test_a_trial_keeps_the_loops_records_without_assembling_them() -> None:
+    # A trial keeps only the record columns it needs; t, x_hat and F_a are the
+    # values of the full records of the same run, bit for bit (here a primed
+    # malicious touch: quantized positions, friction, the hand spring).
+    from hapticrig.control import SpringDamperLaw
+    from hapticrig.device import DeviceSpec
+    from hapticrig.loop import LoopOptions, run_law
+
+    spec = DeviceSpec.parse("sim://phantom?delta=1.5e-3")
+    model = spec.model()
+    scene = PrimedUser(offset_m=1e-6).scene(model, spec.kappa(), 120.0)
+    rec = run_at_gains(spec, K=120.0, B=0.2, f0=30.0, n=1, duration_s=1.0, scene=scene)
+    law = SpringDamperLaw(K=120.0, B=0.2, f0=30.0, n=1, k=0, T=float(model.T))
+    full = run_law(spec.with_keys(scene), law, LoopOptions(duration_s=1.0)).records
+    assert full is not None and rec.t.size == full.size == 1000
+    assert rec.t.tobytes() == (full["tick"].astype(np.float64) * float(model.T)).tobytes()
+    assert rec.x_hat.tobytes() == full["x_hat_m"].tobytes()
+    assert rec.F_a.tobytes() == full["force_command_N"].tobytes()
