@@ -331,24 +331,28 @@ def detect_sustained_oscillation(
         )
     t = np.asarray(t, dtype=float)
     x = np.asarray(x_hat, dtype=float)
-    keep = t >= t[0] + skip_s
-    t, x = t[keep], x[keep]
+    # the samples at or after t[0] + skip_s (t is increasing: a slice, no copy)
+    start = int(np.searchsorted(t, t[0] + skip_s, side="left"))
+    t, x = t[start:], x[start:]
     if t.size < 8:
         raise ValueError(f"only {t.size} samples after the {skip_s} s transient; simulate longer")
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         return SustainedOscillation(False, math.inf, math.nan, 0, "non-finite position: unstable")
     counts = np.rint(x / delta_m)
     half = counts.size // 2
-    parts = (counts[:half], counts[half:])
+    # Steps of the counts (exact: whole numbers) and their signs, once for both
+    # halves; a half's steps are those between its own samples.
+    steps = np.sign(np.diff(counts))
 
-    def reversals(c: NDArray[np.float64]) -> int:
-        d = np.diff(c)
-        d = d[d != 0]
-        return int(np.count_nonzero(np.diff(np.sign(d)) != 0))
+    def reversals(s: NDArray[np.float64]) -> int:
+        s = s[s != 0]  # the moves; a reversal is a move against the previous one
+        return int(np.count_nonzero(s[1:] != s[:-1]))
 
-    revs = [reversals(p) for p in parts]
-    spans = [float(p.max() - p.min()) for p in parts]
-    span = float(counts.max() - counts.min())
+    revs = [reversals(steps[: half - 1]), reversals(steps[half:])]
+    lo = (float(counts[:half].min()), float(counts[half:].min()))
+    hi = (float(counts[:half].max()), float(counts[half:].max()))
+    spans = [hi[0] - lo[0], hi[1] - lo[1]]
+    span = max(hi) - min(lo)
     amplitude = 0.5 * span
     dt = float(t[1] - t[0])
     freq = dominant_frequency(counts, dt) if span > 0 else math.nan
