@@ -215,9 +215,10 @@ def detect_envelope_growth(
         raise ValueError(f"window_periods must be >= 1, got {window_periods}")
     t = np.asarray(t, dtype=float)
     x = np.asarray(x_hat, dtype=float) - centre_m
-    keep = t >= t[0] + skip_s
-    t, x = t[keep], x[keep]
-    if not np.all(np.isfinite(x)):
+    # the samples at or after t[0] + skip_s (t is increasing: a slice)
+    start = int(np.searchsorted(t, t[0] + skip_s, side="left"))
+    t, x = t[start:], x[start:]
+    if not np.isfinite(x).all():
         # A blow-up that overflowed is growth by definition.
         return EnvelopeGrowth(True, math.inf, math.nan, period_s, np.empty(0), math.inf)
     measured = _measured_period(t, x, hysteresis_m)
@@ -231,10 +232,13 @@ def detect_envelope_growth(
             f"windows of {window_s:.3g} s; simulate longer or use fewer window_periods"
         )
     edges = t[0] + window_s * np.arange(n_windows + 1)
-    which = np.searchsorted(edges, t, side="right") - 1
-    inside = which < n_windows
+    # Window i holds the samples with edges[i] <= t < edges[i + 1]: with t
+    # increasing, the slice bounds[i]:bounds[i + 1]; its peak |x| (0 when empty).
+    bounds = np.searchsorted(t, edges, side="left")
     peaks = np.zeros(n_windows)
-    np.maximum.at(peaks, which[inside], np.abs(x[inside]))
+    filled = bounds[1:] > bounds[:-1]
+    if filled.any():
+        peaks[filled] = np.maximum.reduceat(np.abs(x[: bounds[-1]]), bounds[:-1][filled])
     final = float(peaks[-1])
     if final <= floor_m or final == 0.0:
         return EnvelopeGrowth(False, 0.0, window_s, period_s, peaks, final)
