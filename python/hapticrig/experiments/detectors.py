@@ -134,18 +134,15 @@ def half_cycle_peaks(
         raise ValueError(f"t and y must have the same shape, got {t.shape} and {s.shape}")
     if hysteresis < 0:
         raise ValueError(f"hysteresis must be >= 0, got {hysteresis}")
-    side = np.where(s > hysteresis, 1, np.where(s < -hysteresis, -1, 0))
-    nz = np.flatnonzero(side)
+    above = s > hysteresis
+    nz = np.flatnonzero(above | (s < -hysteresis))  # the samples outside the dead band
     if nz.size == 0:
         return np.empty(0), np.empty(0)
-    # Forward-fill the side through the dead band (samples before the first
-    # decided one take its side).
-    idx = np.zeros(side.size, dtype=np.intp)
-    idx[nz] = nz
-    idx = np.maximum.accumulate(idx)
-    idx[: nz[0]] = nz[0]
-    filled = side[idx]
-    starts = np.concatenate(([0], np.flatnonzero(np.diff(filled)) + 1))
+    # The side, carried through the dead band (samples before the first
+    # decided one take its side), changes at a decided sample on the other
+    # side from the decided one before it: there a run starts.
+    up = above[nz]
+    starts = np.concatenate(([0], nz[1:][up[1:] != up[:-1]]))
     mag = np.abs(s)
     peaks = np.maximum.reduceat(mag, starts)
     # time of the (first) peak inside each run: the first sample at or after each
