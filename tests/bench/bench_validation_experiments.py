@@ -192,6 +192,12 @@ def side_by_side(before: str, after: str, repeat: int, rounds: int) -> None:
             f"{total_a / total_b:.3f} over the rows summed"
         )
     print(f"same errors and trial counts in every row: {'yes' if same_all else 'NO'}")
+    if not same_all:
+        print(
+            "  (a row marked NO computes a different answer in the two trees; against the "
+            "pre-issue-12 tree that is the ramp at 10 periods, whose impulse there was an "
+            "initial velocity and is a force pulse now: see the docstring)"
+        )
 
 
 if __name__ == "__main__":
