@@ -323,7 +323,9 @@ LoopSummary RealtimeLoop::Run() {
     }
 
     // The log record (or just its columns).
-    if (columns_ != nullptr) columns_->Push(tick_index, tr.sample.position_m, tr.force_command_N, flags);
+    if (columns_ != nullptr) {
+      columns_->Push(tick_index, tr.sample.position_m, tr.force_command_N, flags);
+    }
     if (log_ != nullptr || records_ != nullptr) {
       LogRecord r = MakeLogRecord(tr, start - origin, tick_index, flags, end - start);
       if (records_ != nullptr && records_->size() < records_->capacity()) {
