@@ -4,6 +4,7 @@
 
 #include "hapticrig/device/device.h"
 #include "hapticrig/device/device_factory.h"
+#include "json_cast.h"
 #include "registry.h"
 
 namespace py = pybind11;
@@ -47,11 +48,15 @@ void InitDevice(py::module_& m) {
       .def_readonly("name", &DeviceInfo::name)
       .def_readonly("serial", &DeviceInfo::serial)
       .def_readonly("firmware_version", &DeviceInfo::firmware_version)
+      .def_readonly("delta_m", &DeviceInfo::delta_m,
+                    "encoder resolution delta [m/count], exactly as x = counts * delta; 0: unquantized")
       .def_readonly("counts_per_m", &DeviceInfo::counts_per_m, "1/delta [counts/m], 0: unquantized")
       .def_readonly("force_resolution_N", &DeviceInfo::force_resolution_N,
                     "force per command unit [N] (the device applies whole units), 0: as given")
       .def_readonly("max_force_N", &DeviceInfo::max_force_N, "actuator limit [N], 0: unlimited")
       .def_readonly("period_s", &DeviceInfo::period_s, "nominal report period [s]")
+      .def("to_dict", [](const DeviceInfo& i) { return JsonToPy(ToJson(i)); },
+           "Every field as a dict (the form of the log header's \"device\")")
       .def("__repr__", [](const DeviceInfo& i) {
         return py::str("DeviceInfo(uri={!r}, kind={!r}, period_s={})").format(i.uri, i.kind, i.period_s);
       });

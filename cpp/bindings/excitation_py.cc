@@ -12,6 +12,7 @@
 #include "hapticrig/device/device_factory.h"
 #include "hapticrig/excitation/excitation.h"
 #include "hapticrig/excitation/excitation_law.h"
+#include "json_cast.h"
 #include "registry.h"
 
 namespace py = pybind11;
@@ -23,19 +24,6 @@ py::array_t<double> ToArray(const std::vector<double>& v) {
   py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
   std::copy(v.begin(), v.end(), a.mutable_data());
   return a;
-}
-
-py::dict InfoDict(const DeviceInfo& info) {
-  py::dict d;
-  d["uri"] = info.uri;
-  d["kind"] = info.kind;
-  d["name"] = info.name;
-  d["serial"] = info.serial;
-  d["firmware_version"] = info.firmware_version;
-  d["counts_per_m"] = info.counts_per_m;
-  d["max_force_N"] = info.max_force_N;
-  d["period_s"] = info.period_s;
-  return d;
 }
 
 void InitExcitation(py::module_& m) {
@@ -132,7 +120,7 @@ trials, seed, clock, log_dir.)doc")
         const DeviceInfo info = device->Info();
         device->Shutdown();
         py::gil_scoped_acquire acquire;
-        return py::make_tuple(std::move(run), InfoDict(info));
+        return py::make_tuple(std::move(run), JsonToPy(ToJson(info)));
       },
       py::arg("uri"), py::arg("options"), py::arg("calibration_dir") = "",
       "Open the device at uri, play options.trials excitation trials through the\n"
@@ -149,7 +137,7 @@ trials, seed, clock, log_dir.)doc")
           run = RunExcitation(device, o);
           info = device.Info();
         }
-        return py::make_tuple(std::move(run), InfoDict(info));
+        return py::make_tuple(std::move(run), JsonToPy(ToJson(info)));
       },
       py::arg("device"), py::arg("options"),
       "Play options.trials excitation trials on an opened device (configured and\n"

@@ -77,18 +77,6 @@ nlohmann::json GainsOptionsJson(const PyLoopOptions& p) {
           {"gain_schedule", p.gain_schedule}};
 }
 
-nlohmann::json DescribeDevice(const DeviceInfo& i) {
-  return {{"uri", i.uri},
-          {"kind", i.kind},
-          {"name", i.name},
-          {"serial", i.serial},
-          {"firmware_version", i.firmware_version},
-          {"counts_per_m", i.counts_per_m},
-          {"max_force_N", i.max_force_N},
-          {"force_resolution_N", i.force_resolution_N},
-          {"period_s", i.period_s}};
-}
-
 std::int64_t RealtimeNs() {
   timespec ts;
   clock_gettime(CLOCK_REALTIME, &ts);
@@ -286,7 +274,7 @@ py::dict RunLaw(py::object device_arg, py::object law_arg, const PyLoopOptions& 
   DeviceCloser closer{owned.get()};
   if (device->state() == LifecycleState::kUnconfigured) device->Configure();
   const DeviceInfo info = device->Info();
-  const nlohmann::json description = DescribeDevice(info);
+  const nlohmann::json description = ToJson(info);
 
   LoopOptions o = po.loop;
   o.clock = po.clock ? ParseClockSource(*po.clock)

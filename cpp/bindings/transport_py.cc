@@ -5,6 +5,7 @@
 
 #include "hapticrig/transport/hardware_transports.h"
 #include "hapticrig_protocol.h"
+#include "json_cast.h"
 #include "registry.h"
 
 namespace py = pybind11;
@@ -29,15 +30,7 @@ void InitTransport(py::module_& m) {
         }
         py::list out;
         for (const AttachedRig& r : rigs) {
-          py::dict d;
-          d["uri"] = r.info.uri;
-          d["kind"] = r.info.kind;
-          d["name"] = r.info.name;
-          d["serial"] = r.info.serial;
-          d["firmware_version"] = r.info.firmware_version;
-          d["counts_per_m"] = r.info.counts_per_m;
-          d["max_force_N"] = r.info.max_force_N;
-          d["period_s"] = r.info.period_s;
+          py::dict d(JsonToPy(ToJson(r.info)));
           d["path"] = r.path;
           d["error"] = r.error;
           out.append(d);
@@ -53,8 +46,9 @@ vendor-class firmware (usb://1209:4853, libusb). Each rig that can be opened is
 asked for its DESCRIPTION report.
 
 Returns a dict {"rigs": [...], "problems": [...]}; each rig is a dict with uri,
-kind ("hid"/"usb"), name, serial, firmware_version, counts_per_m [counts/m],
-max_force_N [N], period_s [s], path and error ("" if the rig was described).
+kind ("hid"/"usb"), name, serial, firmware_version, delta_m [m/count],
+counts_per_m [counts/m], max_force_N [N], force_resolution_N [N], period_s [s],
+path and error ("" if the rig was described).
 "problems" lists transports that could not be searched at all (e.g. no usbfs).)doc");
 }
 

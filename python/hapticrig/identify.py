@@ -770,7 +770,7 @@ def identify(
     try:
         dev.configure()
         if after_configure is not None:
-            after_configure(_describe(dev.info()))
+            after_configure(dev.info().to_dict())
         run, info = run_excitation(dev, eo)
     finally:
         dev.shutdown()
@@ -854,15 +854,6 @@ def _snap_delay(td: float, period: float) -> float:
     for the discrete analysis; an estimated fractional delay is kept as is)."""
     k = round(td / period)
     return k * period if abs(td / period - k) < 1e-6 else td
-
-
-def _describe(info: Any) -> dict[str, Any]:
-    """A :class:`DeviceInfo` as the dict the excitation reports."""
-    names = ("uri", "kind", "name", "serial", "firmware_version")
-    return {
-        **{k: str(getattr(info, k)) for k in names},
-        **{k: float(getattr(info, k)) for k in ("counts_per_m", "max_force_N", "period_s")},
-    }
 
 
 def _selection_json(sel: StructureSelection | None) -> dict[str, Any] | None:

@@ -85,7 +85,10 @@ enum {
   DS_RESERVED0 = 14,
   DS_SERIAL = 16,
   DS_FW = 32,
-  DS_RESERVED = 35
+  DS_RESERVED1 = 35,
+  DS_PICOMETRES = 36,
+  DS_NANONEWTONS = 40,
+  DS_RESERVED = 44
 };
 
 const uint8_t hr_hid_report_descriptor[HR_HID_REPORT_DESCRIPTOR_SIZE] = {
@@ -253,12 +256,36 @@ static hr_reason validate_serial(const char* serial) {
   return serial[i] == '\0' ? HR_OK : HR_ERR_FIELD_RANGE; /* terminated within 16 */
 }
 
+double hr_metres_per_count(const hr_description_report* d) {
+  return d->picometres_per_count != 0u ? (double)d->picometres_per_count / 1e12
+                                       : 1.0 / (double)d->counts_per_m;
+}
+
+double hr_newtons_per_unit(const hr_description_report* d) {
+  return d->nanonewtons_per_unit != 0u ? (double)d->nanonewtons_per_unit / 1e9
+                                       : (double)d->newtons_per_unit;
+}
+
+/* An exact integer resolution (0: not given) agrees with its float32 field:
+ * exact · unit equals the field (or its reciprocal, for counts per metre). */
+static int agrees(uint32_t exact, double unit, float field, int reciprocal) {
+  if (exact == 0u) return 1;
+  const double value = (double)exact * unit;
+  const double ratio = reciprocal ? value * (double)field : value / (double)field;
+  const double error = ratio > 1.0 ? ratio - 1.0 : 1.0 - ratio;
+  return error <= HR_EXACT_RESOLUTION_TOLERANCE;
+}
+
 static hr_reason validate_description(const hr_description_report* d) {
   if (d->report_period_us == 0u) return HR_ERR_FIELD_RANGE;
   if (!f32_positive_finite(d->counts_per_m) || !f32_positive_finite(d->newtons_per_unit)) {
     return HR_ERR_FIELD_RANGE;
   }
   if (d->max_force_units == 0u || d->max_force_units > HR_FORCE_UNITS_MAX) {
+    return HR_ERR_FIELD_RANGE;
+  }
+  if (!agrees(d->picometres_per_count, 1e-12, d->counts_per_m, 1) ||
+      !agrees(d->nanonewtons_per_unit, 1e-9, d->newtons_per_unit, 0)) {
     return HR_ERR_FIELD_RANGE;
   }
   return validate_serial(d->serial);
@@ -280,6 +307,8 @@ hr_reason hr_encode_description(const hr_description_report* in, uint8_t out[HR_
   out[DS_FW + 0] = in->firmware_major;
   out[DS_FW + 1] = in->firmware_minor;
   out[DS_FW + 2] = in->firmware_patch;
+  put_u32(out + DS_PICOMETRES, in->picometres_per_count);
+  put_u32(out + DS_NANONEWTONS, in->nanonewtons_per_unit);
   seal(out);
   return HR_OK;
 }
@@ -287,7 +316,8 @@ hr_reason hr_encode_description(const hr_description_report* in, uint8_t out[HR_
 hr_reason hr_decode_description(const uint8_t* buf, size_t len, hr_description_report* out) {
   hr_reason r = check_frame(buf, len, HR_REPORT_ID_DESCRIPTION);
   if (r != HR_OK) return r;
-  if (get_u16(buf + DS_RESERVED0) != 0u || !all_zero(buf + DS_RESERVED, OFF_CRC - DS_RESERVED)) {
+  if (get_u16(buf + DS_RESERVED0) != 0u || buf[DS_RESERVED1] != 0u ||
+      !all_zero(buf + DS_RESERVED, OFF_CRC - DS_RESERVED)) {
     return HR_ERR_RESERVED;
   }
   hr_description_report d;
@@ -305,6 +335,8 @@ hr_reason hr_decode_description(const uint8_t* buf, size_t len, hr_description_r
   d.firmware_major = buf[DS_FW + 0];
   d.firmware_minor = buf[DS_FW + 1];
   d.firmware_patch = buf[DS_FW + 2];
+  d.picometres_per_count = get_u32(buf + DS_PICOMETRES);
+  d.nanonewtons_per_unit = get_u32(buf + DS_NANONEWTONS);
   r = validate_description(&d);
   if (r != HR_OK) return r;
   *out = d;

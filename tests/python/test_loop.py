@@ -91,13 +91,14 @@ def test_a_simulated_device_describes_itself_as_a_rig() -> None:
     b = run_law("sim://phantom?x0=0.001&m_h=0.1", law, LoopOptions(duration_s=0.01)).device
     c = run_law("sim://phantom?m=0.2", law, LoopOptions(duration_s=0.01)).device
     assert set(a) == {
-        "uri", "kind", "name", "serial", "firmware_version", "counts_per_m", "max_force_N",
-        "force_resolution_N", "period_s",
+        "uri", "kind", "name", "serial", "firmware_version", "delta_m", "counts_per_m",
+        "max_force_N", "force_resolution_N", "period_s",
     }  # fmt: skip
     assert a["force_resolution_N"] == 0.0  # the force as given, unless a resolution is set
     assert a["kind"] == "sim" and a["serial"].startswith("SIM-") and len(a["serial"]) == 20
     assert a["serial"] == b["serial"]  # who touches it and where it starts: the same device
     assert a["serial"] != c["serial"]  # another plant: another device
+    assert a["delta_m"] == 5.25e-5  # exactly the model's Δ, as x̂ = counts Δ uses it
     assert a["counts_per_m"] == pytest.approx(1 / 5.25e-5) and a["period_s"] == 0.001
 
 

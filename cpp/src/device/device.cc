@@ -1,10 +1,24 @@
 #include "hapticrig/device/device.h"
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
 
 namespace hapticrig {
+
+nlohmann::json ToJson(const DeviceInfo& i) {
+  return {{"uri", i.uri},
+          {"kind", i.kind},
+          {"name", i.name},
+          {"serial", i.serial},
+          {"firmware_version", i.firmware_version},
+          {"delta_m", i.delta_m},
+          {"counts_per_m", i.counts_per_m},
+          {"max_force_N", i.max_force_N},
+          {"force_resolution_N", i.force_resolution_N},
+          {"period_s", i.period_s}};
+}
 
 const char* ToString(IoStatus status) noexcept {
   switch (status) {

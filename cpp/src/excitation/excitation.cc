@@ -211,17 +211,6 @@ std::string LogName(const char* stem, int index, int count) {
   return std::string(stem) + "_" + num + ".hrlog";
 }
 
-nlohmann::json DeviceJson(const DeviceInfo& i) {
-  return {{"uri", i.uri},
-          {"kind", i.kind},
-          {"name", i.name},
-          {"serial", i.serial},
-          {"firmware_version", i.firmware_version},
-          {"counts_per_m", i.counts_per_m},
-          {"max_force_N", i.max_force_N},
-          {"period_s", i.period_s}};
-}
-
 nlohmann::json ExcitationJson(const ExcitationOptions& o, double limit_N) {
   return {{"kind", ToString(o.kind)},
           {"duration_s", o.duration_s},
@@ -314,7 +303,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
   const int cycle = o.breakaway_cycles > 0 ? static_cast<int>(std::lround(o.breakaway_cycle_s / T)) : 0;
   const int n = n_signal + o.breakaway_cycles * cycle;
   const int rest = static_cast<int>(std::lround(o.rest_s / T));
-  const double delta = info.counts_per_m > 0.0 ? 1.0 / info.counts_per_m : 0.0;
+  const double delta = info.delta_m;
 
   LoopOptions lo;
   lo.rate_hz = 1.0 / T;
@@ -365,7 +354,7 @@ ExcitationRun RunExcitation(Device& device, const ExcitationOptions& o) {
     lawo.breakaway_motion_m =
         o.breakaway_motion_m > 0.0 ? o.breakaway_motion_m : (delta > 0.0 ? 5.0 * delta : 2.5e-4);
   }
-  const nlohmann::json dev_json = DeviceJson(info);
+  const nlohmann::json dev_json = ToJson(info);
   const nlohmann::json exc_json = ExcitationJson(eo, limit);
   std::size_t clipped = 0, total = 0;
   const auto path_for = [&](const char* stem, int index) {

@@ -90,13 +90,17 @@ IdentificationRecord IdentificationRecordFromLog(const std::string& path) {
     return h[group][key].get<double>();
   };
   const double period_s = number("device", "period_s");
-  const double counts_per_m = number("device", "counts_per_m");
+  // Δ as the device gave it (delta_m); a log from before that field has only 1/Δ.
+  const bool has_delta = h.contains("device") && h["device"].is_object() &&
+                         h["device"].contains("delta_m");
+  const double counts_per_m = has_delta ? 0.0 : number("device", "counts_per_m");
+  const double delta_m = has_delta ? number("device", "delta_m")
+                                   : (counts_per_m > 0.0 ? 1.0 / counts_per_m : 0.0);
   const double max_force_N = number("excitation", "max_force_N");
   const bool described = h.contains("description") && h["description"].is_string();
   const std::string description = described ? h["description"].get<std::string>() : path;
-  return LogRecordsToIdentificationRecord(ReadLogRecords(path), period_s,
-                                          counts_per_m > 0.0 ? 1.0 / counts_per_m : 0.0,
-                                          max_force_N, description);
+  return LogRecordsToIdentificationRecord(ReadLogRecords(path), period_s, delta_m, max_force_N,
+                                          description);
 }
 
 }  // namespace hapticrig::sysid

@@ -12,6 +12,16 @@
 namespace hapticrig {
 namespace {
 
+// What a configured rig described about itself (its DESCRIPTION report), for a listing.
+void CopyDescription(const DeviceInfo& from, DeviceInfo* to) {
+  to->firmware_version = from.firmware_version;
+  to->delta_m = from.delta_m;
+  to->counts_per_m = from.counts_per_m;
+  to->max_force_N = from.max_force_N;
+  to->force_resolution_N = from.force_resolution_N;
+  to->period_s = from.period_s;
+}
+
 // Query keys shared by hid:// and usb://.
 template <typename Options>
 Options OptionsFromQuery(const DeviceUri& uri) {
@@ -64,12 +74,8 @@ std::vector<AttachedRig> ListAttachedRigs(std::vector<std::string>* problems) {
       try {
         auto dev = HidDevice::FromPath(e.path);
         dev->Configure();
-        const DeviceInfo info = dev->Info();
-        rig.info.firmware_version = info.firmware_version;
-        rig.info.counts_per_m = info.counts_per_m;
-        rig.info.max_force_N = info.max_force_N;
-        rig.info.period_s = info.period_s;
-        if (rig.info.serial.empty()) rig.info.serial = info.serial;
+        CopyDescription(dev->Info(), &rig.info);
+        if (rig.info.serial.empty()) rig.info.serial = dev->Info().serial;
         dev->Shutdown();
       } catch (const std::exception& ex) {
         rig.error = ex.what();
@@ -92,11 +98,7 @@ std::vector<AttachedRig> ListAttachedRigs(std::vector<std::string>* problems) {
         try {
           UsbDevice dev(e.uri);
           dev.Configure();
-          const DeviceInfo info = dev.Info();
-          rig.info.firmware_version = info.firmware_version;
-          rig.info.counts_per_m = info.counts_per_m;
-          rig.info.max_force_N = info.max_force_N;
-          rig.info.period_s = info.period_s;
+          CopyDescription(dev.Info(), &rig.info);
           dev.Shutdown();
         } catch (const std::exception& ex) {
           rig.error = ex.what();

@@ -51,12 +51,12 @@ std::string FormatLatency(const LatencyStats& s) {
 std::int16_t ForceToUnits(double force_N, const hr_description_report& d) noexcept {
   if (!std::isfinite(force_N)) return 0;
   const double max = d.max_force_units;
-  return static_cast<std::int16_t>(
-      std::clamp(std::round(force_N / static_cast<double>(d.newtons_per_unit)), -max, max));
+  const double units = std::round(force_N / hr_newtons_per_unit(&d));
+  return static_cast<std::int16_t>(std::clamp(units, -max, max));
 }
 
 double UnitsToForce(std::int32_t units, const hr_description_report& d) noexcept {
-  return units * static_cast<double>(d.newtons_per_unit);
+  return units * hr_newtons_per_unit(&d);
 }
 
 void FillInfoFromDescription(const hr_description_report& d, DeviceInfo* info) {
@@ -64,15 +64,17 @@ void FillInfoFromDescription(const hr_description_report& d, DeviceInfo* info) {
   info->firmware_version = std::to_string(d.firmware_major) + "." +
                            std::to_string(d.firmware_minor) + "." +
                            std::to_string(d.firmware_patch);
-  info->counts_per_m = d.counts_per_m;
-  info->max_force_N = static_cast<double>(d.max_force_units) * d.newtons_per_unit;
-  info->force_resolution_N = static_cast<double>(d.newtons_per_unit);
+  info->delta_m = hr_metres_per_count(&d);
+  info->counts_per_m = d.picometres_per_count != 0u ? 1e12 / d.picometres_per_count
+                                                    : static_cast<double>(d.counts_per_m);
+  info->force_resolution_N = hr_newtons_per_unit(&d);
+  info->max_force_N = static_cast<double>(d.max_force_units) * info->force_resolution_N;
   info->period_s = d.report_period_us * 1e-6;
 }
 
 RigLink::RigLink(const hr_description_report& description, std::uint16_t watchdog_timeout_ms)
     : description_(description),
-      meters_per_count_(1.0 / static_cast<double>(description.counts_per_m)),
+      meters_per_count_(hr_metres_per_count(&description)),
       watchdog_timeout_ms_(watchdog_timeout_ms) {
   if (watchdog_timeout_ms < HR_WATCHDOG_MS_MIN || watchdog_timeout_ms > HR_WATCHDOG_MS_MAX) {
     ThrowInvalid("watchdog timeout must be in [", HR_WATCHDOG_MS_MIN, ", ", HR_WATCHDOG_MS_MAX,

@@ -53,6 +53,7 @@ DeviceInfo SimDevice::Info() const {
   info.name = "simulated " + (model_.description.empty() ? model_.name : model_.description);
   info.serial = serial_;
   info.firmware_version = "hapticrig-sim 1";
+  info.delta_m = model_.delta_m;
   info.counts_per_m = model_.delta_m > 0.0 ? 1.0 / model_.delta_m : 0.0;
   info.max_force_N = model_.max_force_N;
   info.force_resolution_N = options_.force_resolution_N;

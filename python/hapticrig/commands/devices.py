@@ -23,10 +23,15 @@ class AttachedRig:
         ``"hid"`` (hidraw, hidapi) or ``"usb"`` (vendor class, libusb).
     name, serial, firmware_version, path : str
         As the rig reports them; ``path`` is the hidraw node or the USB bus address.
+    delta_m : float
+        Encoder resolution Δ [m/count], exactly as x̂ = counts · Δ uses it; 0 if
+        the rig could not be described.
     counts_per_m : float
-        Encoder resolution 1/Δ [counts/m]; 0 if the rig could not be described.
+        1/Δ [counts/m]; 0 if the rig could not be described.
     max_force_N : float
         Actuator clamp [N]; 0 if the rig could not be described.
+    force_resolution_N : float
+        Force of one command unit [N]; 0 if the rig could not be described.
     period_s : float
         Report period [s]; 0 if the rig could not be described.
     error : str
@@ -38,8 +43,10 @@ class AttachedRig:
     name: str
     serial: str
     firmware_version: str
+    delta_m: float
     counts_per_m: float
     max_force_N: float
+    force_resolution_N: float
     period_s: float
     path: str
     error: str
@@ -92,8 +99,9 @@ def _run(args: argparse.Namespace) -> int:
         else:
             print(
                 f"  serial {r.serial}, firmware {r.firmware_version}, "
-                f"{r.counts_per_m:g} counts/m (delta = {1.0 / r.counts_per_m:.3g} m), "
-                f"max force {r.max_force_N:g} N, period {r.period_s * 1e3:g} ms"
+                f"{r.counts_per_m:g} counts/m (delta = {r.delta_m:.6g} m), "
+                f"max force {r.max_force_N:g} N in units of {r.force_resolution_N:g} N, "
+                f"period {r.period_s * 1e3:g} ms"
             )
     for problem in problems:
         print(f"note: {problem}")

@@ -9,8 +9,10 @@ project(hapticrig_avr32u4 LANGUAGES C)
 set(HAPTICRIG_AVR_MCU atmega32u4 CACHE STRING "avr-gcc -mmcu")
 set(HAPTICRIG_AVR_F_CPU 16000000 CACHE STRING "CPU clock [Hz] (the USB PLL needs 16 MHz)")
 set(HAPTICRIG_AVR_SERIAL "AVR32U4-0001" CACHE STRING "USB serial number / DESCRIPTION serial (<= 16 ASCII)")
-set(HAPTICRIG_AVR_COUNTS_PER_M "40000.0f" CACHE STRING "encoder counts per metre (x4)")
-set(HAPTICRIG_AVR_NEWTONS_PER_UNIT "0.001f" CACHE STRING "newtons per command unit")
+set(HAPTICRIG_AVR_PICOMETRES_PER_COUNT "25000000UL" CACHE STRING
+    "encoder resolution, picometres per (x4) count (25000000: 40000 counts/m)")
+set(HAPTICRIG_AVR_NANONEWTONS_PER_UNIT "1000000UL" CACHE STRING
+    "force of one command unit in nanonewtons (1000000: 1 mN)")
 set(HAPTICRIG_AVR_MAX_FORCE_UNITS "8000u" CACHE STRING "force at full PWM duty [command units]")
 set(HAPTICRIG_AVR_USB_CLASS "hid" CACHE STRING
     "hid: the HID rig 1209:4852 (hid://); vendor: the vendor-class rig 1209:4853 (usb://)")
@@ -35,8 +37,8 @@ target_include_directories(hapticrig_avr32u4 PRIVATE
 target_compile_definitions(hapticrig_avr32u4 PRIVATE
   F_CPU=${HAPTICRIG_AVR_F_CPU}UL
   HR_AVR_SERIAL="${HAPTICRIG_AVR_SERIAL}"
-  HR_AVR_COUNTS_PER_M=${HAPTICRIG_AVR_COUNTS_PER_M}
-  HR_AVR_NEWTONS_PER_UNIT=${HAPTICRIG_AVR_NEWTONS_PER_UNIT}
+  HR_AVR_PICOMETRES_PER_COUNT=${HAPTICRIG_AVR_PICOMETRES_PER_COUNT}
+  HR_AVR_NANONEWTONS_PER_UNIT=${HAPTICRIG_AVR_NANONEWTONS_PER_UNIT}
   HR_AVR_MAX_FORCE_UNITS=${HAPTICRIG_AVR_MAX_FORCE_UNITS}
   HR_AVR_USB_VENDOR=${HR_AVR_VENDOR})
 target_compile_options(hapticrig_avr32u4 PRIVATE

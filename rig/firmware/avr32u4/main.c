@@ -30,11 +30,13 @@
 #include "hapticrig_hal.h"
 #include "usb_hid.h"
 
-#ifndef HR_AVR_COUNTS_PER_M
-#define HR_AVR_COUNTS_PER_M 40000.0f
+/* The board's resolutions, exactly: Δ [pm/count] and one command unit [nN].
+ * The float32 fields of the DESCRIPTION are derived from them. */
+#ifndef HR_AVR_PICOMETRES_PER_COUNT
+#define HR_AVR_PICOMETRES_PER_COUNT 25000000UL /* 25 µm: 40000 counts/m */
 #endif
-#ifndef HR_AVR_NEWTONS_PER_UNIT
-#define HR_AVR_NEWTONS_PER_UNIT 0.001f
+#ifndef HR_AVR_NANONEWTONS_PER_UNIT
+#define HR_AVR_NANONEWTONS_PER_UNIT 1000000UL /* 1 mN */
 #endif
 #ifndef HR_AVR_MAX_FORCE_UNITS
 #define HR_AVR_MAX_FORCE_UNITS 8000u
@@ -163,8 +165,10 @@ int main(void) {
   hr_description_report d;
   memset(&d, 0, sizeof d);
   d.report_period_us = HR_AVR_REPORT_PERIOD_US;
-  d.counts_per_m = HR_AVR_COUNTS_PER_M;
-  d.newtons_per_unit = HR_AVR_NEWTONS_PER_UNIT;
+  d.picometres_per_count = HR_AVR_PICOMETRES_PER_COUNT;
+  d.nanonewtons_per_unit = HR_AVR_NANONEWTONS_PER_UNIT;
+  d.counts_per_m = 1e12f / (float)HR_AVR_PICOMETRES_PER_COUNT;
+  d.newtons_per_unit = (float)HR_AVR_NANONEWTONS_PER_UNIT * 1e-9f;
   d.max_force_units = HR_AVR_MAX_FORCE_UNITS;
   strncpy(d.serial, HR_AVR_SERIAL, HR_SERIAL_LEN);
   d.firmware_major = 1;

@@ -15,10 +15,11 @@
 #include "tusb.h"
 
 /* Board constants of the reference rig: 2048-line encoder (x4 = 8192 counts/rev)
- * on a 10 mm capstan -> 8192 / (2 pi 0.010 m) = 130382 counts/m; 1 command
- * unit = 1 mN; the amplifier is limited to 5 N. */
-#define RIG_COUNTS_PER_M 130382.0f
-#define RIG_NEWTONS_PER_UNIT 0.001f
+ * on a 10 mm capstan -> Δ = 2 pi 0.010 m / 8192 = 7.669904 µm per count
+ * (130379.7 counts/m), to the picometre; 1 command unit = 1 mN; the amplifier
+ * is limited to 5 N. */
+#define RIG_PICOMETRES_PER_COUNT 7669904u
+#define RIG_NANONEWTONS_PER_UNIT 1000000u
 #define RIG_MAX_FORCE_UNITS 5000u
 
 static hr_fw g_fw;
@@ -50,8 +51,10 @@ int main(void) {
   hr_description_report d;
   memset(&d, 0, sizeof d);
   d.report_period_us = 1000;
-  d.counts_per_m = RIG_COUNTS_PER_M;
-  d.newtons_per_unit = RIG_NEWTONS_PER_UNIT;
+  d.picometres_per_count = RIG_PICOMETRES_PER_COUNT;
+  d.nanonewtons_per_unit = RIG_NANONEWTONS_PER_UNIT;
+  d.counts_per_m = (float)(1e12 / RIG_PICOMETRES_PER_COUNT);
+  d.newtons_per_unit = (float)(RIG_NANONEWTONS_PER_UNIT * 1e-9);
   d.max_force_units = RIG_MAX_FORCE_UNITS;
   char id[2 * PICO_UNIQUE_BOARD_ID_SIZE_BYTES + 1];
   pico_get_unique_board_id_string(id, sizeof id);

@@ -116,7 +116,25 @@ typedef struct hr_description_report {
   uint16_t max_force_units;     /* actuator clamp, 1..32767 command units */
   char serial[HR_SERIAL_LEN + 1u]; /* printable ASCII, NUL-terminated */
   uint8_t firmware_major, firmware_minor, firmware_patch;
+  /* The same two resolutions exactly, as integers (0: not given; the host then
+   * uses the float32 fields). When given, each must agree with its float32
+   * field within HR_EXACT_RESOLUTION_TOLERANCE. */
+  uint32_t picometres_per_count;  /* Δ [pm/count]: Δ = picometres_per_count · 1e-12 m */
+  uint32_t nanonewtons_per_unit;  /* force per command unit [nN] */
 } hr_description_report;
+
+/* Largest relative disagreement accepted between an exact resolution field and
+ * its float32 field (float32 rounding is 6e-8; the check itself runs in float
+ * on an 8-bit MCU). */
+#define HR_EXACT_RESOLUTION_TOLERANCE 1e-6
+
+/* The resolutions a host uses (rig/protocol.md, DESCRIPTION): Δ [m/count] is
+ * picometres_per_count / 1e12 when given (the double nearest the decimal Δ),
+ * else 1 / counts_per_m; a command unit [N] is nanonewtons_per_unit / 1e9 when
+ * given, else newtons_per_unit. (On a target whose double is 32 bits these are
+ * float precision; the host computes them in binary64.) */
+double hr_metres_per_count(const hr_description_report* d);
+double hr_newtons_per_unit(const hr_description_report* d);
 
 /* CRC-16/CCITT-FALSE of n bytes. */
 uint16_t hr_crc16(const uint8_t* data, size_t n);

@@ -5,7 +5,8 @@
 //
 // The rig's plant is the simulator's Plant built from a device model file
 // (m, b, c, Δ, T, t_d of the Fig. 2(a) model), so the encoder the host reads is
-// the model's: Δ must equal 1 / counts_per_m of the rig (25 µm).
+// the model's: the rig describes the model's Δ exactly (integer picometres per
+// count) and its force limit; its command unit is 1 mN.
 //
 // Only for tests: the library is built by tests/cpp/experiments/CMakeLists.txt.
 #include <cmath>
@@ -34,6 +35,33 @@ void SetError(char* error, std::size_t error_len, const std::string& text) {
   std::snprintf(error, error_len, "%s", text.c_str());
 }
 
+// The rig's DESCRIPTION for a plant model: the rig's 1 mN command unit and 1 kHz
+// reports, the model's Δ exactly (whole picometres per count) and its force limit
+// (whole command units; a model without one keeps the rig's 8 N amplifier).
+// `why` says what does not fit, else stays empty.
+hr_description_report DescribeModel(const hapticrig::DeviceModel& model, std::string* why) {
+  hr_description_report d = EmulatedHidRig::DefaultDescription();
+  const double pm = std::round(model.delta_m * 1e12);
+  if (!(pm >= 1.0 && pm <= 4294967295.0) || pm / 1e12 != model.delta_m) {
+    *why = "the model's delta " + std::to_string(model.delta_m) +
+           " m is not a whole number of picometres in (0, 4.29 mm]; the rig describes its "
+           "encoder as integer picometres per count";
+    return d;
+  }
+  d.picometres_per_count = static_cast<std::uint32_t>(pm);
+  d.counts_per_m = static_cast<float>(1e12 / pm);
+  if (model.max_force_N > 0.0) {
+    const double units = model.max_force_N / hr_newtons_per_unit(&d);
+    if (units != std::round(units) || units < 1.0 || units > HR_FORCE_UNITS_MAX) {
+      *why = "the model's max_force_N " + std::to_string(model.max_force_N) +
+             " N is not a whole number of the rig's 1 mN units up to 32.767 N";
+      return d;
+    }
+    d.max_force_units = static_cast<std::uint16_t>(units);
+  }
+  return d;
+}
+
 }  // namespace
 
 #define HR_EMU_EXPORT __attribute__((visibility("default")))
@@ -47,12 +75,10 @@ HR_EMU_EXPORT void* hr_emu_rig_create(const char* model_path, double x0_m, char*
                         std::size_t error_len) {
   try {
     const hapticrig::DeviceModel model = hapticrig::DeviceModel::Load(model_path);
-    const double counts_per_m = EmulatedHidRig::DefaultDescription().counts_per_m;
-    if (std::fabs(model.delta_m * counts_per_m - 1.0) > 1e-6) {
-      SetError(error, error_len,
-               "the model's delta must be the rig's 1/counts_per_m = " +
-                   std::to_string(1.0 / counts_per_m) + " m, got " +
-                   std::to_string(model.delta_m) + " m");
+    std::string why;
+    const hr_description_report description = DescribeModel(model, &why);
+    if (!why.empty()) {
+      SetError(error, error_len, why);
       return nullptr;
     }
     auto s = std::make_unique<Session>();
@@ -69,6 +95,7 @@ HR_EMU_EXPORT void* hr_emu_rig_create(const char* model_path, double x0_m, char*
     };
     EmulatedHidRig::Options o;
     o.clock = EmulatedHidRig::Clock::kLockstep;
+    o.description = description;
     s->rig = std::make_unique<EmulatedHidRig>(o, std::move(e));
     return s.release();
   } catch (const std::exception& ex) {

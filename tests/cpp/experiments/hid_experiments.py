@@ -51,6 +51,7 @@ from hapticrig.experiments import (
     trial_settings,
 )
 from hapticrig.experiments.trials import spring_damper
+from hapticrig.model import calibration_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "transport"))
 from emulated_rig_ctypes import EmulatedRig as RigPerTrial  # noqa: E402
@@ -75,24 +76,39 @@ B, F0, N = 0.5, 50.0, 1
 V0 = 0.2  # impulse 20 mN s: 3 samples of 6.67 N within the rig's 8 N
 
 
-@pytest.fixture()
-def rig(tmp_path):
-    path = tmp_path / "emulated-rig.json"
-    path.write_text(json.dumps(MODEL))
-    r = RigPerTrial(str(path))
+def rig_settings(r: RigPerTrial, log_dir: Path) -> TrialSettings:
+    """Trials on the emulated rig: a fresh rig per trial, device clock, logged."""
 
     def lenient(options) -> None:
         # Host stalls on this shared machine can last 100s of ms: a lenient watchdog.
         options.watchdog_s = 5.0
 
-    settings = TrialSettings(
+    return TrialSettings(
         clock="device",
         loop=lenient,
         before_open=r.before_open,
         after_configure=r.after_configure,
-        log_dir=str(tmp_path / "logs"),
+        log_dir=str(log_dir),
     )
-    with trial_settings(settings):
+
+
+@pytest.fixture()
+def rig(tmp_path):
+    path = tmp_path / "emulated-rig.json"
+    path.write_text(json.dumps(MODEL))
+    r = RigPerTrial(str(path))
+    with trial_settings(rig_settings(r, tmp_path / "logs")):
+        yield r, str(path), tmp_path / "logs"
+    r.close()
+
+
+@pytest.fixture()
+def phantom_rig(tmp_path):
+    # The emulated rig with the Phantom's plant behind it (calibration/phantom:
+    # Coulomb friction 0.11 N, Δ = 52.5 µm, which float32 counts/m cannot carry).
+    path = calibration_dir() / "phantom" / "model.json"
+    r = RigPerTrial(str(path))
+    with trial_settings(rig_settings(r, tmp_path / "logs")):
         yield r, str(path), tmp_path / "logs"
     r.close()
 
@@ -105,8 +121,7 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
     hid_logs = sorted(logs.glob("*.hrlog"))
     sim_dir = logs.parent / "sim-logs"
-    sim_settings = TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0), log_dir=str(sim_dir))
-    with trial_settings(sim_settings):
+    with trial_settings(sim_settings(sim_dir)):
         sim = measure_uncoupled_k_max(sim_like_the_rig(model_path, r), B, F0, N, options)
     print(
         f"\nhid:// K_max {hid.measured_K_max:.3f} N/m (bracket {hid.bracket[0]:.3f}.."
@@ -146,22 +161,67 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     )
 
 
+def test_stability_ramp_on_sim_phantom_and_on_the_rig_with_its_plant_agree(phantom_rig) -> None:
+    # The Phantom's plant behind the emulated hidraw rig, against sim://phantom with
+    # the rig's command unit and force limit as URI keys: the same ramp, the same
+    # decisions, the same boundary and the same logs tick for tick. Δ = 52.5 µm is
+    # not a float32 number of counts per metre; the DESCRIPTION's integer
+    # picometres per count carry it exactly.
+    r, model_path, logs = phantom_rig
+    options = StabilityRampOptions(
+        impulse_velocity_m_s=V0, rel_tol=0.02, ramp_factor=1.1, start_fraction=0.9
+    )
+    hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
+    assert r.descriptions[0]["delta_m"] == 5.25e-5  # the model's Δ, bit for bit
+    sim_dir = logs.parent / "sim-logs"
+    with trial_settings(sim_settings(sim_dir)):
+        sim = measure_uncoupled_k_max(sim_like_the_rig("phantom", r), B, F0, N, options)
+    print(
+        f"\nPhantom plant: hid:// K_max {hid.measured_K_max:.3f} N/m "
+        f"({len(hid.trials)} trials), sim://phantom {sim.measured_K_max:.3f}, "
+        f"Inequality (21) {hid.predicted_K_max:.3f}"
+    )
+    assert all(d["kind"] == "hid" for d in r.descriptions) and len(r.descriptions) == len(
+        hid.trials
+    )
+    assert [t.K_N_per_m for t in hid.trials] == [t.K_N_per_m for t in sim.trials]
+    assert [t.growing for t in hid.trials] == [t.growing for t in sim.trials]
+    assert any(t.growing for t in hid.trials) and not all(t.growing for t in hid.trials)
+    assert hid.measured_K_max == sim.measured_K_max
+    hid_logs, sim_logs = sorted(logs.glob("*.hrlog")), sorted(sim_dir.glob("*.hrlog"))
+    assert len(hid_logs) == len(sim_logs) == len(hid.trials)
+    for a, b in zip(hid_logs, sim_logs, strict=True):
+        assert_same_log(a, b)
+        # the handle moved by many counts of 52.5 µm, so x̂ = counts Δ was exercised
+        assert np.abs(logfile.load(b).records["x_hat_m"]).max() > 20 * 5.25e-5
+
+
+def sim_settings(log_dir: Path) -> TrialSettings:
+    """The same trials on sim:// (lockstep clock, the same loop, pulse and safety), logged."""
+    return TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0), log_dir=str(log_dir))
+
+
 # The link's own fields: when the host and the device saw the tick, the report
 # sequence number and the rig's status bits, the tick's compute time and the
 # record's checksum (which covers them). Everything else is the loop's physics.
 LINK_FIELDS = {"host_time_ns", "sequence", "device_status", "compute_ns", "checksum"}
 
 
-def sim_like_the_rig(model_path: str, rig: RigPerTrial) -> str:
-    """sim:// of the rig's model, with the command resolution the rig described.
+def sim_like_the_rig(model: str, rig: RigPerTrial) -> str:
+    """sim:// of the rig's model, with the command unit and force limit the rig described.
 
-    The rig's description carries its force unit (float32 0.001 N on the wire,
-    widened to double); the simulated device applies whole units of it, so the
-    plant behind both sees the same force. ``repr`` keeps the double exact.
+    The rig's DESCRIPTION carries its encoder step and force unit exactly (integer
+    picometres per count, nanonewtons per unit), so the host's Δ and unit are the
+    doubles nearest 52.5 µm and 1 mN, as in the model file and in this URI; the
+    simulated device applies whole units of ``force_resolution`` up to
+    ``max_force``, so the plant behind both sees the same force. ``repr`` keeps
+    the doubles exact.
     """
-    resolution = rig.descriptions[0]["force_resolution_N"]
-    assert resolution == float(np.float32(0.001))
-    return f"sim://{model_path}?force_resolution={resolution!r}"
+    d = rig.descriptions[0]
+    assert d["force_resolution_N"] == 0.001  # exactly: the rig's unit in nN
+    return (
+        f"sim://{model}?force_resolution={d['force_resolution_N']!r}&max_force={d['max_force_N']!r}"
+    )
 
 
 def assert_same_log(hid_path, sim_path) -> int:

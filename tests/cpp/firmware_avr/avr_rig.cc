@@ -105,13 +105,13 @@ AvrRig::AvrRig(const DeviceModel& model, Options options)
   if (!ReadDescription(d) || hr_decode_description(d, HR_REPORT_SIZE, &description_) != HR_OK) {
     throw std::runtime_error(StepError("the DESCRIPTION feature report is missing or invalid"));
   }
-  full_scale_N_ = description_.max_force_units * static_cast<double>(description_.newtons_per_unit);
-  const double plant_counts_per_m = 1.0 / model_.delta_m;
-  if (std::fabs(description_.counts_per_m - plant_counts_per_m) > 1e-3 * plant_counts_per_m) {
+  full_scale_N_ = description_.max_force_units * hr_newtons_per_unit(&description_);
+  const double firmware_delta_m = hr_metres_per_count(&description_);
+  if (std::fabs(firmware_delta_m - model_.delta_m) > 1e-3 * model_.delta_m) {
     throw std::invalid_argument(StepError(
-        "the firmware's encoder is " + std::to_string(description_.counts_per_m) +
-        " counts/m but the plant model's delta gives " + std::to_string(plant_counts_per_m) +
-        "; build the firmware with HAPTICRIG_AVR_COUNTS_PER_M matching the model"));
+        "the firmware's encoder is " + std::to_string(firmware_delta_m * 1e6) +
+        " um per count but the plant model's delta is " + std::to_string(model_.delta_m * 1e6) +
+        " um; build the firmware with HAPTICRIG_AVR_PICOMETRES_PER_COUNT matching the model"));
   }
   avr_cycle_timer_register(avr_, substep_cycles_, OnSubstep, this);  // the plant's clock starts
 }

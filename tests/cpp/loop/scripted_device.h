@@ -40,6 +40,7 @@ class ScriptedDevice final : public Device {
     i.kind = "test";
     i.name = "scripted point mass";
     i.counts_per_m = o_.counts_per_m;
+    i.delta_m = 1.0 / o_.counts_per_m;  // position_m = counts / counts_per_m
     i.max_force_N = o_.max_force_N;
     i.period_s = o_.period_s;
     return i;

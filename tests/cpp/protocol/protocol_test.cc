@@ -39,9 +39,11 @@ hr_command_report SomeCommand() {
 hr_description_report SomeDescription() {
   hr_description_report d{};
   d.report_period_us = 1000;
-  d.counts_per_m = 130382.0f;
+  d.counts_per_m = 130379.73f;  // 2 pi 10 mm / 8192 counts
   d.newtons_per_unit = 0.001f;
   d.max_force_units = 5000;
+  d.picometres_per_count = 7669904;  // the same two to the picometre and nanonewton
+  d.nanonewtons_per_unit = 1000000;
   std::strcpy(d.serial, "E66138935F2A3B2C");  // 16 characters, the maximum
   d.firmware_major = 1;
   d.firmware_minor = 2;
@@ -146,13 +148,66 @@ TEST(DescriptionReport, RoundTripsEveryFieldIncludingA16CharacterSerial) {
   hr_description_report out{};
   ASSERT_EQ(hr_decode_description(b.data(), b.size(), &out), HR_OK);
   EXPECT_EQ(out.report_period_us, 1000);
-  EXPECT_EQ(out.counts_per_m, 130382.0f);
+  EXPECT_EQ(out.counts_per_m, 130379.73f);
   EXPECT_EQ(out.newtons_per_unit, 0.001f);
   EXPECT_EQ(out.max_force_units, 5000);
   EXPECT_STREQ(out.serial, "E66138935F2A3B2C");
   EXPECT_EQ(out.firmware_major, 1);
   EXPECT_EQ(out.firmware_minor, 2);
   EXPECT_EQ(out.firmware_patch, 3);
+  EXPECT_EQ(out.picometres_per_count, 7669904u);
+  EXPECT_EQ(out.nanonewtons_per_unit, 1000000u);
+}
+
+// Δ and the command unit travel as integers (bytes 36..39 pm/count, 40..43 nN/unit),
+// so the host's doubles are the ones nearest the decimal values: 52.5 µm and
+// 1 mN, which float32 cannot hold, come out bit for bit as a model file's.
+TEST(DescriptionReport, CarriesTheResolutionsExactlyAsIntegers) {
+  hr_description_report in = SomeDescription();
+  in.picometres_per_count = 52'500'000;
+  in.counts_per_m = static_cast<float>(1.0 / 52.5e-6);
+  const Buf b = EncodeDescription(in);
+  EXPECT_EQ(b[36] | b[37] << 8 | b[38] << 16 | static_cast<std::uint32_t>(b[39]) << 24, 52'500'000u);
+  EXPECT_EQ(b[40] | b[41] << 8 | b[42] << 16 | static_cast<std::uint32_t>(b[43]) << 24, 1'000'000u);
+  hr_description_report out{};
+  ASSERT_EQ(hr_decode_description(b.data(), b.size(), &out), HR_OK);
+  EXPECT_EQ(hr_metres_per_count(&out), 52.5e-6);
+  EXPECT_EQ(hr_newtons_per_unit(&out), 0.001);
+  EXPECT_NE(1.0 / static_cast<double>(out.counts_per_m), 52.5e-6);  // why the field exists
+  EXPECT_NE(static_cast<double>(out.newtons_per_unit), 0.001);
+
+  // 0 = not given (a firmware from before the fields): the float32 fields, widened.
+  in.picometres_per_count = 0;
+  in.nanonewtons_per_unit = 0;
+  ASSERT_EQ(hr_decode_description(EncodeDescription(in).data(), HR_REPORT_SIZE, &out), HR_OK);
+  EXPECT_EQ(hr_metres_per_count(&out), 1.0 / static_cast<double>(in.counts_per_m));
+  EXPECT_EQ(hr_newtons_per_unit(&out), static_cast<double>(0.001f));
+}
+
+TEST(DescriptionReport, RejectsAnExactResolutionThatDisagreesWithItsFloat) {
+  Buf out(HR_REPORT_SIZE);
+  hr_description_report d = SomeDescription();
+  d.picometres_per_count = 7669904 * 2;  // twice the float32 field's Δ
+  EXPECT_EQ(hr_encode_description(&d, out.data()), HR_ERR_FIELD_RANGE);
+  d = SomeDescription();
+  d.nanonewtons_per_unit = 1001000;  // 0.1 % off the float32 unit
+  EXPECT_EQ(hr_encode_description(&d, out.data()), HR_ERR_FIELD_RANGE);
+  d.nanonewtons_per_unit = 1000000;  // float32 rounding of 0.001 is within the tolerance
+  EXPECT_EQ(hr_encode_description(&d, out.data()), HR_OK);
+
+  Buf b = EncodeDescription(SomeDescription());
+  hr_description_report r;
+  b[36] ^= 0x40;  // a firmware that sends a wrong Δ: refused, not used
+  Reseal(&b);
+  EXPECT_EQ(hr_decode_description(b.data(), b.size(), &r), HR_ERR_FIELD_RANGE);
+  b = EncodeDescription(SomeDescription());
+  b[35] = 1;  // the byte before the fields stays reserved
+  Reseal(&b);
+  EXPECT_EQ(hr_decode_description(b.data(), b.size(), &r), HR_ERR_RESERVED);
+  b = EncodeDescription(SomeDescription());
+  b[44] = 1;  // and so do the bytes after them
+  Reseal(&b);
+  EXPECT_EQ(hr_decode_description(b.data(), b.size(), &r), HR_ERR_RESERVED);
 }
 
 // Length, ID, version and CRC are checked in that order by every decoder.
@@ -204,7 +259,7 @@ TEST(Decoders, RejectFramingErrorsWithTheirReason) {
       EXPECT_EQ(c.decode(flip), HR_ERR_CHECKSUM) << "byte " << i;
     }
     Buf reserved = c.good;
-    reserved[40] = 1;
+    reserved[50] = 1;  // reserved in all three
     Reseal(&reserved);
     EXPECT_EQ(c.decode(reserved), HR_ERR_RESERVED);
   }

@@ -43,6 +43,7 @@ class ReferenceMassDevice : public Device {
     i.uri = "test://reference-mass";
     i.kind = "sim";
     i.name = "reference frictional mass (exact integration)";
+    i.delta_m = p_.delta_m;
     i.counts_per_m = p_.delta_m > 0.0 ? 1.0 / p_.delta_m : 0.0;
     i.period_s = p_.period_s;
     return i;

@@ -85,6 +85,8 @@ hr_description_report EmulatedHidRig::DefaultDescription() {
   d.report_period_us = 1000;
   d.counts_per_m = 40000.0f;  // Δ = 25 µm
   d.newtons_per_unit = 0.001f;
+  d.picometres_per_count = 25'000'000;  // the same two, exactly
+  d.nanonewtons_per_unit = 1'000'000;
   d.max_force_units = 8000;   // 8 N
   std::strncpy(d.serial, "EMU0001", HR_SERIAL_LEN);
   d.firmware_major = 1;
@@ -351,7 +353,7 @@ void EmulatedHidRig::StepAndSend(std::uint64_t now_us) {
     return;
   }
   const std::int16_t u = hr_fw_update_output(&fw_, now_us, estop_);
-  const std::int32_t counts = plant_.step(u * static_cast<double>(fw_.description.newtons_per_unit));
+  const std::int32_t counts = plant_.step(u * hr_newtons_per_unit(&fw_.description));
   ++stats_.ticks;
   std::uint8_t report[HR_REPORT_SIZE];
   if (hr_fw_make_state(&fw_, now_us, counts, 0, 0, report) == HR_OK) SendState(report);

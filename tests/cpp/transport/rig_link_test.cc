@@ -50,6 +50,33 @@ TEST(RigLink, ConvertsCountsToQuantizedPositionAndUnitsToNewtons) {
   EXPECT_TRUE(std::isnan(s.measured_force_N));  // not measured
 }
 
+// A DESCRIPTION with the exact integer resolutions: x̂ and the force are the
+// doubles a simulator of the same model computes (Δ = 52.5 µm is not a float32
+// number of counts per metre, 1 mN is not a float32 number of newtons).
+TEST(RigLink, UsesTheExactResolutionsWhenTheDescriptionGivesThem) {
+  hr_description_report d = Description();
+  d.counts_per_m = static_cast<float>(1.0 / 52.5e-6);
+  d.picometres_per_count = 52'500'000;
+  d.nanonewtons_per_unit = 1'000'000;
+  RigLink link(d, 50);
+  DeviceSample s;
+  const auto b = State(0, 0, -12345, HR_STATUS_MEASURED_FORCE_VALID, 1500);
+  ASSERT_EQ(link.OnReport(b.data(), b.size(), 0, &s), HR_OK);
+  EXPECT_EQ(s.position_m, -12345 * 52.5e-6);
+  EXPECT_EQ(s.measured_force_N, 1500 * 0.001);
+  EXPECT_EQ(UnitsToForce(1234, d), 1234 * 0.001);
+  DeviceInfo info;
+  FillInfoFromDescription(d, &info);
+  EXPECT_EQ(info.delta_m, 52.5e-6);
+  EXPECT_EQ(info.force_resolution_N, 0.001);
+  EXPECT_EQ(info.max_force_N, 8000 * 0.001);
+  EXPECT_EQ(info.counts_per_m, 1e12 / 52'500'000);
+  // Without them (an older firmware), the float32 fields as before.
+  FillInfoFromDescription(Description(), &info);
+  EXPECT_EQ(info.delta_m, 25e-6);
+  EXPECT_EQ(info.force_resolution_N, static_cast<double>(0.001f));
+}
+
 TEST(RigLink, ForceConversionRoundsToCommandUnitsAndClamps) {
   const hr_description_report d = Description();
   EXPECT_EQ(ForceToUnits(1.2344, d), 1234);

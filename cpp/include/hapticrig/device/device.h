@@ -18,6 +18,7 @@
 /// the paper's Fig. 2(a).
 #include <cstdint>
 #include <limits>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 
 namespace hapticrig {
@@ -55,12 +56,18 @@ struct DeviceInfo {
   std::string name;              ///< human-readable description
   std::string serial;            ///< serial number (may be empty)
   std::string firmware_version;  ///< firmware version (may be empty)
-  double counts_per_m = 0.0;     ///< encoder resolution, 1/Δ [counts/m] (0: unquantized sim)
+  double delta_m = 0.0;          ///< encoder resolution Δ [m/count], exactly the one
+                                 ///< position_m = counts · Δ uses (0: unquantized sim)
+  double counts_per_m = 0.0;     ///< 1/Δ [counts/m] (0: unquantized sim)
   double max_force_N = 0.0;      ///< actuator limit [N] (0: unlimited)
   double force_resolution_N = 0.0;  ///< force per command unit [N]: the device applies
                                     ///< round(F / it) units (0: the force as given)
   double period_s = 0.0;         ///< nominal report period [s]
 };
+
+/// The one JSON form of a DeviceInfo (log headers, run results, rig listings):
+/// every field above under its own name and unit.
+nlohmann::json ToJson(const DeviceInfo& info);
 
 /// Base class for every device. Subclasses implement the Do* hooks; this
 /// class enforces the lifecycle.

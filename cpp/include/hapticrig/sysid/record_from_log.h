@@ -32,7 +32,7 @@ IdentificationRecord LogRecordsToIdentificationRecord(const std::vector<LogRecor
 
 /// The identification record of an excitation trial's log file: the records
 /// (ReadLogRecords) converted with the period, encoder step and force limit
-/// of its header (device.period_s, 1 / device.counts_per_m,
+/// of its header (device.period_s, device.delta_m, or 1 / device.counts_per_m in older logs,
 /// excitation.max_force_N) and its description. Throws std::runtime_error
 /// naming the file when it is not a hapticrig log or lacks those members.
 IdentificationRecord IdentificationRecordFromLog(const std::string& path);

@@ -6,9 +6,9 @@
 /// RigDevice (rig_device.h) runs it for either transport.
 ///
 /// Conversions (description report of the device):
-///   position_m  = encoder_counts · (1 / counts_per_m)          (x̂ = Δ·counts, quantized)
+///   position_m  = encoder_counts · hr_metres_per_count        (x̂ = Δ·counts, quantized)
 ///   force units = ForceToUnits(force_N), force_N = UnitsToForce(units)
-///   measured_force_N = measured_force_units * newtons_per_unit (NaN if not measured)
+///   measured_force_N = UnitsToForce(measured_force_units)      (NaN if not measured)
 ///
 /// Accounting identity, checked by the tests:
 ///   reports_received = accepted + rejected_total
@@ -60,10 +60,10 @@ std::string FormatDiagnostics(const char* last_error, const RigLink* link);
 /// "round trip over 1999 commands: min 41 us, p50 60 us, p99 120 us, max 300 us".
 std::string FormatLatency(const LatencyStats& s);
 
-/// Force [N] -> command units: round(force_N / newtons_per_unit) clamped to
+/// Force [N] -> command units: round(force_N / hr_newtons_per_unit) clamped to
 /// ±max_force_units; a non-finite force is 0.
 std::int16_t ForceToUnits(double force_N, const hr_description_report& d) noexcept;
-/// Command units -> force [N]: units · newtons_per_unit (the float widened to double).
+/// Command units -> force [N]: units · hr_newtons_per_unit.
 double UnitsToForce(std::int32_t units, const hr_description_report& d) noexcept;
 
 /// Converts the device description to DeviceInfo fields (uri/kind/name are the caller's).
