@@ -102,11 +102,12 @@ def rig(tmp_path):
     r.close()
 
 
-@pytest.fixture()
-def phantom_rig(tmp_path):
-    # The emulated rig with the Phantom's plant behind it (calibration/phantom:
-    # Coulomb friction 0.11 N, Δ = 52.5 µm, which float32 counts/m cannot carry).
-    path = calibration_dir() / "phantom" / "model.json"
+@pytest.fixture(params=["phantom", "example"])
+def model_rig(request, tmp_path):
+    # The emulated rig with a shipped model's plant behind it: the Phantom
+    # (Coulomb friction 0.11 N, Δ = 52.5 µm, which float32 counts/m cannot carry)
+    # and the paper's example display (0.1 N friction, 3 ms delay, Δ = 50 µm).
+    path = calibration_dir() / request.param / "model.json"
     r = RigPerTrial(str(path))
     with trial_settings(rig_settings(r, tmp_path / "logs")):
         yield r, str(path), tmp_path / "logs"
@@ -161,24 +162,25 @@ def test_stability_ramp_on_hid_finds_the_linear_boundary(rig) -> None:
     )
 
 
-def test_stability_ramp_on_sim_phantom_and_on_the_rig_with_its_plant_agree(phantom_rig) -> None:
-    # The Phantom's plant behind the emulated hidraw rig, against sim://phantom with
-    # the rig's command unit and force limit as URI keys: the same ramp, the same
-    # decisions, the same boundary and the same logs tick for tick. Δ = 52.5 µm is
-    # not a float32 number of counts per metre; the DESCRIPTION's integer
-    # picometres per count carry it exactly.
-    r, model_path, logs = phantom_rig
+def test_stability_ramp_on_sim_model_and_on_the_rig_with_its_plant_agree(model_rig) -> None:
+    # A shipped model's plant behind the emulated hidraw rig, against sim://MODEL
+    # with the rig's command unit and force limit as URI keys: the same ramp, the
+    # same decisions, the same boundary and the same logs tick for tick. The
+    # DESCRIPTION's integer picometres per count carry Δ exactly (52.5 µm is not
+    # a float32 number of counts per metre).
+    r, model_path, logs = model_rig
+    model = hr.load_model(model_path)
     options = StabilityRampOptions(
         impulse_velocity_m_s=V0, rel_tol=0.02, ramp_factor=1.1, start_fraction=0.9
     )
     hid = measure_uncoupled_k_max(f"{URI}#model={model_path}", B, F0, N, options)
-    assert r.descriptions[0]["delta_m"] == 5.25e-5  # the model's Δ, bit for bit
+    assert r.descriptions[0]["delta_m"] == model.delta  # the model's Δ, bit for bit
     sim_dir = logs.parent / "sim-logs"
     with trial_settings(sim_settings(sim_dir)):
-        sim = measure_uncoupled_k_max(sim_like_the_rig("phantom", r), B, F0, N, options)
+        sim = measure_uncoupled_k_max(sim_like_the_rig(model.name, r), B, F0, N, options)
     print(
-        f"\nPhantom plant: hid:// K_max {hid.measured_K_max:.3f} N/m "
-        f"({len(hid.trials)} trials), sim://phantom {sim.measured_K_max:.3f}, "
+        f"\n{model.name} plant: hid:// K_max {hid.measured_K_max:.3f} N/m "
+        f"({len(hid.trials)} trials), sim://{model.name} {sim.measured_K_max:.3f}, "
         f"Inequality (21) {hid.predicted_K_max:.3f}"
     )
     assert all(d["kind"] == "hid" for d in r.descriptions) and len(r.descriptions) == len(
@@ -192,8 +194,8 @@ def test_stability_ramp_on_sim_phantom_and_on_the_rig_with_its_plant_agree(phant
     assert len(hid_logs) == len(sim_logs) == len(hid.trials)
     for a, b in zip(hid_logs, sim_logs, strict=True):
         assert_same_log(a, b)
-        # the handle moved by many counts of 52.5 µm, so x̂ = counts Δ was exercised
-        assert np.abs(logfile.load(b).records["x_hat_m"]).max() > 20 * 5.25e-5
+        # the handle moved by many counts, so x̂ = counts Δ was exercised
+        assert np.abs(logfile.load(b).records["x_hat_m"]).max() > 20 * model.delta
 
 
 def sim_settings(log_dir: Path) -> TrialSettings:
