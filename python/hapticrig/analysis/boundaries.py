@@ -10,12 +10,13 @@ a region over a grid of cut-offs and orders.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from .batch import uncoupled_k_max_many
 from .passivity import DEFAULT_N_THETA, passivity_k_interval
 from .plant import HumanImpedance, plant_elements
 from .quantization import malicious_k_max, quantization_passive_k_max, uncoupled_lc_k_max
@@ -24,6 +25,7 @@ from .search import PAPER_GRID, SearchGrid, _grid_k_stab, _grid_passive_hi, _gri
 from .stability import DEFAULT_TOLERANCES, coupled_k_max, uncoupled_k_max
 
 __all__ = [
+    "CURVES",
     "BoundaryCurves",
     "boundary_curves",
     "plot_boundaries",
@@ -59,6 +61,15 @@ class BoundaryCurves(NamedTuple):
     convention: str
 
 
+CURVES = (
+    "uncoupled_stability",
+    "sampled_data_passivity",
+    "quantization_passivity",
+    "malicious_touch",
+    "uncoupled_limit_cycles",
+)
+
+
 def boundary_curves(
     model,
     f0: float | None,
@@ -68,14 +79,37 @@ def boundary_curves(
     humans: dict[str, HumanImpedance] | None = None,
     convention: str = "abs",
     n_theta: int = DEFAULT_N_THETA,
+    only: Collection[str] | None = None,
 ) -> BoundaryCurves:
-    """K-B boundary curves for one filter (f0 [Hz], n) over damping values ``B`` [Ns/m]."""
+    """K-B boundary curves for one filter (f0 [Hz], n) over damping values ``B`` [Ns/m].
+
+    ``only`` names the curves to compute (of :data:`CURVES`); the others are NaN.
+    Uncoupled stability (21) with a filter comes from the batch kernel
+    (:func:`~hapticrig.analysis.batch.uncoupled_k_max_many`, node by node the same
+    K_max as :func:`uncoupled_k_max`).
+    """
+    want = set(CURVES if only is None else only)
+    if not want <= set(CURVES):
+        raise ValueError(
+            f"only: unknown curve(s) {sorted(want - set(CURVES))}; choose from {list(CURVES)}"
+        )
     Bs = np.asarray(B, dtype=float)
-    unc = np.array([uncoupled_k_max(model, b, f0, n) for b in Bs])
-    pas = np.array([passivity_k_interval(model, b, f0, n, n_theta)[1] for b in Bs])
-    qp = np.array([quantization_passive_k_max(model, b, f0, n) for b in Bs])
-    mal = np.array([malicious_k_max(model, b, f0, n, convention) for b in Bs])
-    ulc = np.array([uncoupled_lc_k_max(model, b, f0, n, convention) for b in Bs])
+
+    def curve(name: str, k_max) -> np.ndarray:
+        if name not in want:
+            return np.full(Bs.shape, np.nan)
+        return np.array([k_max(b) for b in Bs])
+
+    if "uncoupled_stability" in want and f0 is not None and int(n) >= 1:
+        unc = uncoupled_k_max_many(model, Bs, np.full(Bs.shape, float(f0)), int(n))[0]
+    else:
+        unc = curve("uncoupled_stability", lambda b: uncoupled_k_max(model, b, f0, n))
+    pas = curve(
+        "sampled_data_passivity", lambda b: passivity_k_interval(model, b, f0, n, n_theta)[1]
+    )
+    qp = curve("quantization_passivity", lambda b: quantization_passive_k_max(model, b, f0, n))
+    mal = curve("malicious_touch", lambda b: malicious_k_max(model, b, f0, n, convention))
+    ulc = curve("uncoupled_limit_cycles", lambda b: uncoupled_lc_k_max(model, b, f0, n, convention))
     cpl = {
         name: np.array([coupled_k_max(model, b, f0, n, h) for b in Bs])
         for name, h in (humans or {}).items()

@@ -101,7 +101,7 @@ def boundary_bands(
     curves = {name: [] for name, _, _ in _BANDED}
     for theta in thetas:
         m = perturbed_model(model, dict(zip(unc.parameters, theta, strict=True)))
-        c = boundary_curves(m, f0, n, Bs)
+        c = boundary_curves(m, f0, n, Bs, only=curves)
         for name in curves:
             curves[name].append(np.asarray(getattr(c, name), dtype=float))
     out = {}

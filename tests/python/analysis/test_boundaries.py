@@ -51,3 +51,18 @@ def test_region_envelope_of_a_model_with_elements_uses_the_general_plant(make_de
         np.testing.assert_allclose(env[region], rigid[region], rtol=1e-8)
     lag = region_envelope(make_device(td=1e-3, amp_bw_hz=150.0), **kw)
     assert np.all(lag["B1"] < rigid["B1"])
+
+
+def test_only_the_named_curves_are_computed_and_a_wrong_name_is_refused(phantom) -> None:
+    model = phantom
+    Bs = np.linspace(0.0, 2.0, 5)
+    full = boundary_curves(model, 70.0, 2, Bs)
+    part = boundary_curves(model, 70.0, 2, Bs, only={"uncoupled_stability", "malicious_touch"})
+    np.testing.assert_array_equal(part.uncoupled_stability, full.uncoupled_stability)
+    np.testing.assert_array_equal(part.malicious_touch, full.malicious_touch)
+    assert np.isnan(part.sampled_data_passivity).all()
+    assert (
+        np.isnan(part.quantization_passivity).all() and np.isnan(part.uncoupled_limit_cycles).all()
+    )
+    with pytest.raises(ValueError, match=r"only: unknown curve\(s\) \['stability'\]; choose from"):
+        boundary_curves(model, 70.0, 2, Bs, only={"stability"})
