@@ -198,6 +198,24 @@ def test_stability_ramp_on_sim_model_and_on_the_rig_with_its_plant_agree(model_r
         assert np.abs(logfile.load(b).records["x_hat_m"]).max() > 20 * model.delta
 
 
+def test_devices_lists_the_rig_with_the_resolutions_it_describes(model_rig, capsys) -> None:
+    # `hapticrig devices` on the emulated rig: the DESCRIPTION's exact Δ (the model's)
+    # and command unit, as text and as JSON.
+    from hapticrig.cli import main
+
+    r, model_path, _ = model_rig
+    model = hr.load_model(model_path)
+    r.create()
+    assert main(["devices"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(URI) and f"(delta = {model.delta:.6g} m)" in out
+    assert "max force 8 N in units of 0.001 N, period 1 ms" in out
+    assert main(["devices", "--json"]) == 0
+    (listed,) = json.loads(capsys.readouterr().out)["rigs"]
+    assert listed["delta_m"] == model.delta and listed["force_resolution_N"] == 0.001
+    assert listed["uri"] == URI and listed["error"] == ""
+
+
 def sim_settings(log_dir: Path) -> TrialSettings:
     """The same trials on sim:// (lockstep clock, the same loop, pulse and safety), logged."""
     return TrialSettings(loop=lambda o: setattr(o, "watchdog_s", 5.0), log_dir=str(log_dir))
