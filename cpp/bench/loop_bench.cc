@@ -132,8 +132,10 @@ void BM_Law_SpringDamperN4(benchmark::State& state) {
 BENCHMARK(BM_Law_SpringDamperN4);
 
 // A validation trial: the lockstep RealtimeLoop over 3000 ticks with the
-// safety monitor, records kept (what run_law does for an experiment on sim://).
-void Trial3000Lockstep(benchmark::State& state, bool lockstep_timing) {
+// safety monitor, keeping whole records or only the record columns.
+enum class TrialKeeps { kRecords, kColumns };
+
+void Trial3000Lockstep(benchmark::State& state, bool lockstep_timing, TrialKeeps keeps) {
   std::vector<LogRecord> records;
   for (auto _ : state) {
     SimDeviceOptions so;
@@ -145,51 +147,41 @@ void Trial3000Lockstep(benchmark::State& state, bool lockstep_timing) {
     o.duration_s = 3.0;
     o.clock = ClockSource::kLockstep;
     o.lockstep_timing = lockstep_timing;
-    records.clear();
-    records.reserve(3000 + 16);
     RealtimeLoop loop(dev, law, o, nullptr);
-    loop.set_record_buffer(&records);
-    benchmark::DoNotOptimize(loop.Run());
-    benchmark::DoNotOptimize(records.data());
+    if (keeps == TrialKeeps::kRecords) {
+      records.clear();
+      records.reserve(3000 + 16);
+      loop.set_record_buffer(&records);
+      benchmark::DoNotOptimize(loop.Run());
+      benchmark::DoNotOptimize(records.data());
+    } else {
+      RecordColumns columns(3000 + 16);
+      loop.set_record_columns(&columns);
+      benchmark::DoNotOptimize(loop.Run());
+      benchmark::DoNotOptimize(columns.x_hat_m());
+    }
   }
   state.counters["ns_per_tick"] =
       benchmark::Counter(3000.0 * state.iterations(),
                          benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
+// What run_law did for an experiment on sim:// before virtual time: host clock, records.
 void BM_Trial3000_Lockstep_RealtimeLoop(benchmark::State& state) {
-  Trial3000Lockstep(state, true);
+  Trial3000Lockstep(state, true, TrialKeeps::kRecords);
 }
 BENCHMARK(BM_Trial3000_Lockstep_RealtimeLoop)->Unit(benchmark::kMicrosecond);
 
-// The same trial as an experiment runs it (LoopOptions::lockstep_timing = false:
-// virtual time, no host clock read, compute statistics or record checksum per tick).
+// LoopOptions::lockstep_timing = false: virtual time, no host clock read, compute
+// statistics or record checksum per tick.
 void BM_Trial3000_Lockstep_VirtualTime(benchmark::State& state) {
-  Trial3000Lockstep(state, false);
+  Trial3000Lockstep(state, false, TrialKeeps::kRecords);
 }
 BENCHMARK(BM_Trial3000_Lockstep_VirtualTime)->Unit(benchmark::kMicrosecond);
 
-// The same trial as an experiment keeps it now: virtual time and the record
-// columns (tick, x_hat, force, flags) in place of whole records.
+// The trial as an experiment runs it now: virtual time and the record columns
+// (tick, x_hat, force, flags) in place of whole records.
 void BM_Trial3000_Lockstep_VirtualTimeColumns(benchmark::State& state) {
-  for (auto _ : state) {
-    SimDeviceOptions so;
-    so.x0_m = 0.002;
-    SimDevice dev(Phantom(), so);
-    SpringDamperLaw law(LawN4());
-    LoopOptions o;
-    o.rate_hz = 1000.0;
-    o.duration_s = 3.0;
-    o.clock = ClockSource::kLockstep;
-    o.lockstep_timing = false;
-    RecordColumns columns(3000 + 16);
-    RealtimeLoop loop(dev, law, o, nullptr);
-    loop.set_record_columns(&columns);
-    benchmark::DoNotOptimize(loop.Run());
-    benchmark::DoNotOptimize(columns.x_hat_m());
-  }
-  state.counters["ns_per_tick"] =
-      benchmark::Counter(3000.0 * state.iterations(),
-                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  Trial3000Lockstep(state, false, TrialKeeps::kColumns);
 }
 BENCHMARK(BM_Trial3000_Lockstep_VirtualTimeColumns)->Unit(benchmark::kMicrosecond);
 
