@@ -157,8 +157,8 @@ TEST(DeviceFaults, LateReportThenBurstLosesNoTickAndKeepsRunning) {
   }
   const auto gap_ns = r.log[100].host_time_ns - r.log[99].host_time_ns;
   EXPECT_GE(gap_ns, 8'000'000);  // the late report
-  // the burst: reports 101..107 were due while 100 was late, so they come sooner
-  // than the 7 ms they would take paced (a loaded host stretches it, not to 7 ms)
+  // the burst: reports 101..107 fell due while 100 was late, so they arrive in
+  // less than the 7 ms they take when paced
   EXPECT_LT(r.log[107].host_time_ns - r.log[100].host_time_ns, 7'000'000);
   EXPECT_EQ(r.writes.back().force_N, 0.0);
 }
