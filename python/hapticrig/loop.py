@@ -49,9 +49,9 @@ The published API (stable; engineers of issue 12 code against it)::
                     # brake_ticks, elapsed_s, force_zeroed, statistics (dict), report(), to_dict()
     run.records     # numpy structured array, dtype == hapticrig.logfile.load(p).records.dtype
                     # (hapticrig.loop.RECORD_DTYPE); None when keep_records=False
-    run.device      # description dict: uri, kind, name, serial, firmware_version,
-                    # counts_per_m, max_force_N, period_s (a sim device: serial "SIM-<hash of
-                    # its plant>", never its model)
+    run.device      # description dict: uri, kind, name, serial, firmware_version, delta_m,
+                    # counts_per_m, max_force_N, force_resolution_N, period_s (a sim device:
+                    # serial "SIM-<hash of its plant>", never its model)
     run.header      # the log header written (device, law, excitation, loop, time_origin, ...)
     run.excitation  # header["excitation"]: kind, pulse_force_N, pulse_ticks, pulse_start_tick,
                     # impulse_Ns
@@ -132,7 +132,8 @@ class LoopRun:
         Every tick's record, the log file's dtype (:data:`RECORD_DTYPE`).
     device : dict
         The device's description (uri, kind, name, serial, firmware_version,
-        counts_per_m [counts/m], max_force_N [N], period_s [s]).
+        delta_m [m/count], counts_per_m [counts/m], max_force_N [N],
+        force_resolution_N [N], period_s [s]).
     header_json : str
         The log header of the run as JSON text (also when no log was
         written); :attr:`header` is it parsed.

@@ -12,8 +12,10 @@
 namespace hapticrig {
 namespace {
 
-// What a configured rig described about itself (its DESCRIPTION report), for a listing.
+// What a configured rig described about itself (its DESCRIPTION report), for a
+// listing; its serial only where the bus gave none.
 void CopyDescription(const DeviceInfo& from, DeviceInfo* to) {
+  if (to->serial.empty()) to->serial = from.serial;
   to->firmware_version = from.firmware_version;
   to->delta_m = from.delta_m;
   to->counts_per_m = from.counts_per_m;
@@ -75,7 +77,6 @@ std::vector<AttachedRig> ListAttachedRigs(std::vector<std::string>* problems) {
         auto dev = HidDevice::FromPath(e.path);
         dev->Configure();
         CopyDescription(dev->Info(), &rig.info);
-        if (rig.info.serial.empty()) rig.info.serial = dev->Info().serial;
         dev->Shutdown();
       } catch (const std::exception& ex) {
         rig.error = ex.what();
